@@ -1,0 +1,320 @@
+"""Configuration space ↔ joint space (chapter 4.1–4.2, appendices A and B).
+
+Handle position R = (x, y, z) in {B} (metres) and joint angles θ = (θ1, θ2, θ3) (rad).
+
+* FK (4.5 = A.14): x = L2 c23 − L1 s2, y = s1 w, z = c1 w with w = L2 s23 + L1 c2.
+* IK (4.6 = A.51, errata 4–5): θ1 = atan2(y, z); with d = (r² − L1² − L2²)/(2 L1),
+  sin θ3 = d/L2 and cos θ3 = ±√(L2² − d²)/L2 (+ on the home branch, − on the other);
+  θ2 then follows from the planar two-link equations (robust everywhere, no 0/0 at home).
+* J_J = ∂θ/∂R (4.7, B.3–B.36) and H_Ji = ∂²θ_i/∂R² (4.8, B.40–B.85): the branch-independent
+  forms from the FK derivatives, and the appendix-B closed forms (home branch only).
+
+Batch convention: arrays with geometry on the trailing axis, ``(..., 3)``; Jacobians
+``(..., 3, 3)``; Hessians ``(..., 3, 3, 3)``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from cobot3d._backend import NUMPY
+from cobot3d.errors import SingularityError, WorkspaceError
+
+__all__ = [
+    "SINGULAR_TOL",
+    "Branch",
+    "check_position",
+    "check_theta",
+    "fk_core",
+    "fk_hessian",
+    "fk_jacobian",
+    "forward_kinematics",
+    "ik_core",
+    "ik_hessians",
+    "ik_hessians_appendix_b",
+    "ik_jacobian",
+    "ik_jacobian_appendix_b",
+    "inverse_kinematics",
+]
+
+Branch = Literal["home", "other"]
+F64 = NDArray[np.float64]
+
+#: Distance below which a configuration counts as singular: metres for a = √(y² + z²)
+#: (θ1 undefined), and |cos θ3| (elbow, workspace boundary) / |cos θ2| (J_B singular).
+SINGULAR_TOL = 1e-9
+
+
+def fk_core(m: Any, L1: float, L2: float, t1: Any, t2: Any, t3: Any) -> tuple[Any, Any, Any]:
+    """FK (4.5) on either backend; returns (x, y, z)."""
+    s23 = m.sin(t2 + t3)
+    c23 = m.cos(t2 + t3)
+    w = L2 * s23 + L1 * m.cos(t2)
+    return L2 * c23 - L1 * m.sin(t2), m.sin(t1) * w, m.cos(t1) * w
+
+
+def ik_core(
+    m: Any, L1: float, L2: float, x: Any, y: Any, z: Any, sign: float
+) -> tuple[Any, Any, Any]:
+    """IK (4.6) on either backend; ``sign`` = +1 home branch, −1 other branch.
+
+    θ3 = atan2(d, ±√(L2² − d²)) is already wrapped to (−π, π] (erratum 5); ``+ 0.0`` turns
+    a −0.0 of d into +0.0 so the other branch at d = 0 gives +π, not −π.
+    θ2 solves a = A c2 + B s2, x = B c2 − A s2 with A = L1 + L2 s3 = L1 + d, B = L2 c3.
+    """
+    a = m.sqrt(y * y + z * z)
+    d = (x * x + y * y + z * z - L1 * L1 - L2 * L2) / (2.0 * L1)
+    g = m.sqrt(m.maximum(L2 * L2 - d * d, 0.0))
+    A = L1 + d
+    B = sign * g
+    return m.atan2(y, z), m.atan2(B * a - A * x, A * a + B * x), m.atan2(d + 0.0, sign * g)
+
+
+def _as3(value: ArrayLike, name: str) -> F64:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0 or arr.shape[-1] != 3:
+        raise ValueError(f"{name}: expected shape (..., 3), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: contains NaN or inf: {arr!r}")
+    return arr
+
+
+def forward_kinematics(L1: float, L2: float, theta: ArrayLike) -> F64:
+    """Handle position (..., 3) in metres for joint angles θ (..., 3) in rad (4.5)."""
+    th = _as3(theta, "theta")
+    return np.stack(fk_core(NUMPY, L1, L2, th[..., 0], th[..., 1], th[..., 2]), axis=-1)
+
+
+def check_position(L1: float, L2: float, position: ArrayLike, tol: float = SINGULAR_TOL) -> F64:
+    """Validate handle positions; raise WorkspaceError / SingularityError (θ1) if not."""
+    p = _as3(position, "position")
+    r = np.sqrt(np.sum(p * p, axis=-1))
+    outside = np.maximum(r - (L1 + L2), abs(L1 - L2) - r)
+    if np.any(outside > tol):
+        idx = np.unravel_index(int(np.argmax(outside)), outside.shape) if outside.ndim else ()
+        bad = p[idx]
+        raise WorkspaceError(
+            f"position {np.array2string(bad, precision=6)} m is unreachable: |R| = "
+            f"{float(r[idx]):.6g} m lies {float(outside[idx]):.3g} m outside the reachable "
+            f"shell {abs(L1 - L2):.6g} <= |R| <= {L1 + L2:.6g} m",
+            float(outside[idx]),
+        )
+    a = np.sqrt(p[..., 1] ** 2 + p[..., 2] ** 2)
+    if np.any(a < tol):
+        idx = np.unravel_index(int(np.argmin(a)), a.shape) if a.ndim else ()
+        raise SingularityError(
+            f"position {np.array2string(p[idx], precision=6)} m lies on the singular line "
+            f"y = z = 0 (distance {float(a[idx]):.3g} m < {tol:g} m): θ1 is undefined",
+            "theta1",
+            float(a[idx]),
+            tol,
+            "m",
+        )
+    return p
+
+
+def inverse_kinematics(
+    L1: float, L2: float, position: ArrayLike, branch: Branch = "home", tol: float = SINGULAR_TOL
+) -> F64:
+    """Joint angles (..., 3) in rad for handle positions (..., 3) in m (4.6, errata 4–5).
+
+    ``branch="home"`` is the elbow branch containing θ = 0 (θ3 ∈ [−π/2, π/2]);
+    ``branch="other"`` the other elbow. Raises WorkspaceError outside the reachable shell
+    and SingularityError on the line y = z = 0.
+    """
+    if branch not in ("home", "other"):
+        raise ValueError(f"branch = {branch!r}: must be 'home' or 'other'")
+    p = check_position(L1, L2, position, tol)
+    sign = 1.0 if branch == "home" else -1.0
+    return np.stack(ik_core(NUMPY, L1, L2, p[..., 0], p[..., 1], p[..., 2], sign), axis=-1)
+
+
+def check_theta(
+    L1: float, L2: float, theta: ArrayLike, tol: float = SINGULAR_TOL, sphere: bool = False
+) -> F64:
+    """Raise SingularityError if θ is within ``tol`` of a singular set of J_J (or J_B).
+
+    Checks a = |L2 s23 + L1 c2| (θ1 undefined), |cos θ3| (elbow / workspace boundary) and,
+    with ``sphere=True``, |cos θ2| (J_B singular, det J_B = −ρ c2).
+    """
+    th = _as3(theta, "theta")
+    t2, t3 = th[..., 1], th[..., 2]
+    a = np.abs(L2 * np.sin(t2 + t3) + L1 * np.cos(t2))
+    checks: list[tuple[str, F64, str, str]] = [
+        ("theta1", a, "m", "the handle is on the line y = z = 0: θ1 is undefined"),
+        ("elbow", np.abs(np.cos(t3)), "rad", "cos θ3 = 0: the elbow is stretched or folded "
+         "(|R| = L1 ± L2, the workspace boundary)"),
+    ]
+    if sphere:
+        checks.append(("sphere", np.abs(np.cos(t2)), "rad", "cos θ2 = 0: J_B is singular"))
+    for kind, value, unit, what in checks:
+        if np.any(value < tol):
+            idx = np.unravel_index(int(np.argmin(value)), value.shape) if value.ndim else ()
+            v = float(value[idx])
+            dist = v if unit == "m" else math.asin(min(1.0, v))
+            raise SingularityError(
+                f"theta {np.array2string(th[idx], precision=6)} rad is singular "
+                f"(distance {dist:.3g} {unit} < {tol:g}): {what}",
+                kind,
+                dist,
+                tol,
+                unit,
+            )
+    return th
+
+
+def fk_jacobian(L1: float, L2: float, theta: ArrayLike) -> F64:
+    """∂R/∂θ (..., 3, 3) in m/rad: ``[..., k, j]`` = ∂R_k/∂θ_j (from 4.5)."""
+    th = _as3(theta, "theta")
+    t1, t2, t3 = th[..., 0], th[..., 1], th[..., 2]
+    s1, c1, s2, c2 = np.sin(t1), np.cos(t1), np.sin(t2), np.cos(t2)
+    s23, c23 = np.sin(t2 + t3), np.cos(t2 + t3)
+    x = L2 * c23 - L1 * s2
+    w = L2 * s23 + L1 * c2
+    zero = np.zeros_like(t1)
+    return np.stack(
+        [
+            np.stack([zero, -w, -L2 * s23], axis=-1),
+            np.stack([c1 * w, s1 * x, s1 * L2 * c23], axis=-1),
+            np.stack([-s1 * w, c1 * x, c1 * L2 * c23], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def fk_hessian(L1: float, L2: float, theta: ArrayLike) -> F64:
+    """∂²R/∂θ² (..., 3, 3, 3): ``[..., k, m, n]`` = ∂²R_k/∂θ_m∂θ_n (from 4.5)."""
+    th = _as3(theta, "theta")
+    t1, t2, t3 = th[..., 0], th[..., 1], th[..., 2]
+    s1, c1, s2, c2 = np.sin(t1), np.cos(t1), np.sin(t2), np.cos(t2)
+    s23, c23 = np.sin(t2 + t3), np.cos(t2 + t3)
+    x = L2 * c23 - L1 * s2
+    w = L2 * s23 + L1 * c2
+    zero = np.zeros_like(t1)
+    # planar part: second derivatives of x and w with respect to (θ2, θ3)
+    x22, x23, x33 = -x, -L2 * c23, -L2 * c23
+    w22, w23, w33 = -w, -L2 * s23, -L2 * s23
+    wx2, wx3 = x, L2 * c23  # ∂w/∂θ2, ∂w/∂θ3
+
+    def sym(a: F64, b: F64, c: F64, d: F64, e: F64, f: F64) -> F64:
+        # [[a, b, c], [b, d, e], [c, e, f]]
+        return np.stack(
+            [np.stack([a, b, c], -1), np.stack([b, d, e], -1), np.stack([c, e, f], -1)], -2
+        )
+
+    hx = sym(zero, zero, zero, x22, x23, x33)
+    hy = sym(-s1 * w, c1 * wx2, c1 * wx3, s1 * w22, s1 * w23, s1 * w33)
+    hz = sym(-c1 * w, -s1 * wx2, -s1 * wx3, c1 * w22, c1 * w23, c1 * w33)
+    return np.stack([hx, hy, hz], axis=-3)
+
+
+def ik_jacobian(L1: float, L2: float, theta: ArrayLike, tol: float = SINGULAR_TOL) -> F64:
+    """J_J = ∂θ/∂R (..., 3, 3) in rad/m, branch-independent (the inverse of ∂R/∂θ).
+
+    Closed form in the arm frame (e_x, e_w, e_1) = ((1,0,0), (0,s1,c1), (0,c1,−s1)):
+    ∂θ1/∂R = e_1/w, ∂θ2/∂R = L2 (c23 e_x + s23 e_w)/D, ∂θ3/∂R = −(x e_x + w e_w)/D,
+    D = −L1 L2 cos θ3. Agrees with appendix B (B.3–B.36) on the home branch.
+    """
+    th = check_theta(L1, L2, theta, tol)
+    t1, t2, t3 = th[..., 0], th[..., 1], th[..., 2]
+    s1, c1, s2, c2 = np.sin(t1), np.cos(t1), np.sin(t2), np.cos(t2)
+    s23, c23 = np.sin(t2 + t3), np.cos(t2 + t3)
+    x = L2 * c23 - L1 * s2
+    w = L2 * s23 + L1 * c2
+    D = -L1 * L2 * np.cos(t3)
+    zero = np.zeros_like(t1)
+    return np.stack(
+        [
+            np.stack([zero, c1 / w, -s1 / w], axis=-1),
+            np.stack([L2 * c23 / D, L2 * s23 * s1 / D, L2 * s23 * c1 / D], axis=-1),
+            np.stack([-x / D, -w * s1 / D, -w * c1 / D], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def ik_hessians(L1: float, L2: float, theta: ArrayLike, tol: float = SINGULAR_TOL) -> F64:
+    """H_J (..., 3, 3, 3) in rad/m²: ``[..., i]`` = ∂²θ_i/∂R², branch-independent.
+
+    From differentiating J_R J_J = I: H_Ji = −Σ_k J_J[i,k] J_Jᵀ (∂²R_k/∂θ²) J_J.
+    """
+    J = ik_jacobian(L1, L2, theta, tol)
+    H_R = fk_hessian(L1, L2, theta)
+    inner = np.einsum("...kmn,...ma,...nb->...kab", H_R, J, J)
+    out: F64 = -np.einsum("...ik,...kab->...iab", J, inner)
+    return out
+
+
+def _appendix_b_terms(L1: float, L2: float, position: ArrayLike) -> tuple[F64, F64]:
+    """Gradients and Hessians of θ1 = atan2(y, z), θ2 = acos(c/r) − atan2(x, a),
+    θ3 = asin(d/L2): the form appendix B differentiates (erratum 6, home branch)."""
+    p = check_position(L1, L2, position)
+    x, y, z = p[..., 0], p[..., 1], p[..., 2]
+    a2 = y * y + z * z
+    a = np.sqrt(a2)
+    r2 = a2 + x * x
+    r = np.sqrt(r2)
+    eye = np.broadcast_to(np.eye(3), (*x.shape, 3, 3))
+    zero = np.zeros_like(x)
+    outer = np.einsum("...i,...j->...ij", p, p)
+    # θ1 (B.3–B.5, B.40–B.48)
+    g1 = np.stack([zero, z / a2, -y / a2], -1)
+    a4 = a2 * a2
+    h1 = np.zeros((*x.shape, 3, 3))
+    h1[..., 1, 1] = -2 * y * z / a4
+    h1[..., 2, 2] = 2 * y * z / a4
+    h1[..., 1, 2] = h1[..., 2, 1] = (y * y - z * z) / a4
+    # θ3 = asin(d/L2), d = (r² − L1² − L2²)/(2 L1), ∇d = R/L1
+    d = (r2 - L1 * L1 - L2 * L2) / (2 * L1)
+    g = np.sqrt(L2 * L2 - d * d)
+    g3 = p / (L1 * g)[..., None]
+    h3 = eye / (L1 * g)[..., None, None] + outer * (d / (L1 * L1 * g**3))[..., None, None]
+    # θ2 = f(r) − h(x, a): f = acos(q), q = (r² + K)/(2 L1 r), K = L1² − L2²
+    K = L1 * L1 - L2 * L2
+    q = (r2 + K) / (2 * L1 * r)
+    dq = 1 / (2 * L1) - K / (2 * L1 * r2)
+    ddq = K / (L1 * r2 * r)
+    sq = np.sqrt(1 - q * q)
+    df = -dq / sq
+    ddf = -ddq / sq - q * dq * dq / sq**3
+    grad_r = p / r[..., None]
+    hess_r = (eye - outer / r2[..., None, None]) / r[..., None, None]
+    grad_f = df[..., None] * grad_r
+    hess_f = ddf[..., None, None] * np.einsum("...i,...j->...ij", grad_r, grad_r)
+    hess_f = hess_f + df[..., None, None] * hess_r
+    ex = np.broadcast_to(np.array([1.0, 0.0, 0.0]), p.shape)
+    grad_a = np.stack([zero, y / a, z / a], -1)
+    u = np.stack([zero, y, z], -1) / a[..., None]
+    hess_a = (eye - np.broadcast_to(np.diag([1.0, 0.0, 0.0]), eye.shape)
+              - np.einsum("...i,...j->...ij", u, u)) / a[..., None, None]
+    r4 = r2 * r2
+    hx, ha = a / r2, -x / r2
+    hxx, haa, hxa = -2 * x * a / r4, 2 * x * a / r4, (x * x - a * a) / r4
+    grad_h = hx[..., None] * ex + ha[..., None] * grad_a
+
+    def o(u_: F64, v_: F64) -> F64:
+        return np.einsum("...i,...j->...ij", u_, v_)
+
+    hess_h = (
+        hxx[..., None, None] * o(ex, ex)
+        + hxa[..., None, None] * (o(ex, grad_a) + o(grad_a, ex))
+        + haa[..., None, None] * o(grad_a, grad_a)
+        + ha[..., None, None] * hess_a
+    )
+    grads = np.stack([g1, grad_f - grad_h, g3], axis=-2)
+    hessians = np.stack([h1, hess_f - hess_h, h3], axis=-3)
+    return grads, hessians
+
+
+def ik_jacobian_appendix_b(L1: float, L2: float, position: ArrayLike) -> F64:
+    """J_J at handle position R on the home branch, in appendix B's closed form (B.3–B.36)."""
+    return _appendix_b_terms(L1, L2, position)[0]
+
+
+def ik_hessians_appendix_b(L1: float, L2: float, position: ArrayLike) -> F64:
+    """H_J at handle position R on the home branch, appendix B's closed form (B.40–B.85)."""
+    return _appendix_b_terms(L1, L2, position)[1]

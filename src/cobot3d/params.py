@@ -1,0 +1,142 @@
+"""Robot parameters of a 3D Cobot (frozen, SI units, validated once).
+
+``RobotParams`` holds what the kinematics, steering and dynamics need. It is built from
+a TOML file by :func:`cobot3d.config.load_robot_params` (which validates every rule and
+names the file, key and line of a violation) or directly in code, in which case
+:meth:`RobotParams.validate` applies the same geometric rules.
+
+Frames follow SPEC §2: {B} at the sphere centre, X forward, Z up. ``cvt[i]`` is the
+rotation (4.28)–(4.30) whose **rows** are the axes x_i, y_i, z_i of CVT frame i written in
+{B}; z_i points from the sphere centre to wheel i's contact point.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from cobot3d.errors import ConfigError
+
+__all__ = ["ORTHONORMAL_TOL", "MassProperties", "RobotParams", "Vec3"]
+
+Vec3 = tuple[float, float, float]
+Mat3 = tuple[Vec3, Vec3, Vec3]
+
+#: Tolerance on |R Rᵀ − I| and |z_i · z_j| when validating CVT rotations. TOML files hold
+#: 1/√6 etc. as 16-digit decimals, so 1e-9 leaves ample room without admitting real error.
+ORTHONORMAL_TOL = 1e-9
+
+
+@dataclass(frozen=True, slots=True)
+class MassProperties:
+    """Masses and inertias for the appendix-C dynamics (SI: kg, m, kg·m²).
+
+    The thesis gives none of these numbers; ``estimated`` says they are estimates.
+    ``inertia_link1``/``inertia_link2`` are the principal inertias (Ix, Iy, Iz) about each
+    link's centre of mass in the link frame; ``com_link1``/``com_link2`` the distances a1, a2
+    of the centres of mass along the links; ``inertia_ball`` the (isotropic) moment of
+    inertia of the sphere; ``inertia_ball_z`` its inertia about the shaft (I_bz).
+    """
+
+    mass_link1: float
+    mass_link2: float
+    com_link1: float
+    com_link2: float
+    inertia_link1: Vec3
+    inertia_link2: Vec3
+    mass_ball: float
+    inertia_ball: float
+    inertia_ball_z: float
+    estimated: bool = True
+
+
+@dataclass(frozen=True, slots=True)
+class RobotParams:
+    """Geometry and limits of a 3D Cobot (SI units; angles in rad).
+
+    Attributes:
+        name: free text.
+        L1, L2: link lengths (m); thesis 0.400 and 0.250.
+        r_ball: sphere radius (m); cancels out of steering angles and rates.
+        rho: cable/pulley ratio from sphere yaw to the elbow (joint 3 turns at −rho × yaw).
+        cvt: the three CVT rotations (4.28)–(4.30), rows = x_i, y_i, z_i in {B}.
+        joint_limits: ((lo, hi),) * 3 for θ1..θ3 (rad).
+        steering_limits: (lo, hi) for every steering angle (rad); (−inf, inf) = continuous.
+        steering_rate_max: |φ̇| limit of the steering motors (rad/s).
+        steering_accel_max: |φ̈| limit of the steering motors (rad/s²).
+        mass: mass properties for the dynamics.
+    """
+
+    name: str
+    L1: float
+    L2: float
+    r_ball: float
+    rho: float
+    cvt: tuple[Mat3, Mat3, Mat3]
+    joint_limits: tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
+    steering_limits: tuple[float, float] = (-math.inf, math.inf)
+    steering_rate_max: float = 20.0
+    steering_accel_max: float = 500.0
+    mass: MassProperties | None = field(default=None)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Apply the geometric rules; raise :class:`ConfigError` naming the field."""
+        for key in ("L1", "L2", "r_ball", "rho", "steering_rate_max", "steering_accel_max"):
+            value = getattr(self, key)
+            if not (isinstance(value, float | int) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"{key} = {value!r}: must be a finite number > 0", key)
+        for i, rot in enumerate(self.cvt, start=1):
+            _check_rotation(rot, f"cvt[{i}]")
+        for i in range(3):
+            for j in range(i + 1, 3):
+                zi, zj = self.cvt[i][2], self.cvt[j][2]
+                dot = zi[0] * zj[0] + zi[1] * zj[1] + zi[2] * zj[2]
+                if abs(dot) > ORTHONORMAL_TOL:
+                    raise ConfigError(
+                        f"cvt: contact directions z_{i + 1} and z_{j + 1} (third rows) have "
+                        f"dot product {dot:.3g}: the three contact directions must be "
+                        f"mutually perpendicular (|z_i·z_j| <= {ORTHONORMAL_TOL:g})",
+                        f"cvt[{j + 1}]",
+                    )
+        for i, (lo, hi) in enumerate(self.joint_limits, start=1):
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+                raise ConfigError(
+                    f"joint_limits theta{i} = ({lo!r}, {hi!r}): must be finite with lo < hi",
+                    f"joint_limits[{i}]",
+                )
+        lo, hi = self.steering_limits
+        if not lo < hi:
+            raise ConfigError(
+                f"steering_limits = ({lo!r}, {hi!r}): must have lo < hi", "steering_limits"
+            )
+
+    @property
+    def contact_directions(self) -> Mat3:
+        """z_1, z_2, z_3: unit vectors from the sphere centre to the contacts, in {B}."""
+        return (self.cvt[0][2], self.cvt[1][2], self.cvt[2][2])
+
+
+def _check_rotation(rot: Mat3, name: str) -> None:
+    if len(rot) != 3 or any(len(row) != 3 for row in rot):
+        raise ConfigError(f"{name}: must be a 3×3 matrix (3 rows of 3 numbers)", name)
+    worst = 0.0
+    for i in range(3):
+        for j in range(3):
+            dot = sum(rot[i][k] * rot[j][k] for k in range(3))
+            worst = max(worst, abs(dot - (1.0 if i == j else 0.0)))
+    if worst > ORTHONORMAL_TOL:
+        raise ConfigError(
+            f"{name}: rows are not orthonormal (max |R Rᵀ − I| = {worst:.3g}); a CVT "
+            f"rotation's rows x_i, y_i, z_i must be orthonormal within {ORTHONORMAL_TOL:g}",
+            name,
+        )
+    (a, b, c), (d, e, f), (g, h, k) = rot
+    det = a * (e * k - f * h) - b * (d * k - f * g) + c * (d * h - e * g)
+    if det < 0:
+        raise ConfigError(
+            f"{name}: determinant {det:.6g}: a CVT rotation must be right-handed (det = +1)",
+            name,
+        )
