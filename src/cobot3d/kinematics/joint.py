@@ -47,6 +47,8 @@ F64 = NDArray[np.float64]
 #: Distance below which a configuration counts as singular: metres for a = √(y² + z²)
 #: (θ1 undefined), and |cos θ3| (elbow, workspace boundary) / |cos θ2| (J_B singular).
 SINGULAR_TOL = 1e-9
+_PI = math.pi
+_TWO_PI = 2.0 * math.pi
 
 
 def fk_core(m: Any, L1: float, L2: float, t1: Any, t2: Any, t3: Any) -> tuple[Any, Any, Any]:
@@ -62,8 +64,8 @@ def ik_core(
 ) -> tuple[Any, Any, Any]:
     """IK (4.6) on either backend; ``sign`` = +1 home branch, −1 other branch.
 
-    θ3 = atan2(d, ±√(L2² − d²)) is already wrapped to (−π, π] (erratum 5); ``+ 0.0`` turns
-    a −0.0 of d into +0.0 so the other branch at d = 0 gives +π, not −π.
+    θ3 = atan2(d, ±√(L2² − d²)) lies in [−π, π] (erratum 5); −π (d = −0 or a rounding-level
+    negative d on the other branch) is moved to +π so the range is (−π, π].
     θ2 solves a = A c2 + B s2, x = B c2 − A s2 with A = L1 + L2 s3 = L1 + d, B = L2 c3.
     """
     a = m.sqrt(y * y + z * z)
@@ -71,7 +73,8 @@ def ik_core(
     g = m.sqrt(m.maximum(L2 * L2 - d * d, 0.0))
     A = L1 + d
     B = sign * g
-    return m.atan2(y, z), m.atan2(B * a - A * x, A * a + B * x), m.atan2(d + 0.0, sign * g)
+    t3 = m.atan2(d, B)
+    return m.atan2(y, z), m.atan2(B * a - A * x, A * a + B * x), t3 + _TWO_PI * (t3 <= -_PI)
 
 
 def _as3(value: ArrayLike, name: str) -> F64:

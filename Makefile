@@ -1,0 +1,40 @@
+# cobot3d — two commands on a fresh machine: `make demo` and `make test`.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed-dev
+BENCH_STAMP := $(VENV)/.installed-bench
+OUT    ?= out
+
+.PHONY: demo test bench lint clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev,plot]'
+	touch $@
+
+$(BENCH_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet -e '.[dev,plot,bench]'
+	touch $@
+
+## demo: set up, then run the main job (writes $(OUT)/)
+demo: $(STAMP)
+	$(VENV)/bin/cobot3d demo --out $(OUT)
+
+## test: set up, then run the test suite
+test: $(STAMP)
+	$(PY) -m pytest
+
+## bench: benchmarks, side by side with the reference implementations (Pinocchio)
+bench: $(BENCH_STAMP)
+	$(PY) benchmarks/run.py
+
+## lint: ruff (lint + format check) and mypy strict on the package
+lint: $(STAMP)
+	$(VENV)/bin/ruff check src tests benchmarks
+	$(VENV)/bin/ruff format --check src tests benchmarks
+	$(VENV)/bin/mypy
+
+clean:
+	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache .hypothesis

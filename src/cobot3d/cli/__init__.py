@@ -1,0 +1,105 @@
+"""Command-line interface (``cobot3d``): the only place that wires configs to objects.
+
+A user mistake (bad file, bad value, unreachable point) prints one clear message and
+exits with status 2 — never a traceback.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from cobot3d.errors import Cobot3dError
+
+__all__ = ["app", "main"]
+
+app = typer.Typer(
+    name="cobot3d",
+    help="Kinematics, control and simulation of the 3D Cobot (Sirikasemsuk 2008).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+RobotOpt = Annotated[
+    Path | None,
+    typer.Option("--robot", help="Robot TOML file (default: the thesis prototype)."),
+]
+
+
+def _robot(path: Path | None):  # type: ignore[no-untyped-def]
+    from cobot3d import Robot
+
+    return Robot.prototype() if path is None else Robot.from_toml(path)
+
+
+@app.command()
+def fk(
+    theta: Annotated[list[float], typer.Argument(help="θ1 θ2 θ3 (rad, or degrees with --deg)")],
+    deg: Annotated[bool, typer.Option("--deg", help="Angles in degrees.")] = False,
+    robot: RobotOpt = None,
+) -> None:
+    """Forward kinematics: handle position for joint angles."""
+    th = _three(theta, "theta")
+    if deg:
+        th = [math.radians(t) for t in th]
+    p = _robot(robot).forward_kinematics(th)
+    typer.echo(f"R = ({p[0] * 1e3:.3f}, {p[1] * 1e3:.3f}, {p[2] * 1e3:.3f}) mm")
+
+
+@app.command()
+def ik(
+    position: Annotated[list[float], typer.Argument(help="x y z (m, or mm with --mm)")],
+    mm: Annotated[bool, typer.Option("--mm", help="Position in millimetres.")] = False,
+    branch: Annotated[str, typer.Option(help="Elbow branch: home, other or all.")] = "home",
+    robot: RobotOpt = None,
+) -> None:
+    """Inverse kinematics: joint angles for a handle position."""
+    p = _three(position, "position")
+    if mm:
+        p = [v * 1e-3 for v in p]
+    if branch not in ("home", "other", "all"):
+        raise typer.BadParameter(f"{branch!r}: allowed: home, other, all", param_hint="--branch")
+    r = _robot(robot)
+    branches = ("home", "other") if branch == "all" else (branch,)
+    for b in branches:
+        th = r.inverse_kinematics(p, branch=b)
+        degs = ", ".join(f"{math.degrees(t):.4f}" for t in th)
+        typer.echo(f"{b:5s}: θ = ({', '.join(f'{t:.6f}' for t in th)}) rad = ({degs})°")
+
+
+@app.command("check-robot")
+def check_robot(path: Annotated[Path, typer.Argument(help="Robot TOML file.")]) -> None:
+    """Validate a robot TOML file and print its parameters."""
+    r = _robot(path)
+    typer.echo(f"{path}: OK — {r!r}")
+
+
+@app.command()
+def demo(
+    out: Annotated[Path, typer.Option(help="Output directory for the report.")] = Path("out"),
+    robot: RobotOpt = None,
+) -> None:
+    """The prototype's kinematics at home and along the thesis's XY circle."""
+    from cobot3d.cli.demo import run_demo
+
+    run_demo(_robot(robot), out)
+
+
+def _three(values: list[float], name: str) -> list[float]:
+    if len(values) != 3:
+        raise typer.BadParameter(f"expected 3 numbers, got {len(values)}", param_hint=name)
+    return values
+
+
+def main() -> None:
+    """Entry point: run the app, turning cobot3d errors into one-line messages (exit 2)."""
+    try:
+        app()
+    except (Cobot3dError, ValueError) as exc:
+        typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
+        sys.exit(2)

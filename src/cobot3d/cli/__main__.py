@@ -1,0 +1,3 @@
+from cobot3d.cli import main
+
+main()

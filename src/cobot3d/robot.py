@@ -1,0 +1,371 @@
+"""``Robot``: one 3D Cobot's parameters bound to the kinematics and steering functions.
+
+All methods take and return SI units (m, rad, s) and accept a leading batch axis:
+``theta`` of shape (3,) or (..., 3). The per-step scalar path for controllers is
+:attr:`Robot.kernel` (floats in, floats out, no numpy).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from cobot3d import steering as _steer
+from cobot3d._backend import MATH, NUMPY
+from cobot3d.errors import JointLimitError
+from cobot3d.kinematics import chain as _chain
+from cobot3d.kinematics import joint as _joint
+from cobot3d.kinematics.coupling import coupling_jacobians
+from cobot3d.kinematics.sphere import sphere_hessian, sphere_jacobian
+from cobot3d.params import RobotParams
+
+__all__ = ["ChainKernel", "ChainResult", "Robot"]
+
+F64 = NDArray[np.float64]
+
+#: |‖T‖ − 1| above which a tangent is rejected as not a unit vector.
+UNIT_TOL = 1e-6
+
+
+@dataclass(frozen=True, slots=True)
+class ChainResult:
+    """Every space's tangent and curvature for one (or a batch of) handle motion(s).
+
+    Shapes for a batch of shape ``B`` (``()`` for a single configuration):
+
+    ================================  ===========  =========================================
+    field                              shape        meaning (unit)
+    ================================  ===========  =========================================
+    ``tangent``, ``curvature``         B + (3,)     configuration space T, kN (–, 1/m)
+    ``joint_tangent``                  B + (3,)     T_J (4.7)
+    ``joint_curvature``                B + (3,)     kN_J (1/rad) (4.8)
+    ``joint_speed_ratio``              B            |J_J T| (rad/m)
+    ``sphere_tangent``                 B + (3,)     T_B: unit rotation axis of the sphere
+    ``sphere_curvature``               B + (3,)     kN_B (1/rad) (4.21, erratum 1)
+    ``sphere_speed_ratio``             B            |J_B T_J| (–)
+    ``coupling_tangent``               B + (3, 2)   t_wi per wheel (4.48)
+    ``coupling_curvature``             B + (3, 2)   kN_wi (1/m) (4.52, erratum 2)
+    ``coupling_signed_curvature``      B + (3,)     k_wi = dφ_i/ds_wi (1/m)
+    ``coupling_speed_ratio``           B + (3,)     |j_wi T_B| (m/rad)
+    ``rolling_speed``                  B + (3,)     u_i = U |J_J T||J_B T_J||j_wi T_B| (m/s)
+    ``steering_rates``                 B + (3,)     φ̇_i = u_i k_wi (rad/s) (4.55, erratum 3)
+    ``wheel_singular``                 B + (3,)     |j_wi T_B|/r_ball < WHEEL_TOL (rate = 0)
+    ================================  ===========  =========================================
+    """
+
+    tangent: F64
+    curvature: F64
+    joint_tangent: F64
+    joint_curvature: F64
+    joint_speed_ratio: F64
+    sphere_tangent: F64
+    sphere_curvature: F64
+    sphere_speed_ratio: F64
+    coupling_tangent: F64
+    coupling_curvature: F64
+    coupling_signed_curvature: F64
+    coupling_speed_ratio: F64
+    rolling_speed: F64
+    steering_rates: F64
+    wheel_singular: NDArray[np.bool_]
+
+
+class ChainKernel:
+    """The scalar per-step path: plain floats in, tuples of floats out (STYLE.md rule 4).
+
+    No validation is done here (the caller's loop is trusted); use the :class:`Robot`
+    methods for checked, batched calls.
+    """
+
+    __slots__ = ("_k",)
+
+    def __init__(self, params: RobotParams) -> None:
+        self._k = _chain.constants(params)
+
+    def steering_rates(
+        self, t1: float, t2: float, t3: float, Tx: float, Ty: float, Tz: float,
+        Kx: float, Ky: float, Kz: float, U: float,
+    ) -> tuple[float, float, float]:
+        """φ̇ (rad/s) from θ, T, kN (1/m), U (m/s): the full chain's output, compact form."""
+        r: tuple[float, float, float] = _chain.rates_core(
+            MATH, self._k, t1, t2, t3, Tx, Ty, Tz, Kx, Ky, Kz, U
+        )
+        return r
+
+    def chain(
+        self, t1: float, t2: float, t3: float, Tx: float, Ty: float, Tz: float,
+        Kx: float, Ky: float, Kz: float, U: float,
+    ) -> tuple[float, ...]:
+        """Every intermediate of the five-space walk (order: :func:`chain_core`)."""
+        out: tuple[float, ...] = _chain.chain_core(
+            MATH, self._k, t1, t2, t3, Tx, Ty, Tz, Kx, Ky, Kz, U
+        )
+        return out
+
+    def steering_for_tangent(
+        self, t1: float, t2: float, t3: float, Tx: float, Ty: float, Tz: float,
+        p1: float = 0.0, p2: float = 0.0, p3: float = 0.0, has_previous: bool = True,
+    ) -> tuple[float, float, float]:
+        """φ (rad) for tangent T at θ, nearest the previous angles (p1, p2, p3)."""
+        out: tuple[float, float, float] = _chain.steering_core(
+            MATH, self._k, t1, t2, t3, Tx, Ty, Tz, p1, p2, p3, 1.0 if has_previous else 0.0
+        )
+        return out
+
+
+def _split(arr: F64) -> list[F64]:
+    return [arr[..., i] for i in range(arr.shape[-1])]
+
+
+class Robot:
+    """A 3D Cobot: parameters plus the five-space kinematics and the steering space.
+
+    >>> robot = Robot.prototype()
+    >>> robot.forward_kinematics([0.0, 0.0, 0.0])
+    array([0.25, 0.  , 0.4 ])
+    """
+
+    __slots__ = ("_jw", "kernel", "params")
+
+    def __init__(self, params: RobotParams) -> None:
+        if not isinstance(params, RobotParams):
+            raise TypeError(f"params: expected RobotParams, got {type(params).__name__}")
+        self.params = params
+        self.kernel = ChainKernel(params)
+        self._jw = coupling_jacobians(params)
+
+    def __repr__(self) -> str:
+        p = self.params
+        return f"Robot({p.name!r}, L1={p.L1} m, L2={p.L2} m, r_ball={p.r_ball} m, rho={p.rho})"
+
+    # -- construction -----------------------------------------------------------------
+    @classmethod
+    def prototype(cls) -> Robot:
+        """The thesis's prototype (``robots/prototype.toml``, shipped with the package)."""
+        ref = resources.files("cobot3d") / "robots" / "prototype.toml"
+        with resources.as_file(ref) as path:
+            return cls.from_toml(path)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> Robot:
+        """Load and validate a robot file; :class:`ConfigError` names file, key and line."""
+        from cobot3d.config import load_robot_params
+
+        return cls(load_robot_params(path))
+
+    # -- configuration ↔ joint space --------------------------------------------------
+    def forward_kinematics(self, theta: ArrayLike) -> F64:
+        """Handle position R (..., 3) in m for joint angles θ (..., 3) in rad (4.5)."""
+        return _joint.forward_kinematics(self.params.L1, self.params.L2, theta)
+
+    def inverse_kinematics(self, position: ArrayLike, branch: _joint.Branch = "home") -> F64:
+        """θ (..., 3) in rad for handle position (..., 3) in m (4.6); ``branch`` = "home"
+        (contains θ = 0) or "other" (the other elbow). Typed errors outside the workspace
+        (:class:`WorkspaceError`) and on the line y = z = 0 (:class:`SingularityError`)."""
+        return _joint.inverse_kinematics(self.params.L1, self.params.L2, position, branch)
+
+    def inverse_kinematics_all(self, position: ArrayLike) -> dict[str, F64]:
+        """Both elbow solutions, labelled: ``{"home": θ, "other": θ}``."""
+        return {b: self.inverse_kinematics(position, b) for b in ("home", "other")}
+
+    def fk_jacobian(self, theta: ArrayLike) -> F64:
+        """∂R/∂θ (..., 3, 3) in m/rad."""
+        return _joint.fk_jacobian(self.params.L1, self.params.L2, theta)
+
+    def fk_hessian(self, theta: ArrayLike) -> F64:
+        """∂²R/∂θ² (..., 3, 3, 3): ``[k]`` = ∂²R_k/∂θ²."""
+        return _joint.fk_hessian(self.params.L1, self.params.L2, theta)
+
+    def ik_jacobian(self, theta: ArrayLike) -> F64:
+        """J_J = ∂θ/∂R (..., 3, 3) in rad/m (4.7; B.3–B.36), valid on both branches."""
+        return _joint.ik_jacobian(self.params.L1, self.params.L2, theta)
+
+    def ik_hessians(self, theta: ArrayLike) -> F64:
+        """(..., 3, 3, 3) in rad/m²; ``[i]`` = ∂²θ_i/∂R² (4.8; B.40–B.85), both branches."""
+        return _joint.ik_hessians(self.params.L1, self.params.L2, theta)
+
+    def check_joint_limits(self, theta: ArrayLike) -> F64:
+        """Return θ as an array, or raise :class:`JointLimitError` naming joint and excess."""
+        th = np.asarray(theta, dtype=np.float64)
+        for j, (lo, hi) in enumerate(self.params.joint_limits):
+            col = th[..., j]
+            excess = np.maximum(lo - col, col - hi)
+            if np.any(excess > 0):
+                worst = float(np.max(excess))
+                val = float(np.ravel(col)[int(np.argmax(excess))])
+                raise JointLimitError(
+                    f"theta{j + 1} = {val:.6g} rad ({math.degrees(val):.4g}°) is outside the "
+                    f"joint limits [{lo:.6g}, {hi:.6g}] rad by {worst:.3g} rad",
+                    j + 1,
+                    worst,
+                )
+        return th
+
+    # -- sphere and coupling spaces --------------------------------------------------
+    def sphere_jacobian(self, theta: ArrayLike) -> F64:
+        """J_B (..., 3, 3) (4.19): ω_B = J_B θ̇."""
+        return sphere_jacobian(self.params.rho, theta)
+
+    def sphere_hessian(self, theta: ArrayLike) -> F64:
+        """H_B (..., 3, 3, 3), ``[i, j, k]`` = ∂J_B[i, j]/∂θ_k (4.25–4.27, erratum 7)."""
+        return sphere_hessian(self.params.rho, theta)
+
+    def coupling_jacobians(self) -> F64:
+        """j_wi (3, 2, 3) in m/rad (4.47–4.50)."""
+        return self._jw.copy()
+
+    # -- the chain ----------------------------------------------------------------------
+    def chain(
+        self, theta: ArrayLike, tangent: ArrayLike, curvature: ArrayLike, speed: ArrayLike
+    ) -> ChainResult:
+        """Walk the five spaces for a handle moving at θ with unit tangent T, curvature
+        vector kN = dT/ds (1/m) and speed U (m/s); see :class:`ChainResult`.
+
+        A component of kN along T has no effect (it would change |T|, not its direction).
+        Raises :class:`SingularityError` on the singular sets of J_J and J_B.
+        """
+        th = _joint.check_theta(self.params.L1, self.params.L2, theta, sphere=True)
+        T = self._unit(tangent, "tangent")
+        K = _joint._as3(curvature, "curvature")
+        U = np.asarray(speed, dtype=np.float64)
+        if not np.all(np.isfinite(U)) or np.any(U < 0):
+            raise ValueError(f"speed = {U!r}: must be finite and >= 0 m/s")
+        shape = np.broadcast_shapes(th.shape, T.shape, K.shape, (*U.shape, 3))
+        th, T, K = (np.broadcast_to(a, shape) for a in (th, T, K))
+        U = np.broadcast_to(U, shape[:-1])
+        o = _chain.chain_core(NUMPY, _chain.constants(self.params), *_split(th), *_split(T),
+                              *_split(K), U)
+        o = [np.broadcast_to(np.asarray(v, dtype=np.float64), shape[:-1]) for v in o]
+        wheels = [o[14 + 8 * i : 22 + 8 * i] for i in range(3)]
+
+        def per_wheel(j: int) -> F64:
+            return np.stack([w[j] for w in wheels], axis=-1)
+
+        def per_wheel2(j: int) -> F64:
+            return np.stack([np.stack([w[j], w[j + 1]], axis=-1) for w in wheels], axis=-2)
+
+        speed_ratio = per_wheel(0)
+        return ChainResult(
+            tangent=np.array(T),
+            curvature=np.array(K),
+            joint_tangent=np.stack(o[1:4], axis=-1),
+            joint_curvature=np.stack(o[4:7], axis=-1),
+            joint_speed_ratio=np.array(o[0]),
+            sphere_tangent=np.stack(o[8:11], axis=-1),
+            sphere_curvature=np.stack(o[11:14], axis=-1),
+            sphere_speed_ratio=np.array(o[7]),
+            coupling_tangent=per_wheel2(1),
+            coupling_curvature=per_wheel2(3),
+            coupling_signed_curvature=per_wheel(5),
+            coupling_speed_ratio=speed_ratio,
+            rolling_speed=per_wheel(6),
+            steering_rates=per_wheel(7),
+            wheel_singular=speed_ratio <= _chain.WHEEL_TOL * self.params.r_ball,
+        )
+
+    def steering_rates(
+        self, theta: ArrayLike, tangent: ArrayLike, curvature: ArrayLike, speed: ArrayLike
+    ) -> F64:
+        """φ̇ (..., 3) in rad/s: ``chain(...).steering_rates`` by the compact form (faster)."""
+        th = _joint.check_theta(self.params.L1, self.params.L2, theta, sphere=True)
+        T = self._unit(tangent, "tangent")
+        K = _joint._as3(curvature, "curvature")
+        U = np.asarray(speed, dtype=np.float64)
+        shape = np.broadcast_shapes(th.shape, T.shape, K.shape, (*U.shape, 3))
+        th, T, K = (np.broadcast_to(a, shape) for a in (th, T, K))
+        r = _chain.rates_core(NUMPY, _chain.constants(self.params), *_split(th), *_split(T),
+                              *_split(K), np.broadcast_to(U, shape[:-1]))
+        return np.stack([np.broadcast_to(v, shape[:-1]) for v in r], axis=-1)
+
+    def steering_for_tangent(
+        self, theta: ArrayLike, tangent: ArrayLike, previous: ArrayLike | None = None
+    ) -> F64:
+        """Steering angles φ (..., 3) in rad that let the handle move along ``tangent``
+        (Fig. 5.6: T → T_J → T_B → t_wi → φ_i = atan2(t_y, t_x), 4.53).
+
+        φ_i is defined modulo π; with ``previous`` the representative nearest it is
+        returned, otherwise atan2's value in (−π, π]. A wheel whose contact does not move
+        (T_B ∥ z_i) keeps ``previous`` (0 without one): any angle satisfies its constraint.
+        """
+        th = _joint.check_theta(self.params.L1, self.params.L2, theta, sphere=True)
+        T = self._unit(tangent, "tangent")
+        has_prev = previous is not None
+        P = np.zeros(3) if previous is None else _steer.noslip._angles(previous)
+        shape = np.broadcast_shapes(th.shape, T.shape, P.shape)
+        th, T, P = (np.broadcast_to(a, shape) for a in (th, T, P))
+        out = _chain.steering_core(NUMPY, _chain.constants(self.params), *_split(th),
+                                   *_split(T), *_split(P), 1.0 if has_prev else 0.0)
+        return np.stack([np.broadcast_to(v, shape[:-1]) for v in out], axis=-1)
+
+    # -- steering space ---------------------------------------------------------------
+    def allowed_axis(self, steering: ArrayLike, tol: float = _steer.LOCK_TOL) -> F64:
+        """Unit sphere axis T_B (..., 3) the wheels allow; :class:`LockedError` if none."""
+        return _steer.allowed_axis(self.params, steering, tol)
+
+    def allowed_tangent(
+        self, theta: ArrayLike, steering: ArrayLike, tol: float = _steer.LOCK_TOL
+    ) -> F64:
+        """Unit handle direction (..., 3) the wheels allow at θ (either sign: the one in
+        which the fastest-rolling wheel rolls forward along (cos φ_i, sin φ_i)).
+
+        Raises :class:`LockedError` when |δ| = |det N| > ``tol`` (default
+        :data:`cobot3d.steering.LOCK_TOL` = 1e-6): the wheels admit no motion.
+        """
+        th = _joint.check_theta(self.params.L1, self.params.L2, theta, sphere=True)
+        omega = self.allowed_axis(steering, tol)
+        shape = np.broadcast_shapes(th.shape, omega.shape)
+        th, omega = np.broadcast_to(th, shape), np.broadcast_to(omega, shape)
+        theta_dot = np.linalg.solve(self.sphere_jacobian(th), omega[..., None])[..., 0]
+        v = np.einsum("...ij,...j->...i", self.fk_jacobian(th), theta_dot)
+        out: F64 = v / np.linalg.norm(v, axis=-1, keepdims=True)
+        return out
+
+    def steering_state(self, theta: ArrayLike, steering: ArrayLike) -> SteeringState:
+        """δ, σ_min(N), i_ac, the pairwise axes and the allowed motion (or locked)."""
+        phi = _steer.noslip._angles(steering)
+        delta = -np.linalg.det(_steer.no_slip_matrix(self.params, phi))
+        locked = np.abs(delta) > _steer.LOCK_TOL
+        with np.errstate(all="ignore"):
+            iac = _steer.axis_check_index(phi)
+        tangent = None if np.any(locked) else self.allowed_tangent(theta, phi)
+        return SteeringState(
+            delta=np.asarray(delta),
+            sigma_min=_steer.sigma_min(self.params, phi),
+            axis_check_index=np.asarray(iac),
+            axis_vectors=_steer.axis_vectors(self.params, phi),
+            locked=np.asarray(locked),
+            tangent=tangent,
+        )
+
+    def nearest_consistent(self, steering: ArrayLike) -> F64:
+        """Project steering onto the consistent set δ = 0 (nearest point in φ)."""
+        return _steer.nearest_consistent(steering)
+
+    # -- helpers ----------------------------------------------------------------------
+    @staticmethod
+    def _unit(value: ArrayLike, name: str) -> F64:
+        v = _joint._as3(value, name)
+        n = np.linalg.norm(v, axis=-1)
+        if np.any(np.abs(n - 1.0) > UNIT_TOL):
+            bad = float(np.ravel(n)[int(np.argmax(np.abs(n - 1.0)))])
+            raise ValueError(f"{name}: must be a unit vector (|{name}| = {bad:.6g}; allowed "
+                             f"1 ± {UNIT_TOL:g})")
+        return v
+
+
+@dataclass(frozen=True, slots=True)
+class SteeringState:
+    """The steering space at one (or a batch of) steering setting(s) (chapter 5.2)."""
+
+    delta: F64
+    sigma_min: F64
+    axis_check_index: F64
+    axis_vectors: F64
+    locked: NDArray[np.bool_]
+    tangent: Any
