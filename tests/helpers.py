@@ -82,3 +82,21 @@ def unit_vectors(draw: st.DrawFn) -> np.ndarray:
         v = np.array([0.3, -0.5, 0.8])
         n = np.linalg.norm(v)
     return v / n
+
+
+def solve_theta(r: np.ndarray, theta0: np.ndarray) -> np.ndarray:
+    """θ with FK(θ) = r near theta0, by Newton on the FK (independent of the IK formulas)."""
+    from cobot3d.kinematics import joint as jt
+
+    t = np.array(theta0, dtype=float)
+    for _ in range(30):
+        err = jt.forward_kinematics(L1, L2, t) - r
+        if np.max(np.abs(err)) < 1e-16:
+            break
+        t = t - np.linalg.solve(jt.fk_jacobian(L1, L2, t), err)
+    return t
+
+
+def d5(values: np.ndarray, h: float) -> np.ndarray:
+    """5-point central derivative at the centre of 5 samples spaced h (axis 0)."""
+    return (values[0] - 8 * values[1] + 8 * values[3] - values[4]) / (12 * h)

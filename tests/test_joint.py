@@ -11,6 +11,7 @@ from helpers import (
     central_jacobian,
     near_singular_thetas,
     singular_distance,
+    solve_theta,
     thetas,
     w_of,
 )
@@ -170,7 +171,7 @@ def test_ik_jacobian_and_hessians_match_finite_differences(theta):
     if h < 1e-9:  # within 50 nm of the boundary: FD cannot stay inside the workspace
         return
     # θ(R) on theta's own branch and θ1 family, by Newton on the FK (independent of the IK)
-    fd_J = central_jacobian(lambda r: _solve_theta(r, theta), R, h)
+    fd_J = central_jacobian(lambda r: solve_theta(r, theta), R, h)
     assert_close(J, fd_J, 1e-6, "J_J vs FD of θ(R)")
     if w_of(theta) > 0:  # the closed-form IK covers the a = +√(y² + z²) family
         branch = _branch(theta)
@@ -178,20 +179,9 @@ def test_ik_jacobian_and_hessians_match_finite_differences(theta):
             lambda r: theta + _wrap(jt.inverse_kinematics(L1, L2, r, branch) - theta), R, h)
         assert_close(J, fd_ik, 1e-6, "J_J vs FD of the IK")
     H = jt.ik_hessians(L1, L2, theta)
-    fd_H = central_jacobian(lambda r: jt.ik_jacobian(L1, L2, _solve_theta(r, theta)), R, h)
+    fd_H = central_jacobian(lambda r: jt.ik_jacobian(L1, L2, solve_theta(r, theta)), R, h)
     assert_close(H, fd_H, 1e-6, "H_J")
     assert_close(H, np.swapaxes(H, -1, -2), 1e-12, "H_J symmetric")
-
-
-def _solve_theta(r: np.ndarray, theta0: np.ndarray) -> np.ndarray:
-    """θ with FK(θ) = r near theta0 (Newton on the FK): independent of the IK formulas."""
-    t = theta0.copy()
-    for _ in range(20):
-        err = jt.forward_kinematics(L1, L2, t) - r
-        if np.max(np.abs(err)) < 1e-15:
-            break
-        t = t - np.linalg.solve(jt.fk_jacobian(L1, L2, t), err)
-    return t
 
 
 @settings(max_examples=1000)

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 from cobot3d.errors import ConfigError
 
-__all__ = ["ORTHONORMAL_TOL", "MassProperties", "RobotParams", "Vec3"]
+__all__ = ["ORTHONORMAL_TOL", "THESIS_CVT", "MassProperties", "RobotParams", "Vec3"]
 
 Vec3 = tuple[float, float, float]
 Mat3 = tuple[Vec3, Vec3, Vec3]
@@ -25,6 +25,14 @@ Mat3 = tuple[Vec3, Vec3, Vec3]
 #: Tolerance on |R Rᵀ − I| and |z_i · z_j| when validating CVT rotations. TOML files hold
 #: 1/√6 etc. as 16-digit decimals, so 1e-9 leaves ample room without admitting real error.
 ORTHONORMAL_TOL = 1e-9
+
+_S6, _S2, _S3, _Q = 1 / math.sqrt(6), 1 / math.sqrt(2), 1 / math.sqrt(3), math.sqrt(2 / 3)
+#: The thesis's CVT rotations (4.28)–(4.30), rows x_i, y_i, z_i in {B}, to full precision.
+THESIS_CVT: tuple[Mat3, Mat3, Mat3] = (
+    ((_S6, _S2, -_S3), (_S6, -_S2, -_S3), (-_Q, 0.0, -_S3)),
+    ((-_Q, 0.0, -_S3), (_S6, _S2, -_S3), (_S6, -_S2, -_S3)),
+    ((_S6, -_S2, -_S3), (-_Q, 0.0, -_S3), (_S6, _S2, -_S3)),
+)
 
 
 @dataclass(frozen=True, slots=True)

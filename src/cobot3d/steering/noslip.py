@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cobot3d.errors import LockedError
-from cobot3d.params import RobotParams
+from cobot3d.params import THESIS_CVT, RobotParams
 
 __all__ = [
     "LOCK_TOL",
@@ -34,6 +34,7 @@ __all__ = [
     "consistency_gradient",
     "nearest_consistent",
     "no_slip_matrix",
+    "project_consistent",
     "rolling_directions",
     "sigma_min",
     "steering_for_axis",
@@ -186,26 +187,159 @@ def steering_for_axis(
     return out
 
 
+_MAX_NEWTON_STEP = 0.3
+
+
+def _delta_grad(p1: float, p2: float, p3: float) -> tuple[float, float, float, float]:
+    c1, c2, c3 = math.cos(p1), math.cos(p2), math.cos(p3)
+    s1, s2, s3 = math.sin(p1), math.sin(p2), math.sin(p3)
+    return (
+        c1 * c2 * c3 + s1 * s2 * s3,
+        -s1 * c2 * c3 + c1 * s2 * s3,
+        -c1 * s2 * c3 + s1 * c2 * s3,
+        -c1 * c2 * s3 + s1 * s2 * c3,
+    )
+
+
+def project_consistent(
+    p1: float, p2: float, p3: float, tol: float = 1e-14, max_iter: int = 60
+) -> tuple[float, float, float]:
+    """Scalar: move φ onto δ = 0 by minimum-norm Newton steps φ ← φ − ∇δ δ/|∇δ|².
+
+    Cheap and allocation-free (for per-step drift removal); the result lies on the
+    consistent set within ``tol`` and, from a nearby start, within O(δ²) of the nearest
+    point. Steps are capped at 0.3 rad (far from the set, where |∇δ| is small); where
+    ∇δ = 0 exactly (δ = ±1) the start is nudged by 1e-3 rad.
+    """
+    for _ in range(max_iter):
+        d, g1, g2, g3 = _delta_grad(p1, p2, p3)
+        if abs(d) <= tol:
+            break
+        gg = g1 * g1 + g2 * g2 + g3 * g3
+        if gg < 1e-24:
+            p1, p2, p3 = p1 + 1e-3, p2 + 2e-3, p3 - 1.5e-3
+            continue
+        step = d / gg
+        length = abs(step) * math.sqrt(gg)
+        if length > _MAX_NEWTON_STEP:  # far from the set (|∇δ| small): damp the step
+            step *= _MAX_NEWTON_STEP / length
+        p1, p2, p3 = p1 - step * g1, p2 - step * g2, p3 - step * g3
+    return p1, p2, p3
+
+
+def _start_on_set(q: tuple[float, float, float], cvt: F64) -> tuple[float, ...]:
+    """A consistent steering near q: the wheels set for N(q)'s least-squares axis, each
+    angle taken nearest q (mod π). Always consistent, whatever q."""
+    c, s = np.cos(q), np.sin(q)
+    N = c[:, None] * cvt[:, 0, :] + s[:, None] * cvt[:, 1, :]
+    axis = np.linalg.svd(N)[2][-1]
+    tx = -cvt[:, 1, :] @ axis
+    ty = cvt[:, 0, :] @ axis
+    qa = np.array(q)
+    raw = np.arctan2(ty, tx)
+    raw = raw - math.pi * np.floor((raw - qa) / math.pi + 0.5)
+    moving = tx * tx + ty * ty > 1e-12
+    start = np.where(moving, raw, qa)
+    return project_consistent(float(start[0]), float(start[1]), float(start[2]))
+
+
+def _nearest_one(
+    q1: float, q2: float, q3: float, cvt: F64, tol: float, max_iter: int
+) -> tuple[float, ...]:
+    q = (q1, q2, q3)
+    candidates = [_start_on_set(q, cvt), project_consistent(q1, q2, q3)]
+    candidates = [c for c in candidates if abs(_delta_grad(*c)[0]) < 1e-12]
+    p = min(candidates, key=lambda c: math.dist(c, q))
+    dist = math.dist(p, q)
+    step = 1.0
+    for _ in range(max_iter):
+        _, g1, g2, g3 = _delta_grad(*p)
+        gg = g1 * g1 + g2 * g2 + g3 * g3
+        d1, d2, d3 = q1 - p[0], q2 - p[1], q3 - p[2]
+        a = (d1 * g1 + d2 * g2 + d3 * g3) / gg if gg > 1e-24 else 0.0
+        t1, t2, t3 = d1 - a * g1, d2 - a * g2, d3 - a * g3  # tangential part of φ0 − φ
+        if math.sqrt(t1 * t1 + t2 * t2 + t3 * t3) < tol:
+            break
+        while step > 1e-12:
+            trial = project_consistent(p[0] + step * t1, p[1] + step * t2, p[2] + step * t3)
+            new_dist = math.dist(trial, q)
+            if new_dist < dist:
+                p, dist = trial, new_dist
+                step = min(1.0, 2.0 * step)
+                break
+            step *= 0.5
+        else:
+            break
+    return _kkt_newton(p, q, dist, tol)
+
+
+def _kkt_newton(
+    p: tuple[float, ...], q: tuple[float, float, float], dist: float, tol: float
+) -> tuple[float, ...]:
+    """Polish by Newton on the Lagrange system φ − φ0 + λ∇δ = 0, δ = 0 (quadratic
+    convergence, also where the distance is nearly flat along the set and sliding is
+    slow). The slide's answer is kept if Newton leaves it or ends farther from φ0."""
+    x = np.array(p, dtype=np.float64)
+    q_arr = np.array(q, dtype=np.float64)
+    _, *g0 = _delta_grad(*p)
+    g = np.array(g0)
+    lam = float((q_arr - x) @ g / (g @ g))
+    for _ in range(30):
+        c1, c2, c3 = np.cos(x)
+        s1, s2, s3 = np.sin(x)
+        d, *gl = _delta_grad(*x)
+        g = np.array(gl)
+        h12, h13, h23 = s1 * s2 * c3 + c1 * c2 * s3, s1 * c2 * s3 + c1 * s2 * c3, \
+            c1 * s2 * s3 + s1 * c2 * c3
+        Hd = np.array([[-d, h12, h13], [h12, -d, h23], [h13, h23, -d]])
+        K = np.zeros((4, 4))
+        K[:3, :3] = np.eye(3) + lam * Hd
+        K[:3, 3] = K[3, :3] = g
+        F = np.concatenate([x - q_arr + lam * g, [d]])
+        try:
+            step = np.linalg.solve(K, -F)
+        except np.linalg.LinAlgError:
+            break
+        x = x + step[:3]
+        lam += float(step[3])
+        if np.max(np.abs(step)) < tol:
+            break
+    if not np.all(np.isfinite(x)) or float(np.linalg.norm(x - q_arr)) > dist + 1e-12:
+        return project_consistent(*p)
+    # second-order condition: I + λ∇²δ positive definite on the tangent plane (a minimum,
+    # not a saddle of the distance along the set)
+    c1, c2, c3 = np.cos(x)
+    s1, s2, s3 = np.sin(x)
+    d, *gl = _delta_grad(*x)
+    g = np.array(gl)
+    h12, h13, h23 = s1 * s2 * c3 + c1 * c2 * s3, s1 * c2 * s3 + c1 * s2 * c3, \
+        c1 * s2 * s3 + s1 * c2 * c3
+    L = np.eye(3) + lam * np.array([[-d, h12, h13], [h12, -d, h23], [h13, h23, -d]])
+    basis = np.linalg.svd(g[None, :])[2][1:]  # two unit vectors ⊥ ∇δ
+    if np.min(np.linalg.eigvalsh(basis @ L @ basis.T)) < -1e-9:
+        return project_consistent(*p)
+    out = project_consistent(float(x[0]), float(x[1]), float(x[2]))
+    return out if math.dist(out, q) <= dist + 1e-12 else project_consistent(*p)
+
+
 def nearest_consistent(
-    steering: ArrayLike, tol: float = 1e-13, max_iter: int = 50
+    steering: ArrayLike, params: RobotParams | None = None, tol: float = 1e-12,
+    max_iter: int = 200,
 ) -> F64:
     """The consistent steering (δ = 0) nearest to ``steering`` in the Euclidean metric on φ.
 
-    Solves min |φ − φ0|² s.t. δ(φ) = 0 by linearising the constraint at the current iterate
-    and projecting φ0 onto that plane (a Newton step on the Lagrange conditions); the
-    iteration converges quadratically to the closest point of the smooth set δ = 0.
-    Where ∇δ vanishes (δ's own singular points) the input is returned unchanged.
+    Starts from the wheels set for N's least-squares axis (always consistent), then
+    slides along the set toward the input (the tangential part of φ0 − φ, re-projected, step halved whenever the distance
+    would grow), then polishes by Newton on the Lagrange conditions until φ0 − φ is
+    normal to the set: a local closest point, reached from any start. Where the closest
+    point is not unique (symmetric inputs such as φ2 = φ3 can sit where the distance is
+    flat along the set) the distance is optimal to ~1e-7 rad but φ is not unique. Batched inputs are
+    projected one triple at a time (this is not a per-step function; see
+    :func:`project_consistent` for that).
     """
     phi0 = _angles(steering)
-    phi = phi0.copy()
-    for _ in range(max_iter):
-        delta = consistency(phi)
-        g = consistency_gradient(phi)
-        gg = np.sum(g * g, axis=-1)
-        safe = gg > 1e-24
-        lam = np.where(safe, (delta + np.sum(g * (phi0 - phi), axis=-1)) / np.where(safe, gg, 1), 0)
-        new = phi0 - lam[..., None] * g
-        if np.all(np.abs(new - phi) < tol) and np.all(np.abs(consistency(new)) < tol):
-            return new
-        phi = new
-    return phi
+    cvt = np.asarray(THESIS_CVT if params is None else params.cvt, dtype=np.float64)
+    flat = phi0.reshape(-1, 3)
+    out = np.array([_nearest_one(float(a), float(b), float(c), cvt, tol, max_iter)
+                    for a, b, c in flat])
+    return out.reshape(phi0.shape)
