@@ -40,11 +40,13 @@ def singular_distance(theta: np.ndarray) -> float:
 
 @st.composite
 def generic_thetas(draw: st.DrawFn, margin: float = 1e-3) -> np.ndarray:
-    t = np.array([
-        draw(st.floats(-3.0, 3.0)),
-        draw(st.floats(-1.5, 1.5)),
-        draw(st.floats(-3.0, 3.0)),
-    ])
+    t = np.array(
+        [
+            draw(st.floats(-3.0, 3.0)),
+            draw(st.floats(-1.5, 1.5)),
+            draw(st.floats(-3.0, 3.0)),
+        ]
+    )
     if singular_distance(t) < margin:
         t[2] = 0.3  # move off the singular set deterministically
     return t

@@ -12,14 +12,13 @@ import math
 
 import numpy as np
 import pytest
-from helpers import L1, L2, assert_close, d5, generic_thetas, solve_theta, unit_vectors
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from cobot3d.kinematics import joint as jt
 from cobot3d.kinematics.chain import WHEEL_TOL
 from cobot3d.kinematics.sphere import sphere_hessian, sphere_jacobian
 from cobot3d.kinematics.transforms import push_curve
+from helpers import L1, L2, assert_close, d5, generic_thetas, solve_theta, unit_vectors
 
 H = 2e-5  # step along the handle path (m)
 
@@ -97,8 +96,12 @@ def test_chain_matches_brute_force_in_every_space(robot, curve):
     assert_close(res.steering_rates, rates, 2e-4, "steering rates vs dφ/dt")
     # the compact form and the scalar kernel give the same rates
     assert_close(robot.steering_rates(theta, t, k, U), res.steering_rates, 1e-10, "compact")
-    assert_close(np.array(robot.kernel.steering_rates(*theta, *t, *k, U)),
-                 res.steering_rates, 1e-10, "kernel")
+    assert_close(
+        np.array(robot.kernel.steering_rates(*theta, *t, *k, U)),
+        res.steering_rates,
+        1e-10,
+        "kernel",
+    )
 
 
 def _printed_chain(robot, theta, t, k, squared):
@@ -108,10 +111,15 @@ def _printed_chain(robot, theta, t, k, squared):
     J_B = sphere_jacobian(robot.params.rho, theta)
     sec_B = np.einsum("ijk,j,k->i", sphere_hessian(robot.params.rho, theta), T_J, T_J)
     T_B, kN_B, _ = push_curve(J_B, sec_B, T_J, kN_J, squared=squared)  # (4.21)
-    coupling = [push_curve(jw, np.zeros(2), T_B, kN_B, squared=squared)  # (4.52)
-                for jw in robot.coupling_jacobians()]
-    return {"joint": (T_J, kN_J), "sphere": (T_B, kN_B),
-            **{f"coupling{i + 1}": c[:2] for i, c in enumerate(coupling)}}
+    coupling = [
+        push_curve(jw, np.zeros(2), T_B, kN_B, squared=squared)  # (4.52)
+        for jw in robot.coupling_jacobians()
+    ]
+    return {
+        "joint": (T_J, kN_J),
+        "sphere": (T_B, kN_B),
+        **{f"coupling{i + 1}": c[:2] for i, c in enumerate(coupling)},
+    }
 
 
 @pytest.mark.parametrize("case", [2, 3, 4])
@@ -143,8 +151,12 @@ def test_erratum_2_printed_rates_are_15_to_150_times_too_large_in_mm():
     ratios = []
     for s in np.linspace(0, 2 * math.pi, 13)[:-1]:
         R = np.array([0.2 + 0.1 * math.cos(s), 0.1 * math.sin(s), 0.4])
-        res = robot.chain(robot.inverse_kinematics(R), [-math.sin(s), math.cos(s), 0],
-                          [-10 * math.cos(s), -10 * math.sin(s), 0], 0.05)
+        res = robot.chain(
+            robot.inverse_kinematics(R),
+            [-math.sin(s), math.cos(s), 0],
+            [-10 * math.cos(s), -10 * math.sin(s), 0],
+            0.05,
+        )
         ratios.extend(res.coupling_speed_ratio * 1e3)  # printed/corrected = |j_wi T_B| in mm
     assert 10 < np.median(ratios) < 150 and max(ratios) <= 108.0 + 1e-9
 
@@ -157,8 +169,9 @@ def test_erratum_3_rolling_speed(robot):
     nB = np.linalg.norm(sphere_jacobian(1.0, theta) @ res.joint_tangent)
     nw = np.linalg.norm(robot.coupling_jacobians() @ res.sphere_tangent, axis=-1)
     np.testing.assert_allclose(res.rolling_speed, U * nJ * nB * nw, rtol=1e-12)
-    np.testing.assert_allclose(res.steering_rates, res.rolling_speed *
-                               res.coupling_signed_curvature, rtol=1e-12)
+    np.testing.assert_allclose(
+        res.steering_rates, res.rolling_speed * res.coupling_signed_curvature, rtol=1e-12
+    )
 
 
 def test_wheel_singularity_rate_is_zero_and_flagged(robot):

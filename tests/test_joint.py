@@ -4,6 +4,12 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cobot3d import SingularityError, WorkspaceError
+from cobot3d.kinematics import joint as jt
+from cobot3d.kinematics.sphere import sphere_hessian, sphere_jacobian
 from helpers import (
     L1,
     L2,
@@ -15,12 +21,6 @@ from helpers import (
     thetas,
     w_of,
 )
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
-from cobot3d import SingularityError, WorkspaceError
-from cobot3d.kinematics import joint as jt
-from cobot3d.kinematics.sphere import sphere_hessian, sphere_jacobian
 
 
 def _branch(theta: np.ndarray) -> str:
@@ -100,8 +100,13 @@ def test_ik_accurate_near_home():
     assert back[2] == pytest.approx(1e-9, rel=1e-6)
 
 
-@pytest.mark.parametrize("R,distance", [([0.7, 0.0, 0.1], math.hypot(0.7, 0.1) - 0.65),
-                                        ([0.05, 0.05, 0.05], 0.15 - math.sqrt(3) * 0.05)])
+@pytest.mark.parametrize(
+    "R,distance",
+    [
+        ([0.7, 0.0, 0.1], math.hypot(0.7, 0.1) - 0.65),
+        ([0.05, 0.05, 0.05], 0.15 - math.sqrt(3) * 0.05),
+    ],
+)
 def test_unreachable_point_raises_workspace_error(robot, R, distance):
     with pytest.raises(WorkspaceError, match=r"unreachable.*outside the reachable shell") as e:
         robot.inverse_kinematics(R)
@@ -147,11 +152,13 @@ def test_bad_shapes_and_values(robot):
 def test_fk_jacobian_and_hessian_match_finite_differences(theta):
     h = 1e-4
     J = jt.fk_jacobian(L1, L2, theta)
-    assert_close(J, central_jacobian(lambda t: jt.forward_kinematics(L1, L2, t), theta, h),
-                 1e-9, "∂R/∂θ")
+    assert_close(
+        J, central_jacobian(lambda t: jt.forward_kinematics(L1, L2, t), theta, h), 1e-9, "∂R/∂θ"
+    )
     H = jt.fk_hessian(L1, L2, theta)
-    assert_close(H, central_jacobian(lambda t: jt.fk_jacobian(L1, L2, t), theta, h), 1e-9,
-                 "∂²R/∂θ²")
+    assert_close(
+        H, central_jacobian(lambda t: jt.fk_jacobian(L1, L2, t), theta, h), 1e-9, "∂²R/∂θ²"
+    )
 
 
 def _ik_step(R: np.ndarray) -> float:
@@ -176,7 +183,8 @@ def test_ik_jacobian_and_hessians_match_finite_differences(theta):
     if w_of(theta) > 0:  # the closed-form IK covers the a = +√(y² + z²) family
         branch = _branch(theta)
         fd_ik = central_jacobian(
-            lambda r: theta + _wrap(jt.inverse_kinematics(L1, L2, r, branch) - theta), R, h)
+            lambda r: theta + _wrap(jt.inverse_kinematics(L1, L2, r, branch) - theta), R, h
+        )
         assert_close(J, fd_ik, 1e-6, "J_J vs FD of the IK")
     H = jt.ik_hessians(L1, L2, theta)
     fd_H = central_jacobian(lambda r: jt.ik_jacobian(L1, L2, solve_theta(r, theta)), R, h)
@@ -202,7 +210,8 @@ def test_sphere_hessian_matches_finite_differences(theta, rho):
     fd = central_jacobian(lambda t: sphere_jacobian(rho, t), theta, 1e-4)
     assert_close(sphere_hessian(rho, theta), fd, 1e-10, "H_B")
     assert np.linalg.det(sphere_jacobian(rho, theta)) == pytest.approx(
-        -rho * math.cos(theta[1]), abs=1e-12)
+        -rho * math.cos(theta[1]), abs=1e-12
+    )
 
 
 @settings(max_examples=200)
@@ -222,7 +231,8 @@ def test_batch_shapes(robot, rng):
     assert robot.ik_hessians(th).shape == (4, 5, 3, 3, 3)
     assert robot.sphere_jacobian(th).shape == (4, 5, 3, 3)
     for idx in [(0, 0), (3, 4)]:
-        np.testing.assert_allclose(robot.ik_hessians(th)[idx], robot.ik_hessians(th[idx]),
-                                   atol=1e-13)
+        np.testing.assert_allclose(
+            robot.ik_hessians(th)[idx], robot.ik_hessians(th[idx]), atol=1e-13
+        )
     R = robot.forward_kinematics(th)
     np.testing.assert_allclose(robot.inverse_kinematics(R), th, atol=1e-12)

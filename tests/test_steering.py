@@ -4,12 +4,12 @@ import math
 
 import numpy as np
 import pytest
-from helpers import generic_thetas, unit_vectors
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from cobot3d import LockedError, steering
 from cobot3d.kinematics.sphere import sphere_jacobian
+from helpers import generic_thetas, unit_vectors
 
 angles = st.floats(-math.pi, math.pi)
 triples = st.tuples(angles, angles, angles).map(np.array)
@@ -28,8 +28,12 @@ def test_det_N_symbolically(robot):
         [[s6, -s2, -s3], [-q, 0, -s3], [s6, s2, -s3]],
     ]
     np.testing.assert_allclose(np.array(cvt, dtype=float), robot.params.cvt, atol=1e-15)
-    N = sp.Matrix([[sp.cos(p[i]) * cvt[i][0][k] + sp.sin(p[i]) * cvt[i][1][k] for k in range(3)]
-                   for i in range(3)])
+    N = sp.Matrix(
+        [
+            [sp.cos(p[i]) * cvt[i][0][k] + sp.sin(p[i]) * cvt[i][1][k] for k in range(3)]
+            for i in range(3)
+        ]
+    )
     delta = sp.cos(p[0]) * sp.cos(p[1]) * sp.cos(p[2]) + sp.sin(p[0]) * sp.sin(p[1]) * sp.sin(p[2])
     assert sp.simplify(sp.expand_trig(N.det() + delta)) == 0
 
@@ -44,8 +48,10 @@ def test_det_N_numerically(robot, phi):
     assert float(steering.sigma_min(robot.params, phi)) == pytest.approx(sv[2])
     g = steering.consistency_gradient(phi)
     e = 1e-6 * np.eye(3)
-    fd = [(steering.consistency(phi + e[i]) - steering.consistency(phi - e[i])) / 2e-6
-          for i in range(3)]
+    fd = [
+        (steering.consistency(phi + e[i]) - steering.consistency(phi - e[i])) / 2e-6
+        for i in range(3)
+    ]
     np.testing.assert_allclose(g, fd, atol=1e-8)
 
 

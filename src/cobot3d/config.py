@@ -96,6 +96,9 @@ _PARAM_KEYS = {
 }
 
 
+_HEADER = re.compile(r"^\s*\[\[?\s*[A-Za-z_\"'][^=]*\]\]?\s*(#.*)?$")
+
+
 def key_line(text: str, dotted_key: str) -> int | None:
     """1-based line where ``dotted_key`` (``table.sub.key``) is written in TOML ``text``.
 
@@ -118,9 +121,7 @@ def key_line(text: str, dotted_key: str) -> int | None:
             break
     key_pat = re.compile(r"^\s*" + re.escape(parts[-1]) + r"\s*=")
     for n in range(start, len(lines)):
-        if header_line is not None and n > start and lines[n].lstrip().startswith("["):
-            break
-        if header_line is None and lines[n].lstrip().startswith("["):
+        if _HEADER.match(lines[n]):  # the next table starts: the key is not in this one
             break
         if key_pat.match(lines[n]):
             return n + 1
@@ -179,9 +180,7 @@ def _allowed_keys(model: type[BaseModel], loc: tuple[int | str, ...]) -> str:
         if field is None:
             return "?"
         ann = field.annotation
-        current = next(
-            (a for a in getattr(ann, "__args__", (ann,)) if isinstance(a, type)), ann
-        )
+        current = next((a for a in getattr(ann, "__args__", (ann,)) if isinstance(a, type)), ann)
     if hasattr(current, "model_fields"):
         return ", ".join(current.model_fields)
     return "?"

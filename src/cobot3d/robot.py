@@ -89,8 +89,17 @@ class ChainKernel:
         self._k = _chain.constants(params)
 
     def steering_rates(
-        self, t1: float, t2: float, t3: float, Tx: float, Ty: float, Tz: float,
-        Kx: float, Ky: float, Kz: float, U: float,
+        self,
+        t1: float,
+        t2: float,
+        t3: float,
+        Tx: float,
+        Ty: float,
+        Tz: float,
+        Kx: float,
+        Ky: float,
+        Kz: float,
+        U: float,
     ) -> tuple[float, float, float]:
         """φ̇ (rad/s) from θ, T, kN (1/m), U (m/s): the full chain's output, compact form."""
         r: tuple[float, float, float] = _chain.rates_core(
@@ -99,8 +108,17 @@ class ChainKernel:
         return r
 
     def chain(
-        self, t1: float, t2: float, t3: float, Tx: float, Ty: float, Tz: float,
-        Kx: float, Ky: float, Kz: float, U: float,
+        self,
+        t1: float,
+        t2: float,
+        t3: float,
+        Tx: float,
+        Ty: float,
+        Tz: float,
+        Kx: float,
+        Ky: float,
+        Kz: float,
+        U: float,
     ) -> tuple[float, ...]:
         """Every intermediate of the five-space walk (order: :func:`chain_core`)."""
         out: tuple[float, ...] = _chain.chain_core(
@@ -109,8 +127,17 @@ class ChainKernel:
         return out
 
     def steering_for_tangent(
-        self, t1: float, t2: float, t3: float, Tx: float, Ty: float, Tz: float,
-        p1: float = 0.0, p2: float = 0.0, p3: float = 0.0, has_previous: bool = True,
+        self,
+        t1: float,
+        t2: float,
+        t3: float,
+        Tx: float,
+        Ty: float,
+        Tz: float,
+        p1: float = 0.0,
+        p2: float = 0.0,
+        p3: float = 0.0,
+        has_previous: bool = True,
     ) -> tuple[float, float, float]:
         """φ (rad) for tangent T at θ, nearest the previous angles (p1, p2, p3)."""
         out: tuple[float, float, float] = _chain.steering_core(
@@ -119,8 +146,8 @@ class ChainKernel:
         return out
 
 
-def _split(arr: F64) -> list[F64]:
-    return [arr[..., i] for i in range(arr.shape[-1])]
+def _split(arr: F64) -> tuple[F64, F64, F64]:
+    return arr[..., 0], arr[..., 1], arr[..., 2]
 
 
 class Robot:
@@ -239,9 +266,10 @@ class Robot:
         shape = np.broadcast_shapes(th.shape, T.shape, K.shape, (*U.shape, 3))
         th, T, K = (np.broadcast_to(a, shape) for a in (th, T, K))
         U = np.broadcast_to(U, shape[:-1])
-        o = _chain.chain_core(NUMPY, _chain.constants(self.params), *_split(th), *_split(T),
-                              *_split(K), U)
-        o = [np.broadcast_to(np.asarray(v, dtype=np.float64), shape[:-1]) for v in o]
+        o = _chain.chain_core(
+            NUMPY, _chain.constants(self.params), *_split(th), *_split(T), *_split(K), U
+        )
+        o = tuple(np.broadcast_to(np.asarray(v, dtype=np.float64), shape[:-1]) for v in o)
         wheels = [o[14 + 8 * i : 22 + 8 * i] for i in range(3)]
 
         def per_wheel(j: int) -> F64:
@@ -279,8 +307,14 @@ class Robot:
         U = np.asarray(speed, dtype=np.float64)
         shape = np.broadcast_shapes(th.shape, T.shape, K.shape, (*U.shape, 3))
         th, T, K = (np.broadcast_to(a, shape) for a in (th, T, K))
-        r = _chain.rates_core(NUMPY, _chain.constants(self.params), *_split(th), *_split(T),
-                              *_split(K), np.broadcast_to(U, shape[:-1]))
+        r = _chain.rates_core(
+            NUMPY,
+            _chain.constants(self.params),
+            *_split(th),
+            *_split(T),
+            *_split(K),
+            np.broadcast_to(U, shape[:-1]),
+        )
         return np.stack([np.broadcast_to(v, shape[:-1]) for v in r], axis=-1)
 
     def steering_for_tangent(
@@ -299,8 +333,14 @@ class Robot:
         P = np.zeros(3) if previous is None else _steer.noslip._angles(previous)
         shape = np.broadcast_shapes(th.shape, T.shape, P.shape)
         th, T, P = (np.broadcast_to(a, shape) for a in (th, T, P))
-        out = _chain.steering_core(NUMPY, _chain.constants(self.params), *_split(th),
-                                   *_split(T), *_split(P), 1.0 if has_prev else 0.0)
+        out = _chain.steering_core(
+            NUMPY,
+            _chain.constants(self.params),
+            *_split(th),
+            *_split(T),
+            *_split(P),
+            1.0 if has_prev else 0.0,
+        )
         return np.stack([np.broadcast_to(v, shape[:-1]) for v in out], axis=-1)
 
     # -- steering space ---------------------------------------------------------------
@@ -354,8 +394,9 @@ class Robot:
         n = np.linalg.norm(v, axis=-1)
         if np.any(np.abs(n - 1.0) > UNIT_TOL):
             bad = float(np.ravel(n)[int(np.argmax(np.abs(n - 1.0)))])
-            raise ValueError(f"{name}: must be a unit vector (|{name}| = {bad:.6g}; allowed "
-                             f"1 ± {UNIT_TOL:g})")
+            raise ValueError(
+                f"{name}: must be a unit vector (|{name}| = {bad:.6g}; allowed 1 ± {UNIT_TOL:g})"
+            )
         return v
 
 

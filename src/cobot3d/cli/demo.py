@@ -82,9 +82,9 @@ def run_demo(robot: Robot, out: Path, speed: float = 0.075, samples: int = 13) -
     return report
 
 
-def _mm(v: np.ndarray) -> str:  # type: ignore[type-arg]
+def _mm(v: np.ndarray) -> str:
     return "(" + ", ".join(f"{x * 1e3:.1f}" for x in v) + ")"
 
 
-def _deg(v: np.ndarray) -> str:  # type: ignore[type-arg]
+def _deg(v: np.ndarray) -> str:
     return "(" + ", ".join(f"{math.degrees(x):.2f}" for x in v) + ")"

@@ -89,8 +89,17 @@ def _first_order(
 
 
 def _joint_and_sphere(
-    m: Any, k: ChainConstants, t1: Any, t2: Any, t3: Any,
-    Tx: Any, Ty: Any, Tz: Any, Kx: Any, Ky: Any, Kz: Any,
+    m: Any,
+    k: ChainConstants,
+    t1: Any,
+    t2: Any,
+    t3: Any,
+    Tx: Any,
+    Ty: Any,
+    Tz: Any,
+    Kx: Any,
+    Ky: Any,
+    Kz: Any,
 ) -> tuple[Any, ...]:
     """θ′, θ″ = J_J (kN − θ′ᵀ H_R θ′) (4.8), Ω = J_B θ′, Ω′ = (∂J_B·θ′)θ′ + J_B θ″ (4.17)."""
     L1, rho = k[0], k[2]
@@ -117,8 +126,18 @@ def _joint_and_sphere(
 
 
 def steering_core(
-    m: Any, k: ChainConstants, t1: Any, t2: Any, t3: Any,
-    Tx: Any, Ty: Any, Tz: Any, p1: Any, p2: Any, p3: Any, has_previous: float,
+    m: Any,
+    k: ChainConstants,
+    t1: Any,
+    t2: Any,
+    t3: Any,
+    Tx: Any,
+    Ty: Any,
+    Tz: Any,
+    p1: Any,
+    p2: Any,
+    p3: Any,
+    has_previous: float,
 ) -> tuple[Any, Any, Any]:
     """Tangent-only steering (Fig. 5.6): T → T_J → T_B → t_wi → φ_i = atan2(t_y, t_x) (4.53).
 
@@ -141,8 +160,18 @@ def steering_core(
 
 
 def rates_core(
-    m: Any, k: ChainConstants, t1: Any, t2: Any, t3: Any,
-    Tx: Any, Ty: Any, Tz: Any, Kx: Any, Ky: Any, Kz: Any, U: Any,
+    m: Any,
+    k: ChainConstants,
+    t1: Any,
+    t2: Any,
+    t3: Any,
+    Tx: Any,
+    Ty: Any,
+    Tz: Any,
+    Kx: Any,
+    Ky: Any,
+    Kz: Any,
+    U: Any,
 ) -> tuple[Any, Any, Any]:
     """Steering rates (φ̇1, φ̇2, φ̇3) in rad/s, compact form (see module docstring)."""
     _, _, _, _, _, _, W1, W2, W3, V1, V2, V3 = _joint_and_sphere(
@@ -163,8 +192,18 @@ def rates_core(
 
 
 def chain_core(
-    m: Any, k: ChainConstants, t1: Any, t2: Any, t3: Any,
-    Tx: Any, Ty: Any, Tz: Any, Kx: Any, Ky: Any, Kz: Any, U: Any,
+    m: Any,
+    k: ChainConstants,
+    t1: Any,
+    t2: Any,
+    t3: Any,
+    Tx: Any,
+    Ty: Any,
+    Tz: Any,
+    Kx: Any,
+    Ky: Any,
+    Kz: Any,
+    U: Any,
 ) -> tuple[Any, ...]:
     """Walk the five spaces; return a flat tuple (see :class:`cobot3d.chain.ChainResult`).
 
@@ -179,7 +218,7 @@ def chain_core(
     iJ = 1.0 / nJ
     TJ1, TJ2, TJ3 = q1 * iJ, q2 * iJ, q3 * iJ
     iJ2 = iJ * iJ
-    a = (p1 * TJ1 + p2 * TJ2 + p3 * TJ3)
+    a = p1 * TJ1 + p2 * TJ2 + p3 * TJ3
     KJ1, KJ2, KJ3 = (p1 - a * TJ1) * iJ2, (p2 - a * TJ2) * iJ2, (p3 - a * TJ3) * iJ2
     # sphere (4.17, 4.21 with |J_B T_J|², erratum 1): Ω = nJ J_B T_J, Ω′ = nJ² (...)
     nW = m.sqrt(W1 * W1 + W2 * W2 + W3 * W3)

@@ -149,8 +149,12 @@ def check_theta(
     a = np.abs(L2 * np.sin(t2 + t3) + L1 * np.cos(t2))
     checks: list[tuple[str, F64, str, str]] = [
         ("theta1", a, "m", "the handle is on the line y = z = 0: θ1 is undefined"),
-        ("elbow", np.abs(np.cos(t3)), "rad", "cos θ3 = 0: the elbow is stretched or folded "
-         "(|R| = L1 ± L2, the workspace boundary)"),
+        (
+            "elbow",
+            np.abs(np.cos(t3)),
+            "rad",
+            "cos θ3 = 0: the elbow is stretched or folded (|R| = L1 ± L2, the workspace boundary)",
+        ),
     ]
     if sphere:
         checks.append(("sphere", np.abs(np.cos(t2)), "rad", "cos θ2 = 0: J_B is singular"))
@@ -292,15 +296,19 @@ def _appendix_b_terms(L1: float, L2: float, position: ArrayLike) -> tuple[F64, F
     ex = np.broadcast_to(np.array([1.0, 0.0, 0.0]), p.shape)
     grad_a = np.stack([zero, y / a, z / a], -1)
     u = np.stack([zero, y, z], -1) / a[..., None]
-    hess_a = (eye - np.broadcast_to(np.diag([1.0, 0.0, 0.0]), eye.shape)
-              - np.einsum("...i,...j->...ij", u, u)) / a[..., None, None]
+    hess_a = (
+        eye
+        - np.broadcast_to(np.diag([1.0, 0.0, 0.0]), eye.shape)
+        - np.einsum("...i,...j->...ij", u, u)
+    ) / a[..., None, None]
     r4 = r2 * r2
     hx, ha = a / r2, -x / r2
     hxx, haa, hxa = -2 * x * a / r4, 2 * x * a / r4, (x * x - a * a) / r4
     grad_h = hx[..., None] * ex + ha[..., None] * grad_a
 
     def o(u_: F64, v_: F64) -> F64:
-        return np.einsum("...i,...j->...ij", u_, v_)
+        out: F64 = np.einsum("...i,...j->...ij", u_, v_)
+        return out
 
     hess_h = (
         hxx[..., None, None] * o(ex, ex)

@@ -23,7 +23,10 @@ F64 = NDArray[np.float64]
 
 
 def push_curve(
-    J: ArrayLike, second: ArrayLike, tangent: ArrayLike, curvature: ArrayLike,
+    J: ArrayLike,
+    second: ArrayLike,
+    tangent: ArrayLike,
+    curvature: ArrayLike,
     squared: bool = True,
 ) -> tuple[F64, F64, F64]:
     """Map (T_x, kN_x) through a map with Jacobian ``J`` (..., m, n).

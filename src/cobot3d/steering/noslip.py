@@ -102,8 +102,8 @@ def no_slip_matrix(params: RobotParams, steering: ArrayLike) -> F64:
 
 def sigma_min(params: RobotParams, steering: ArrayLike) -> F64:
     """Smallest singular value of N (...,): 0 when consistent, a well-conditioned measure."""
-    out: F64 = np.linalg.svd(no_slip_matrix(params, steering), compute_uv=False)[..., -1]
-    return out
+    sv = np.linalg.svd(no_slip_matrix(params, steering), compute_uv=False)
+    return np.asarray(sv[..., -1], dtype=np.float64)
 
 
 def axis_vectors(params: RobotParams, steering: ArrayLike) -> F64:
@@ -121,9 +121,7 @@ def axis_vectors(params: RobotParams, steering: ArrayLike) -> F64:
     return out
 
 
-def allowed_axis(
-    params: RobotParams, steering: ArrayLike, tol: float = LOCK_TOL
-) -> F64:
+def allowed_axis(params: RobotParams, steering: ArrayLike, tol: float = LOCK_TOL) -> F64:
     """Unit sphere rotation axis (..., 3) the wheels allow, signed so that the wheel with
     the largest rolling speed rolls forward along (cos φ_i, sin φ_i) in its coupling space.
 
@@ -227,7 +225,7 @@ def project_consistent(
     return p1, p2, p3
 
 
-def _start_on_set(q: tuple[float, float, float], cvt: F64) -> tuple[float, ...]:
+def _start_on_set(q: tuple[float, float, float], cvt: F64) -> tuple[float, float, float]:
     """A consistent steering near q: the wheels set for N(q)'s least-squares axis, each
     angle taken nearest q (mod π). Always consistent, whatever q."""
     c, s = np.cos(q), np.sin(q)
@@ -245,7 +243,7 @@ def _start_on_set(q: tuple[float, float, float], cvt: F64) -> tuple[float, ...]:
 
 def _nearest_one(
     q1: float, q2: float, q3: float, cvt: F64, tol: float, max_iter: int
-) -> tuple[float, ...]:
+) -> tuple[float, float, float]:
     q = (q1, q2, q3)
     candidates = [_start_on_set(q, cvt), project_consistent(q1, q2, q3)]
     candidates = [c for c in candidates if abs(_delta_grad(*c)[0]) < 1e-12]
@@ -274,8 +272,8 @@ def _nearest_one(
 
 
 def _kkt_newton(
-    p: tuple[float, ...], q: tuple[float, float, float], dist: float, tol: float
-) -> tuple[float, ...]:
+    p: tuple[float, float, float], q: tuple[float, float, float], dist: float, tol: float
+) -> tuple[float, float, float]:
     """Polish by Newton on the Lagrange system φ − φ0 + λ∇δ = 0, δ = 0 (quadratic
     convergence, also where the distance is nearly flat along the set and sliding is
     slow). The slide's answer is kept if Newton leaves it or ends farther from φ0."""
@@ -289,8 +287,11 @@ def _kkt_newton(
         s1, s2, s3 = np.sin(x)
         d, *gl = _delta_grad(*x)
         g = np.array(gl)
-        h12, h13, h23 = s1 * s2 * c3 + c1 * c2 * s3, s1 * c2 * s3 + c1 * s2 * c3, \
-            c1 * s2 * s3 + s1 * c2 * c3
+        h12, h13, h23 = (
+            s1 * s2 * c3 + c1 * c2 * s3,
+            s1 * c2 * s3 + c1 * s2 * c3,
+            c1 * s2 * s3 + s1 * c2 * c3,
+        )
         Hd = np.array([[-d, h12, h13], [h12, -d, h23], [h13, h23, -d]])
         K = np.zeros((4, 4))
         K[:3, :3] = np.eye(3) + lam * Hd
@@ -312,8 +313,11 @@ def _kkt_newton(
     s1, s2, s3 = np.sin(x)
     d, *gl = _delta_grad(*x)
     g = np.array(gl)
-    h12, h13, h23 = s1 * s2 * c3 + c1 * c2 * s3, s1 * c2 * s3 + c1 * s2 * c3, \
-        c1 * s2 * s3 + s1 * c2 * c3
+    h12, h13, h23 = (
+        s1 * s2 * c3 + c1 * c2 * s3,
+        s1 * c2 * s3 + c1 * s2 * c3,
+        c1 * s2 * s3 + s1 * c2 * c3,
+    )
     L = np.eye(3) + lam * np.array([[-d, h12, h13], [h12, -d, h23], [h13, h23, -d]])
     basis = np.linalg.svd(g[None, :])[2][1:]  # two unit vectors ⊥ ∇δ
     if np.min(np.linalg.eigvalsh(basis @ L @ basis.T)) < -1e-9:
@@ -323,23 +327,29 @@ def _kkt_newton(
 
 
 def nearest_consistent(
-    steering: ArrayLike, params: RobotParams | None = None, tol: float = 1e-12,
+    steering: ArrayLike,
+    params: RobotParams | None = None,
+    tol: float = 1e-12,
     max_iter: int = 200,
 ) -> F64:
     """The consistent steering (δ = 0) nearest to ``steering`` in the Euclidean metric on φ.
 
     Starts from the wheels set for N's least-squares axis (always consistent), then
-    slides along the set toward the input (the tangential part of φ0 − φ, re-projected, step halved whenever the distance
-    would grow), then polishes by Newton on the Lagrange conditions until φ0 − φ is
-    normal to the set: a local closest point, reached from any start. Where the closest
-    point is not unique (symmetric inputs such as φ2 = φ3 can sit where the distance is
-    flat along the set) the distance is optimal to ~1e-7 rad but φ is not unique. Batched inputs are
-    projected one triple at a time (this is not a per-step function; see
-    :func:`project_consistent` for that).
+    slides along the set toward the input (the tangential part of φ0 − φ, re-projected,
+    step halved whenever the distance would grow), then polishes by Newton on the
+    Lagrange conditions until φ0 − φ is normal to the set: a local closest point,
+    reached from any start. Where the closest point is not unique (symmetric inputs such
+    as φ2 = φ3 can sit where the distance is flat along the set) the distance is optimal
+    to ~1e-7 rad but φ is not unique. Batched inputs are projected one triple at a time
+    (not a per-step function; see :func:`project_consistent` for that).
+
+    δ = c1c2c3 + s1s2s3 is the thesis layout's consistency measure; ``params`` (default:
+    the thesis's CVT rotations) only supplies the starting axis.
     """
     phi0 = _angles(steering)
     cvt = np.asarray(THESIS_CVT if params is None else params.cvt, dtype=np.float64)
     flat = phi0.reshape(-1, 3)
-    out = np.array([_nearest_one(float(a), float(b), float(c), cvt, tol, max_iter)
-                    for a, b, c in flat])
+    out = np.array(
+        [_nearest_one(float(a), float(b), float(c), cvt, tol, max_iter) for a, b, c in flat]
+    )
     return out.reshape(phi0.shape)

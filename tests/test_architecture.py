@@ -1,0 +1,64 @@
+"""Rooms import one way (STYLE.md rule 1); the public API is documented."""
+
+import importlib
+import inspect
+import json
+import subprocess
+import sys
+
+import pytest
+
+ROOMS = {  # module -> packages it must not pull in
+    "cobot3d": ["numpy", "matplotlib", "pydantic", "typer", "cobot3d.robot"],
+    "cobot3d.params": ["numpy", "cobot3d.kinematics", "pydantic"],
+    "cobot3d.kinematics.joint": ["cobot3d.steering", "cobot3d.robot", "matplotlib", "pydantic"],
+    "cobot3d.kinematics.chain": ["numpy", "cobot3d.steering", "cobot3d.robot", "matplotlib"],
+    "cobot3d.steering": ["cobot3d.robot", "cobot3d.cli", "matplotlib", "pydantic"],
+    "cobot3d.robot": ["cobot3d.cli", "matplotlib", "typer", "pydantic"],
+}
+
+
+@pytest.mark.parametrize("module", sorted(ROOMS))
+def test_room_does_not_import_later_rooms(module):
+    code = f"import json, sys; import {module}; print(json.dumps(sorted(sys.modules)))"
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
+    loaded = set(json.loads(out))
+    for banned in ROOMS[module]:
+        assert not any(m == banned or m.startswith(banned + ".") for m in loaded), (
+            f"import {module} pulled in {banned}"
+        )
+
+
+PUBLIC = [
+    "cobot3d",
+    "cobot3d.steering",
+    "cobot3d.kinematics.joint",
+    "cobot3d.kinematics.chain",
+    "cobot3d.kinematics.sphere",
+    "cobot3d.kinematics.coupling",
+    "cobot3d.kinematics.transforms",
+    "cobot3d.robot",
+    "cobot3d.params",
+    "cobot3d.errors",
+]
+
+
+@pytest.mark.parametrize("module", PUBLIC)
+def test_every_public_name_exists_and_is_documented(module):
+    mod = importlib.import_module(module)
+    assert mod.__doc__, f"{module} has no docstring"
+    for name in mod.__all__:
+        obj = getattr(mod, name)
+        if inspect.isfunction(obj) or inspect.isclass(obj):
+            assert obj.__doc__, f"{module}.{name} has no docstring"
+        if inspect.isclass(obj):
+            for meth_name, meth in vars(obj).items():
+                if inspect.isfunction(meth) and not meth_name.startswith("_"):
+                    assert meth.__doc__, f"{module}.{name}.{meth_name} has no docstring"
+
+
+def test_robot_methods_reject_unknown_keywords(robot):
+    with pytest.raises(TypeError):
+        robot.inverse_kinematics([0.25, 0, 0.4], brnach="home")  # type: ignore[call-arg]
