@@ -146,8 +146,21 @@ class ChainKernel:
         return out
 
 
-def _split(arr: F64) -> tuple[F64, F64, F64]:
+def _split(arr: F64) -> tuple[Any, Any, Any]:
+    """Columns of a (..., 3) array: floats for a single vector (the scalar backend)."""
+    if arr.ndim == 1:
+        return float(arr[0]), float(arr[1]), float(arr[2])
     return arr[..., 0], arr[..., 1], arr[..., 2]
+
+
+def _backend(shape: tuple[int, ...]) -> Any:
+    """Scalar ``math`` for a single configuration (≈ 40× faster than numpy on 0-d arrays),
+    numpy elementwise for batches. Both run the same formulas (:mod:`cobot3d._backend`)."""
+    return MATH if len(shape) == 1 else NUMPY
+
+
+def _scalar_or(value: F64) -> Any:
+    return float(value) if value.ndim == 0 else value
 
 
 class Robot:
@@ -158,13 +171,14 @@ class Robot:
     array([0.25, 0.  , 0.4 ])
     """
 
-    __slots__ = ("_jw", "kernel", "params")
+    __slots__ = ("_jw", "_k", "kernel", "params")
 
     def __init__(self, params: RobotParams) -> None:
         if not isinstance(params, RobotParams):
             raise TypeError(f"params: expected RobotParams, got {type(params).__name__}")
         self.params = params
         self.kernel = ChainKernel(params)
+        self._k = _chain.constants(params)
         self._jw = coupling_jacobians(params)
 
     def __repr__(self) -> str:
@@ -260,16 +274,39 @@ class Robot:
         th = _joint.check_theta(self.params.L1, self.params.L2, theta, sphere=True)
         T = self._unit(tangent, "tangent")
         K = _joint._as3(curvature, "curvature")
-        U = np.asarray(speed, dtype=np.float64)
-        if not np.all(np.isfinite(U)) or np.any(U < 0):
-            raise ValueError(f"speed = {U!r}: must be finite and >= 0 m/s")
+        U = self._speed(speed)
         shape = np.broadcast_shapes(th.shape, T.shape, K.shape, (*U.shape, 3))
         th, T, K = (np.broadcast_to(a, shape) for a in (th, T, K))
-        U = np.broadcast_to(U, shape[:-1])
         o = _chain.chain_core(
-            NUMPY, _chain.constants(self.params), *_split(th), *_split(T), *_split(K), U
+            _backend(shape),
+            self._k,
+            *_split(th),
+            *_split(T),
+            *_split(K),
+            _scalar_or(np.broadcast_to(U, shape[:-1])),
         )
-        o = tuple(np.broadcast_to(np.asarray(v, dtype=np.float64), shape[:-1]) for v in o)
+        batch = shape[:-1]
+        if not batch:  # single configuration: build the arrays straight from the floats
+            w = [o[14 + 8 * i : 22 + 8 * i] for i in range(3)]
+            nw = np.array([w[0][0], w[1][0], w[2][0]])
+            return ChainResult(
+                tangent=np.array(T),
+                curvature=np.array(K),
+                joint_tangent=np.array(o[1:4]),
+                joint_curvature=np.array(o[4:7]),
+                joint_speed_ratio=np.array(o[0]),
+                sphere_tangent=np.array(o[8:11]),
+                sphere_curvature=np.array(o[11:14]),
+                sphere_speed_ratio=np.array(o[7]),
+                coupling_tangent=np.array([wi[1:3] for wi in w]),
+                coupling_curvature=np.array([wi[3:5] for wi in w]),
+                coupling_signed_curvature=np.array([wi[5] for wi in w]),
+                coupling_speed_ratio=nw,
+                rolling_speed=np.array([wi[6] for wi in w]),
+                steering_rates=np.array([wi[7] for wi in w]),
+                wheel_singular=nw <= _chain.WHEEL_TOL * self.params.r_ball,
+            )
+        o = tuple(np.broadcast_to(np.asarray(v, dtype=np.float64), batch) for v in o)
         wheels = [o[14 + 8 * i : 22 + 8 * i] for i in range(3)]
 
         def per_wheel(j: int) -> F64:
@@ -304,17 +341,20 @@ class Robot:
         th = _joint.check_theta(self.params.L1, self.params.L2, theta, sphere=True)
         T = self._unit(tangent, "tangent")
         K = _joint._as3(curvature, "curvature")
-        U = np.asarray(speed, dtype=np.float64)
+        U = self._speed(speed)
         shape = np.broadcast_shapes(th.shape, T.shape, K.shape, (*U.shape, 3))
-        th, T, K = (np.broadcast_to(a, shape) for a in (th, T, K))
+        if shape != th.shape or shape != T.shape or shape != K.shape:
+            th, T, K = (np.broadcast_to(a, shape) for a in (th, T, K))
         r = _chain.rates_core(
-            NUMPY,
-            _chain.constants(self.params),
+            _backend(shape),
+            self._k,
             *_split(th),
             *_split(T),
             *_split(K),
-            np.broadcast_to(U, shape[:-1]),
+            _scalar_or(np.broadcast_to(U, shape[:-1])),
         )
+        if len(shape) == 1:
+            return np.array(r)
         return np.stack([np.broadcast_to(v, shape[:-1]) for v in r], axis=-1)
 
     def steering_for_tangent(
@@ -332,15 +372,18 @@ class Robot:
         has_prev = previous is not None
         P = np.zeros(3) if previous is None else _steer.noslip._angles(previous)
         shape = np.broadcast_shapes(th.shape, T.shape, P.shape)
-        th, T, P = (np.broadcast_to(a, shape) for a in (th, T, P))
+        if shape != th.shape or shape != T.shape or shape != P.shape:
+            th, T, P = (np.broadcast_to(a, shape) for a in (th, T, P))
         out = _chain.steering_core(
-            NUMPY,
-            _chain.constants(self.params),
+            _backend(shape),
+            self._k,
             *_split(th),
             *_split(T),
             *_split(P),
             1.0 if has_prev else 0.0,
         )
+        if len(shape) == 1:
+            return np.array(out)
         return np.stack([np.broadcast_to(v, shape[:-1]) for v in out], axis=-1)
 
     # -- steering space ---------------------------------------------------------------
@@ -389,8 +432,19 @@ class Robot:
 
     # -- helpers ----------------------------------------------------------------------
     @staticmethod
+    def _speed(speed: ArrayLike) -> F64:
+        U = np.asarray(speed, dtype=np.float64)
+        if not np.all(np.isfinite(U)) or np.any(U < 0):
+            raise ValueError(f"speed = {speed!r}: must be finite and >= 0 m/s")
+        return U
+
+    @staticmethod
     def _unit(value: ArrayLike, name: str) -> F64:
         v = _joint._as3(value, name)
+        if v.ndim == 1:
+            n1 = math.sqrt(float(v[0]) ** 2 + float(v[1]) ** 2 + float(v[2]) ** 2)
+            if abs(n1 - 1.0) <= UNIT_TOL:
+                return v
         n = np.linalg.norm(v, axis=-1)
         if np.any(np.abs(n - 1.0) > UNIT_TOL):
             bad = float(np.ravel(n)[int(np.argmax(np.abs(n - 1.0)))])

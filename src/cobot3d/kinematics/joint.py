@@ -21,7 +21,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from cobot3d._backend import NUMPY
+from cobot3d._backend import MATH, NUMPY
 from cobot3d.errors import SingularityError, WorkspaceError
 
 __all__ = [
@@ -34,6 +34,7 @@ __all__ = [
     "fk_jacobian",
     "forward_kinematics",
     "ik_core",
+    "ik_derivatives_core",
     "ik_hessians",
     "ik_hessians_appendix_b",
     "ik_jacobian",
@@ -145,19 +146,25 @@ def check_theta(
     with ``sphere=True``, |cos θ2| (J_B singular, det J_B = −ρ c2).
     """
     th = _as3(theta, "theta")
-    t2, t3 = th[..., 1], th[..., 2]
-    a = np.abs(L2 * np.sin(t2 + t3) + L1 * np.cos(t2))
+    if th.ndim == 1:  # single configuration: the cheap scalar test first
+        t2, t3 = float(th[1]), float(th[2])
+        a1 = abs(L2 * math.sin(t2 + t3) + L1 * math.cos(t2))
+        c3, c2 = abs(math.cos(t3)), abs(math.cos(t2))
+        if a1 >= tol and c3 >= tol and (not sphere or c2 >= tol):
+            return th
+    t2a, t3a = th[..., 1], th[..., 2]
+    a = np.abs(L2 * np.sin(t2a + t3a) + L1 * np.cos(t2a))
     checks: list[tuple[str, F64, str, str]] = [
         ("theta1", a, "m", "the handle is on the line y = z = 0: θ1 is undefined"),
         (
             "elbow",
-            np.abs(np.cos(t3)),
+            np.abs(np.cos(t3a)),
             "rad",
             "cos θ3 = 0: the elbow is stretched or folded (|R| = L1 ± L2, the workspace boundary)",
         ),
     ]
     if sphere:
-        checks.append(("sphere", np.abs(np.cos(t2)), "rad", "cos θ2 = 0: J_B is singular"))
+        checks.append(("sphere", np.abs(np.cos(t2a)), "rad", "cos θ2 = 0: J_B is singular"))
     for kind, value, unit, what in checks:
         if np.any(value < tol):
             idx = np.unravel_index(int(np.argmin(value)), value.shape) if value.ndim else ()
@@ -219,41 +226,103 @@ def fk_hessian(L1: float, L2: float, theta: ArrayLike) -> F64:
     return np.stack([hx, hy, hz], axis=-3)
 
 
+def ik_derivatives_core(
+    m: Any, L1: float, L2: float, t1: Any, t2: Any, t3: Any, hessians: bool = True
+) -> tuple[Any, ...]:
+    """J_J (9 entries, row-major) and, with ``hessians``, the 18 distinct entries of
+    H_J1..3 (each symmetric; order ``[i][a][b]`` for a <= b), on either backend.
+
+    In the arm frame (e_x, e_w, e_1) = ((1,0,0), (0,s1,c1), (0,c1,−s1)), R = x e_x + w e_w:
+    ∂θ1/∂R = e_1/w, ∂θ2/∂R = L2 (c23 e_x + s23 e_w)/D, ∂θ3/∂R = −(x e_x + w e_w)/D with
+    D = −L1 L2 c3. Differentiating J_R J_J = I gives H_Ji[a, b] = −(J_J B(J_J e_a, J_J e_b))_i
+    with B the FK's second-derivative bilinear form, here in closed form:
+    B(q, r) = e_x [−x q2r2 − L2c23 (q2r3 + q3r2 + q3r3)]
+            + e_w [−w (q1r1 + q2r2) − L2s23 (q2r3 + q3r2 + q3r3)]
+            + e_1 [x (q1r2 + q2r1) + L2c23 (q1r3 + q3r1)].
+    """
+    s1, c1, s2, c2 = m.sin(t1), m.cos(t1), m.sin(t2), m.cos(t2)
+    s23, c23 = m.sin(t2 + t3), m.cos(t2 + t3)
+    x = L2 * c23 - L1 * s2
+    w = L2 * s23 + L1 * c2
+    Ls, Lc = L2 * s23, L2 * c23
+    iw = 1.0 / w
+    iD = 1.0 / (x * Ls - w * Lc)  # = −1/(L1 L2 c3)
+    # J_J rows in base coordinates; columns of J_J (θ-rates per unit R_a) as arm-frame
+    # input: e_a has arm components (ex_a, ew_a, e1_a) = ((1,0,0), (0,s1,c1), (0,c1,−s1))_a
+    A2x, A2w = Lc * iD, Ls * iD  # ∂θ2/∂R = A2x e_x + A2w e_w
+    A3x, A3w = -x * iD, -w * iD
+    J = (
+        0.0 * w,
+        c1 * iw,
+        -s1 * iw,
+        A2x,
+        A2w * s1,
+        A2w * c1,
+        A3x,
+        A3w * s1,
+        A3w * c1,
+    )
+    if not hessians:
+        return J
+    cols = ((J[0], J[3], J[6]), (J[1], J[4], J[7]), (J[2], J[5], J[8]))
+    out: list[Any] = [0.0] * 18
+    for a in range(3):
+        q1, q2, q3 = cols[a]
+        for b in range(a, 3):
+            r1, r2, r3 = cols[b]
+            mix = q2 * r3 + q3 * r2 + q3 * r3
+            bx = -x * q2 * r2 - Lc * mix
+            bw = -w * (q1 * r1 + q2 * r2) - Ls * mix
+            b1 = x * (q1 * r2 + q2 * r1) + Lc * (q1 * r3 + q3 * r1)
+            idx = _PAIR[a][b]
+            out[idx] = -b1 * iw
+            out[6 + idx] = -(A2x * bx + A2w * bw)
+            out[12 + idx] = -(A3x * bx + A3w * bw)
+    return (*J, *out)
+
+
+_PAIR = ((0, 1, 2), (1, 3, 4), (2, 4, 5))
+
+
 def ik_jacobian(L1: float, L2: float, theta: ArrayLike, tol: float = SINGULAR_TOL) -> F64:
     """J_J = ∂θ/∂R (..., 3, 3) in rad/m, branch-independent (the inverse of ∂R/∂θ).
 
-    Closed form in the arm frame (e_x, e_w, e_1) = ((1,0,0), (0,s1,c1), (0,c1,−s1)):
-    ∂θ1/∂R = e_1/w, ∂θ2/∂R = L2 (c23 e_x + s23 e_w)/D, ∂θ3/∂R = −(x e_x + w e_w)/D,
-    D = −L1 L2 cos θ3. Agrees with appendix B (B.3–B.36) on the home branch.
+    Closed form in the arm frame (see :func:`ik_derivatives_core`); agrees with
+    appendix B (B.3–B.36) on the home branch.
     """
     th = check_theta(L1, L2, theta, tol)
-    t1, t2, t3 = th[..., 0], th[..., 1], th[..., 2]
-    s1, c1, s2, c2 = np.sin(t1), np.cos(t1), np.sin(t2), np.cos(t2)
-    s23, c23 = np.sin(t2 + t3), np.cos(t2 + t3)
-    x = L2 * c23 - L1 * s2
-    w = L2 * s23 + L1 * c2
-    D = -L1 * L2 * np.cos(t3)
-    zero = np.zeros_like(t1)
-    return np.stack(
-        [
-            np.stack([zero, c1 / w, -s1 / w], axis=-1),
-            np.stack([L2 * c23 / D, L2 * s23 * s1 / D, L2 * s23 * c1 / D], axis=-1),
-            np.stack([-x / D, -w * s1 / D, -w * c1 / D], axis=-1),
-        ],
-        axis=-2,
-    )
+    J = ik_derivatives_core(_backend(th), L1, L2, *_cols(th), hessians=False)
+    return _assemble(J, th.shape[:-1], (3, 3))
 
 
 def ik_hessians(L1: float, L2: float, theta: ArrayLike, tol: float = SINGULAR_TOL) -> F64:
     """H_J (..., 3, 3, 3) in rad/m²: ``[..., i]`` = ∂²θ_i/∂R², branch-independent.
 
-    From differentiating J_R J_J = I: H_Ji = −Σ_k J_J[i,k] J_Jᵀ (∂²R_k/∂θ²) J_J.
+    From differentiating J_R J_J = I: H_Ji = −Σ_k J_J[i,k] J_Jᵀ (∂²R_k/∂θ²) J_J
+    (:func:`ik_derivatives_core`); agrees with appendix B (B.40–B.85) on the home branch.
     """
-    J = ik_jacobian(L1, L2, theta, tol)
-    H_R = fk_hessian(L1, L2, theta)
-    inner = np.einsum("...kmn,...ma,...nb->...kab", H_R, J, J)
-    out: F64 = -np.einsum("...ik,...kab->...iab", J, inner)
-    return out
+    th = check_theta(L1, L2, theta, tol)
+    v = ik_derivatives_core(_backend(th), L1, L2, *_cols(th))[9:]
+    full = [v[6 * i + _PAIR[a][b]] for i in range(3) for a in range(3) for b in range(3)]
+    return _assemble(tuple(full), th.shape[:-1], (3, 3, 3))
+
+
+def _backend(arr: F64) -> Any:
+    """Scalar ``math`` for a single configuration (fast), numpy for batches."""
+    return MATH if arr.ndim == 1 else NUMPY
+
+
+def _cols(arr: F64) -> tuple[Any, Any, Any]:
+    if arr.ndim == 1:
+        return float(arr[0]), float(arr[1]), float(arr[2])
+    return arr[..., 0], arr[..., 1], arr[..., 2]
+
+
+def _assemble(values: tuple[Any, ...], batch: tuple[int, ...], tail: tuple[int, ...]) -> F64:
+    if not batch:
+        return np.array(values, dtype=np.float64).reshape(tail)
+    stacked = np.stack([np.broadcast_to(v, batch) for v in values], axis=-1)
+    return stacked.reshape(*batch, *tail)
 
 
 def _appendix_b_terms(L1: float, L2: float, position: ArrayLike) -> tuple[F64, F64]:
