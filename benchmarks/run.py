@@ -15,22 +15,17 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from pin_model import PinArm  # noqa: E402
-
-from cobot3d import Robot  # noqa: E402
-from cobot3d._backend import MATH  # noqa: E402
-from cobot3d.kinematics.chain import constants  # noqa: E402
-from cobot3d.kinematics.joint import fk_core, ik_core  # noqa: E402
-from cobot3d.kinematics.sphere import sphere_hessian, sphere_jacobian  # noqa: E402
-from cobot3d.kinematics.transforms import push_curve  # noqa: E402
+from cobot3d import Robot
+from cobot3d._backend import MATH
+from cobot3d.kinematics.joint import fk_core, ik_core
+from cobot3d.kinematics.sphere import sphere_hessian, sphere_jacobian
+from cobot3d.kinematics.transforms import push_curve
+from pin_model import PinArm
 
 
 def per_call(fn: Callable[[], object], block: int = 200, blocks: int = 60) -> tuple[float, float]:
@@ -63,7 +58,6 @@ def import_time(module: str, runs: int = 7) -> float:
 def main() -> None:
     robot = Robot.prototype()
     p = robot.params
-    k = constants(p)
     kern = robot.kernel
     arm = PinArm(p.L1, p.L2)
     jw = robot.coupling_jacobians()
