@@ -181,15 +181,20 @@ def check_theta(
     return th
 
 
-def fk_jacobian(L1: float, L2: float, theta: ArrayLike) -> F64:
-    """∂R/∂θ (..., 3, 3) in m/rad: ``[..., k, j]`` = ∂R_k/∂θ_j (from 4.5)."""
+def _arm_terms(L1: float, L2: float, theta: ArrayLike) -> tuple[F64, ...]:
+    """(s1, c1, s23, c23, x, w) with x = L2 c23 − L1 s2, w = L2 s23 + L1 c2 (batched)."""
     th = _as3(theta, "theta")
     t1, t2, t3 = th[..., 0], th[..., 1], th[..., 2]
-    s1, c1, s2, c2 = np.sin(t1), np.cos(t1), np.sin(t2), np.cos(t2)
     s23, c23 = np.sin(t2 + t3), np.cos(t2 + t3)
-    x = L2 * c23 - L1 * s2
-    w = L2 * s23 + L1 * c2
-    zero = np.zeros_like(t1)
+    x = L2 * c23 - L1 * np.sin(t2)
+    w = L2 * s23 + L1 * np.cos(t2)
+    return np.sin(t1), np.cos(t1), s23, c23, x, w
+
+
+def fk_jacobian(L1: float, L2: float, theta: ArrayLike) -> F64:
+    """∂R/∂θ (..., 3, 3) in m/rad: ``[..., k, j]`` = ∂R_k/∂θ_j (from 4.5)."""
+    s1, c1, s23, c23, x, w = _arm_terms(L1, L2, theta)
+    zero = np.zeros_like(s1)
     return np.stack(
         [
             np.stack([zero, -w, -L2 * s23], axis=-1),
@@ -202,13 +207,8 @@ def fk_jacobian(L1: float, L2: float, theta: ArrayLike) -> F64:
 
 def fk_hessian(L1: float, L2: float, theta: ArrayLike) -> F64:
     """∂²R/∂θ² (..., 3, 3, 3): ``[..., k, m, n]`` = ∂²R_k/∂θ_m∂θ_n (from 4.5)."""
-    th = _as3(theta, "theta")
-    t1, t2, t3 = th[..., 0], th[..., 1], th[..., 2]
-    s1, c1, s2, c2 = np.sin(t1), np.cos(t1), np.sin(t2), np.cos(t2)
-    s23, c23 = np.sin(t2 + t3), np.cos(t2 + t3)
-    x = L2 * c23 - L1 * s2
-    w = L2 * s23 + L1 * c2
-    zero = np.zeros_like(t1)
+    s1, c1, s23, c23, x, w = _arm_terms(L1, L2, theta)
+    zero = np.zeros_like(s1)
     # planar part: second derivatives of x and w with respect to (θ2, θ3)
     x22, x23, x33 = -x, -L2 * c23, -L2 * c23
     w22, w23, w33 = -w, -L2 * s23, -L2 * s23

@@ -199,6 +199,16 @@ def _delta_grad(p1: float, p2: float, p3: float) -> tuple[float, float, float, f
     )
 
 
+def _delta_hessian(x: F64, delta: float) -> F64:
+    """∇²δ at φ = x: diagonal −δ, off-diagonal e.g. ∂²δ/∂φ1∂φ2 = s1s2c3 + c1c2s3."""
+    c1, c2, c3 = np.cos(x)
+    s1, s2, s3 = np.sin(x)
+    h12 = s1 * s2 * c3 + c1 * c2 * s3
+    h13 = s1 * c2 * s3 + c1 * s2 * c3
+    h23 = c1 * s2 * s3 + s1 * c2 * c3
+    return np.array([[-delta, h12, h13], [h12, -delta, h23], [h13, h23, -delta]])
+
+
 def project_consistent(
     p1: float, p2: float, p3: float, tol: float = 1e-14, max_iter: int = 60
 ) -> tuple[float, float, float]:
@@ -283,16 +293,9 @@ def _kkt_newton(
     g = np.array(g0)
     lam = float((q_arr - x) @ g / (g @ g))
     for _ in range(30):
-        c1, c2, c3 = np.cos(x)
-        s1, s2, s3 = np.sin(x)
         d, *gl = _delta_grad(*x)
         g = np.array(gl)
-        h12, h13, h23 = (
-            s1 * s2 * c3 + c1 * c2 * s3,
-            s1 * c2 * s3 + c1 * s2 * c3,
-            c1 * s2 * s3 + s1 * c2 * c3,
-        )
-        Hd = np.array([[-d, h12, h13], [h12, -d, h23], [h13, h23, -d]])
+        Hd = _delta_hessian(x, d)
         K = np.zeros((4, 4))
         K[:3, :3] = np.eye(3) + lam * Hd
         K[:3, 3] = K[3, :3] = g
@@ -309,16 +312,9 @@ def _kkt_newton(
         return project_consistent(*p)
     # second-order condition: I + λ∇²δ positive definite on the tangent plane (a minimum,
     # not a saddle of the distance along the set)
-    c1, c2, c3 = np.cos(x)
-    s1, s2, s3 = np.sin(x)
     d, *gl = _delta_grad(*x)
     g = np.array(gl)
-    h12, h13, h23 = (
-        s1 * s2 * c3 + c1 * c2 * s3,
-        s1 * c2 * s3 + c1 * s2 * c3,
-        c1 * s2 * s3 + s1 * c2 * c3,
-    )
-    L = np.eye(3) + lam * np.array([[-d, h12, h13], [h12, -d, h23], [h13, h23, -d]])
+    L = np.eye(3) + lam * _delta_hessian(x, d)
     basis = np.linalg.svd(g[None, :])[2][1:]  # two unit vectors ⊥ ∇δ
     if np.min(np.linalg.eigvalsh(basis @ L @ basis.T)) < -1e-9:
         return project_consistent(*p)
