@@ -80,7 +80,7 @@ def check_robot(path: Annotated[Path, typer.Argument(help="Robot TOML file.")]) 
 
 
 @app.command()
-def demo(
+def kinematics(
     out: Annotated[Path, typer.Option(help="Output directory for the report.")] = Path("out"),
     robot: RobotOpt = None,
 ) -> None:
@@ -88,6 +88,47 @@ def demo(
     from cobot3d.cli.demo import run_demo
 
     run_demo(_robot(robot), out)
+
+
+@app.command()
+def reproduce(
+    names: Annotated[list[str] | None, typer.Argument(help="Scenario names or files.")] = None,
+    all_: Annotated[bool, typer.Option("--all", help="Every shipped scenario.")] = False,
+    out: Annotated[Path, typer.Option(help="Output directory.")] = Path("out"),
+) -> None:
+    """Run the thesis's runs (and others): figures, metrics.json, report.md."""
+    from cobot3d.cli.reproduce import run_scenarios
+    from cobot3d.scenario import builtin_scenarios, load_scenario
+
+    if all_ and names:
+        raise typer.BadParameter("give scenario names or --all, not both", param_hint="--all")
+    if not all_ and not names:
+        raise typer.BadParameter(
+            f"name scenarios or use --all (shipped: {', '.join(builtin_scenarios())})",
+            param_hint="NAMES",
+        )
+    chosen = builtin_scenarios() if all_ else list(names or [])
+    run_scenarios([load_scenario(n) for n in chosen], out)
+
+
+@app.command()
+def simulate(
+    scenario: Annotated[Path, typer.Argument(help="Scenario TOML file.")],
+    out: Annotated[Path, typer.Option(help="Output directory.")] = Path("out"),
+) -> None:
+    """Run a user's scenario file: figures, metrics.json, report.md."""
+    from cobot3d.cli.reproduce import run_scenarios
+    from cobot3d.scenario import load_scenario
+
+    run_scenarios([load_scenario(scenario)], out)
+
+
+@app.command()
+def demo(
+    out: Annotated[Path, typer.Option(help="Output directory.")] = Path("out"),
+) -> None:
+    """The main job: reproduce every shipped scenario and write out/report.md."""
+    reproduce(None, True, out)
 
 
 def _three(values: list[float], name: str) -> list[float]:

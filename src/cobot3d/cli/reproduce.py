@@ -1,0 +1,189 @@
+"""``cobot3d reproduce`` / ``cobot3d simulate``: run scenarios, write figures, metrics, report.
+
+For each scenario: ``DIR/<name>/`` gets the figures (PNG), ``metrics.json`` and the full
+log (``log.npz``); ``DIR/report.md`` collects every figure and a table comparing each
+metric with what the thesis reports. A general-controller scenario is also run with the
+projection onto δ = 0 switched the other way, for the drift figure (cf. Fig. 5.5).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from cobot3d.record.logs import save_log
+from cobot3d.record.metrics import run_metrics
+from cobot3d.scenario import Scenario
+from cobot3d.sim.runner import SimResult, simulate
+from cobot3d.viz.figures import drift_figure, run_figures
+
+__all__ = ["run_scenarios"]
+
+
+def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None = None) -> Path:
+    """Run ``scenarios``; write per-run outputs and ``out/report.md``; return its path."""
+    console = console or Console()
+    out.mkdir(parents=True, exist_ok=True)
+    sections: list[dict[str, Any]] = []
+    wall0 = time.perf_counter()
+    columns = (
+        TextColumn("{task.description:<16}"),
+        BarColumn(),
+        TextColumn("{task.percentage:>5.1f}%"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=console, transient=False) as bar:
+        for sc in scenarios:
+            task = bar.add_task(sc.name, total=1.0)
+
+            def advance(frac: float, task: Any = task) -> None:
+                bar.update(task, completed=frac)
+
+            result = simulate(sc.simulation, progress=advance)
+            sections.append(_write_run(sc, result, out / sc.name))
+    total = time.perf_counter() - wall0
+    report = out / "report.md"
+    report.write_text(_report(sections, total), encoding="utf-8")
+    (out / "summary.json").write_text(
+        json.dumps({"wall_time_s": total, "runs": [s["metrics"] for s in sections]}, indent=2),
+        encoding="utf-8",
+    )
+    console.print(f"wrote {report} ({len(sections)} runs, {total:.1f} s)")
+    return report
+
+
+def _write_run(sc: Scenario, result: SimResult, out: Path) -> dict[str, Any]:
+    out.mkdir(parents=True, exist_ok=True)
+    error = result.error()
+    metrics = run_metrics(result, sc.thesis, error)
+    files = run_figures(result, out, error)
+    if sc.simulation.controller == "general":
+        other = dataclasses.replace(sc.simulation, projection=not sc.simulation.projection)
+        other_result = simulate(other)
+        euler, projected = (
+            (result, other_result) if not sc.simulation.projection else (other_result, result)
+        )
+        files["drift"] = drift_figure(euler, projected, out)
+        metrics["drift_comparison"] = {
+            "euler_delta_abs_max": run_metrics(euler, sc.thesis)["steering_cmd"]["delta_abs_max"],
+            "projected_delta_abs_max": run_metrics(projected, sc.thesis)["steering_cmd"][
+                "delta_abs_max"
+            ],
+        }
+    save_log(result, out / "log.npz")
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2), encoding="utf-8")
+    return {"scenario": sc, "metrics": metrics, "files": files, "dir": out}
+
+
+def _fmt(v: float | None, unit: str = "", digits: int = 1) -> str:
+    return "—" if v is None else f"{v:.{digits}f}{unit}"
+
+
+def _report(sections: list[dict[str, Any]], total: float) -> str:
+    lines = [
+        "# cobot3d — the thesis's runs, reproduced",
+        "",
+        "Every number and figure below was produced by `cobot3d reproduce` running the "
+        "scenario files in `scenarios/` (kinematic plant, 1 kHz control). Definitions of "
+        "the metrics: `cobot3d.record.metrics`. Thesis values are quoted from SPEC §6.",
+        "",
+        f"Total wall time: {total:.1f} s.",
+        "",
+        "## Summary",
+        "",
+        "| run | controller | thesis reports | on path at (ours / thesis) | error after "
+        "convergence, p5–p95 (max) mm | thesis error band | i_ac within ±0.05 of −1 "
+        "(cmd / meas) | max \\|δ\\| wheels | × real time |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for s in sections:
+        m, th = s["metrics"], s["scenario"].thesis
+        band = m["error_after_convergence_mm"]
+        tb = th.get("error_band_mm")
+        lines.append(
+            f"| [{m['name']}](#{m['name'].replace('.', '')}) | {m['controller']} | "
+            f"{th.get('reports') or '—'} | {_fmt(m['on_path_s'], ' s')} / "
+            f"{_fmt(th.get('on_path_by_s'), ' s')} | "
+            f"{_fmt(band.get('p5'))}–{_fmt(band.get('p95'))} ({_fmt(band.get('max'))}) | "
+            f"{f'{tb[0]:g}–{tb[1]:g}' if tb else '—'} | "
+            f"{m['steering_cmd']['iac_near_minus_one_fraction']:.0%} / "
+            f"{m['steering_meas']['iac_near_minus_one_fraction']:.0%} | "
+            f"{m['steering_true']['delta_abs_max']:.1e} | {m['realtime_factor']:.0f} |"
+        )
+    lines.append("")
+    for s in sections:
+        sc, m, files = s["scenario"], s["metrics"], s["files"]
+        rel = s["dir"].name
+        g = m["gains_thesis_units"]
+        lines += [
+            f"## {m['name']}",
+            "",
+            f"**{sc.title or sc.name}**",
+            "",
+            f"Controller: {m['controller']} (G_R = {g['G_R_per_mm2']:g} mm⁻², "
+            f"G_T = {g['G_T_per_mm']:g} mm⁻¹"
+            + (
+                f", projection {'on' if m['projection'] else 'off'}"
+                if m["projection"] is not None
+                else ""
+            )
+            + f"); operator {m['operator_speed_mm_per_s']:g} mm/s from "
+            f"{m['operator_starts_s']:g} s; "
+            + ("ideal steering actuators" if m["ideal_actuators"] else "servo actuators")
+            + f"; simulated {m['simulated_s']:.2f} s in {m['wall_time_s']:.2f} s."
+            + (" The run stopped at the end of the (open) path." if m["reached_path_end"] else ""),
+            "",
+            "| metric | ours | thesis |",
+            "|---|---|---|",
+            f"| initial / final / max error (mm) | {m['error_mm']['initial']:.1f} / "
+            f"{m['error_mm']['final']:.2f} / {m['error_mm']['max']:.1f} | — |",
+            f"| time to reach 20 / 5 / 1 mm (s) | {_fmt(m['t_reach_s']['20mm'], '', 2)} / "
+            f"{_fmt(m['t_reach_s']['5mm'], '', 2)} / {_fmt(m['t_reach_s']['1mm'], '', 2)} | — |",
+            f"| on the path (e ≤ {m['on_path_threshold_mm']:g} mm) at (s) | "
+            f"{_fmt(m['on_path_s'], '', 2)} | {_fmt(sc.thesis.get('on_path_by_s'), '', 1)} |",
+            f"| error after convergence, min–max (median) mm | "
+            f"{_fmt(m['error_after_convergence_mm'].get('min'), '', 2)}–"
+            f"{_fmt(m['error_after_convergence_mm'].get('max'), '', 2)} "
+            f"({_fmt(m['error_after_convergence_mm'].get('median'), '', 2)}) | "
+            + (
+                f"{sc.thesis['error_band_mm'][0]:g}–{sc.thesis['error_band_mm'][1]:g}"
+                if sc.thesis.get("error_band_mm")
+                else "—"
+            )
+            + " |",
+            f"| i_ac within ±0.05 of −1, commanded / measured | "
+            f"{m['steering_cmd']['iac_near_minus_one_fraction']:.1%} / "
+            f"{m['steering_meas']['iac_near_minus_one_fraction']:.1%} | "
+            f"{sc.thesis.get('iac_near_minus_one') or '—'} |",
+            f"| max \\|δ\\| commanded / wheels | {m['steering_cmd']['delta_abs_max']:.2e} / "
+            f"{m['steering_true']['delta_abs_max']:.2e} | — |",
+            f"| fraction of time the wheels are consistent (\\|δ\\| ≤ 1e-3) | "
+            f"{m['steering_true']['consistent_fraction']:.1%} | — |",
+        ]
+        if "drift_comparison" in m:
+            d = m["drift_comparison"]
+            lines.append(
+                f"| max \\|δ\\| of the integrated command: Euler / projected | "
+                f"{d['euler_delta_abs_max']:.2e} / {d['projected_delta_abs_max']:.2e}"
+                f" | drifts (Fig. 5.5) |"
+            )
+        lines.append("")
+        for key, caption in (
+            ("path3d", "handle path vs reference (3-D)"),
+            ("plane", "in the path's plane"),
+            ("error", "position error vs time"),
+            ("steering", "commanded and measured steering angles"),
+            ("iac", "axis-check index i_ac vs time"),
+            ("consistency", "δ and σ_min(N) vs time"),
+            ("drift", "drift of the integrated steering, Euler vs projected"),
+        ):
+            if key in files:
+                lines.append(f"![{m['name']}: {caption}]({rel}/{files[key].name})")
+                lines.append("")
+    return "\n".join(lines)

@@ -1,0 +1,202 @@
+"""The controllers of chapter 5 (SPEC §5). Pure: state in, (state, command) out.
+
+Both controllers read the *measured* state — joint angles θ from the encoders, the
+handle's own unit tangent T and speed U — and a virtual path R_p(s), T_p(s), kN_p(s).
+With ΔR = R − R_p(s_p) and ΔT = T − T_p(s_p):
+
+* general (5.2): k_c N_c = kN_p − (G_R ΔR + G_T ΔT), fed through the five-space chain
+  with θ, T and U to give φ̇, integrated to the steering command;
+* tangent (5.14): T_c = T_p + [kN_p − (G_R ΔR + G_T ΔT)] U Δt, normalised, and the
+  steering φ = steering_for_tangent(θ, T_c) (Fig. 5.6).
+
+Per-step code is scalar (floats and small tuples): these run at 1 kHz.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import partial
+from typing import NamedTuple
+
+from cobot3d._backend import MATH
+from cobot3d.kinematics.chain import constants, rates_core, steering_core
+from cobot3d.paths.base import Path
+from cobot3d.robot import ChainKernel, Robot
+from cobot3d.steering.noslip import project_consistent
+
+__all__ = [
+    "Command",
+    "Gains",
+    "GeneralController",
+    "GeneralState",
+    "Measurement",
+    "TangentController",
+    "TangentState",
+    "update_path_parameter",
+]
+
+
+@dataclass(frozen=True, slots=True)
+class Gains:
+    """Path-following gains in SI: G_R (1/m²) on position error, G_T (1/m) on tangent error.
+
+    The thesis prints them without units; mm⁻² and mm⁻¹ follow from dimensions
+    (SPEC §5). Linearised, (5.2) is e'' + G_T e' + G_R e = 0 in arc length.
+    """
+
+    G_R: float
+    G_T: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("G_R", "G_T"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} = {v!r}: must be finite and >= 0")
+
+    @classmethod
+    def from_thesis(cls, G_R_per_mm2: float, G_T_per_mm: float = 0.0) -> Gains:
+        """From the thesis's units: G_R in mm⁻² (× 1e6 → m⁻²), G_T in mm⁻¹ (× 1e3 → m⁻¹)."""
+        return cls(G_R=G_R_per_mm2 * 1e6, G_T=G_T_per_mm * 1e3)
+
+    def to_thesis(self) -> tuple[float, float]:
+        """(G_R in mm⁻², G_T in mm⁻¹)."""
+        return self.G_R * 1e-6, self.G_T * 1e-3
+
+    @property
+    def damping_ratio(self) -> float:
+        """ζ = G_T / (2 √G_R) of the linearised law (nan if G_R = 0)."""
+        return self.G_T / (2 * math.sqrt(self.G_R)) if self.G_R > 0 else math.nan
+
+
+class Measurement(NamedTuple):
+    """What the controller reads each cycle (SI)."""
+
+    theta: tuple[float, float, float]  # joint encoders (rad)
+    position: tuple[float, float, float]  # handle R = FK(θ) (m)
+    steering: tuple[float, float, float]  # steering encoders (rad)
+    tangent: tuple[float, float, float]  # the handle's own unit tangent
+    speed: float  # handle speed U (m/s)
+
+
+class Command(NamedTuple):
+    """Steering command: angles (rad) and feed-forward rates (rad/s)."""
+
+    steering: tuple[float, float, float]
+    rates: tuple[float, float, float]
+
+
+class TangentState(NamedTuple):
+    s_p: float  # path parameter (m)
+    steering: tuple[float, float, float]  # last commanded angles (for the mod-π choice)
+
+
+class GeneralState(NamedTuple):
+    s_p: float
+    steering: tuple[float, float, float]  # integrated command φ
+
+
+def update_path_parameter(path: Path, s_p: float, x: float, y: float, z: float) -> float:
+    """(5.1): s_p ← s_p + (R − R_p(s_p))·T_p(s_p), the previous s_p as base point.
+
+    One Gauss–Newton step toward the closest point per call; iterated every control cycle
+    it converges to it (taking s as the travelled arc length instead leaves an offset).
+    """
+    px, py, pz, tx, ty, tz = path.evaluate(s_p)[:6]
+    return path.wrap(s_p + (x - px) * tx + (y - py) * ty + (z - pz) * tz)
+
+
+class _PathFollower:
+    """Common part: gains, path, the robot's scalar kernel, the control period."""
+
+    __slots__ = ("L1", "L2", "_rates", "_steer", "dt", "gains", "kernel", "path")
+
+    def __init__(self, robot: Robot, path: Path, gains: Gains, dt: float) -> None:
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt = {dt!r}: the control period must be > 0 s")
+        self.kernel: ChainKernel = robot.kernel
+        self.path = path
+        self.gains = gains
+        self.dt = dt
+        self.L1, self.L2 = robot.params.L1, robot.params.L2
+        k = constants(robot.params)
+        # the scalar cores bound to this robot (functools.partial: no wrapper overhead)
+        self._steer = partial(steering_core, MATH, k)
+        self._rates = partial(rates_core, MATH, k)
+
+    def reference(
+        self, s_p: float, meas: Measurement
+    ) -> tuple[float, tuple[float, ...], float, float, float]:
+        """(s_p updated by 5.1, path evaluation at it, k_c N_c components (5.2))."""
+        x, y, z = meas.position
+        s_p = update_path_parameter(self.path, s_p, x, y, z)
+        ev = self.path.evaluate(s_p)
+        px, py, pz, tx, ty, tz, kx, ky, kz = ev
+        Tx, Ty, Tz = meas.tangent
+        gr, gt = self.gains.G_R, self.gains.G_T
+        cx = kx - (gr * (x - px) + gt * (Tx - tx))
+        cy = ky - (gr * (y - py) + gt * (Ty - ty))
+        cz = kz - (gr * (z - pz) + gt * (Tz - tz))
+        return s_p, ev, cx, cy, cz
+
+
+class TangentController(_PathFollower):
+    """The tangent-vector controller (5.14), errata 10: its gain is G_R U Δt per metre.
+
+    The error decays roughly as exp(−G_R U² Δt t) with a small inward offset of order
+    κ/G_R on a curve of curvature κ.
+    """
+
+    def initial_state(self, meas: Measurement, s_p: float) -> TangentState:
+        """Start at path parameter ``s_p``, wheels as the encoders read them."""
+        return TangentState(self.path.wrap(s_p), meas.steering)
+
+    def step(self, state: TangentState, meas: Measurement) -> tuple[TangentState, Command]:
+        s_p, ev, cx, cy, cz = self.reference(state.s_p, meas)
+        step = meas.speed * self.dt
+        Tcx, Tcy, Tcz = ev[3] + cx * step, ev[4] + cy * step, ev[5] + cz * step
+        n = math.sqrt(Tcx * Tcx + Tcy * Tcy + Tcz * Tcz)
+        t1, t2, t3 = meas.theta
+        p1, p2, p3 = state.steering
+        phi = self._steer(t1, t2, t3, Tcx / n, Tcy / n, Tcz / n, p1, p2, p3, 1.0)
+        inv = 1.0 / self.dt
+        rates = ((phi[0] - p1) * inv, (phi[1] - p2) * inv, (phi[2] - p3) * inv)
+        return TangentState(s_p, phi), Command(phi, rates)
+
+
+class GeneralController(_PathFollower):
+    """The general cobot controller (5.2): φ̇ from the chain, integrated each cycle.
+
+    ``projection=True`` moves the integrated φ back onto the consistent set δ = 0 after
+    every step (:func:`cobot3d.steering.project_consistent`), which removes the drift the
+    thesis saw in Fig. 5.5; ``False`` is the thesis's plain Euler integration.
+    """
+
+    __slots__ = ("projection",)
+
+    def __init__(
+        self, robot: Robot, path: Path, gains: Gains, dt: float, projection: bool = True
+    ) -> None:
+        super().__init__(robot, path, gains, dt)
+        self.projection = projection
+
+    def initial_state(self, meas: Measurement, s_p: float) -> GeneralState:
+        """Start at ``s_p`` with the wheels aligned to the path tangent there (SPEC §6)."""
+        s_p = self.path.wrap(s_p)
+        tx, ty, tz = self.path.evaluate(s_p)[3:6]
+        t1, t2, t3 = meas.theta
+        p1, p2, p3 = meas.steering
+        phi = self.kernel.steering_for_tangent(t1, t2, t3, tx, ty, tz, p1, p2, p3)
+        return GeneralState(s_p, phi)
+
+    def step(self, state: GeneralState, meas: Measurement) -> tuple[GeneralState, Command]:
+        s_p, _, cx, cy, cz = self.reference(state.s_p, meas)
+        t1, t2, t3 = meas.theta
+        Tx, Ty, Tz = meas.tangent
+        rates = self._rates(t1, t2, t3, Tx, Ty, Tz, cx, cy, cz, meas.speed)
+        dt = self.dt
+        p1, p2, p3 = state.steering
+        phi = (p1 + rates[0] * dt, p2 + rates[1] * dt, p3 + rates[2] * dt)
+        if self.projection:
+            phi = project_consistent(phi[0], phi[1], phi[2])
+        return GeneralState(s_p, phi), Command(phi, rates)

@@ -1,0 +1,25 @@
+"""Virtual paths (chapter 5): position, unit tangent, curvature vector, closest point.
+
+All arc-length parametrised, in metres: :class:`Line`, :class:`Arc`, :class:`Circle`,
+:class:`Helix`, :class:`Polyline` (round corners), :class:`Spline` (through waypoints),
+:class:`CompositePath`. :func:`check_in_workspace` verifies a path is reachable.
+"""
+
+from cobot3d.paths.base import Eval, Path, PathError
+from cobot3d.paths.curves import Polyline, Spline
+from cobot3d.paths.shapes import Arc, Circle, CompositePath, Helix, Line
+from cobot3d.paths.workspace import check_in_workspace
+
+__all__ = [
+    "Arc",
+    "Circle",
+    "CompositePath",
+    "Eval",
+    "Helix",
+    "Line",
+    "Path",
+    "PathError",
+    "Polyline",
+    "Spline",
+    "check_in_workspace",
+]

@@ -1,0 +1,192 @@
+"""Analytic paths: line segment, circular arc / circle, helix, and their compositions."""
+
+from __future__ import annotations
+
+import bisect
+import itertools
+import math
+from collections.abc import Sequence
+
+from cobot3d.paths.base import Eval, Path, PathError, cross, dot, unit
+
+__all__ = ["Arc", "Circle", "CompositePath", "Helix", "Line"]
+
+Vec = tuple[float, float, float]
+
+
+def _vec(v: Sequence[float], name: str) -> Vec:
+    if len(v) != 3 or not all(math.isfinite(float(c)) for c in v):
+        raise PathError(f"{name} = {list(v)!r}: must be 3 finite numbers")
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+class Line(Path):
+    """The segment from ``start`` to ``end`` (m); curvature 0."""
+
+    def __init__(self, start: Sequence[float], end: Sequence[float]) -> None:
+        self.start = _vec(start, "start")
+        self.end = _vec(end, "end")
+        d = tuple(e - s for s, e in zip(self.start, self.end, strict=True))
+        self.length = math.sqrt(dot(d, d))
+        if self.length < 1e-9:
+            raise PathError(
+                f"line: start {list(self.start)} and end {list(self.end)} coincide: a line "
+                "needs a length > 0"
+            )
+        self.closed = False
+        self._t = (d[0] / self.length, d[1] / self.length, d[2] / self.length)
+
+    def evaluate(self, s: float) -> Eval:
+        s = min(max(s, 0.0), self.length)
+        (x0, y0, z0), (tx, ty, tz) = self.start, self._t
+        return (x0 + s * tx, y0 + s * ty, z0 + s * tz, tx, ty, tz, 0.0, 0.0, 0.0)
+
+
+class Arc(Path):
+    """Circular arc: centre c, radius r, from c + r e1 turning toward e2 through ``angle``.
+
+    R_p(s) = c + r (cos(s/r) e1 + sin(s/r) e2), s ∈ [0, r·angle]. ``e2`` is made
+    perpendicular to ``e1`` (Gram–Schmidt); the plane's normal is e1 × e2.
+    """
+
+    def __init__(
+        self,
+        centre: Sequence[float],
+        radius: float,
+        e1: Sequence[float],
+        e2: Sequence[float],
+        angle: float = 2 * math.pi,
+    ) -> None:
+        if not (math.isfinite(radius) and radius > 0):
+            raise PathError(f"radius = {radius!r}: must be > 0")
+        if not (math.isfinite(angle) and 0 < angle <= 2 * math.pi + 1e-12):
+            raise PathError(f"angle = {angle!r}: must be in (0, 2π]")
+        self.centre = _vec(centre, "centre")
+        self.radius = float(radius)
+        a = unit(list(e1), "start direction")
+        b = _vec(e2, "second direction")
+        b = (b[0] - dot(a, b) * a[0], b[1] - dot(a, b) * a[1], b[2] - dot(a, b) * a[2])
+        self.e1, self.e2 = a, unit(list(b), "second direction (⊥ start direction)")
+        self.normal = cross(self.e1, self.e2)
+        self.angle = float(angle)
+        self.length = self.radius * self.angle
+        self.closed = abs(self.angle - 2 * math.pi) < 1e-12
+
+    def evaluate(self, s: float) -> Eval:
+        if not self.closed:
+            s = min(max(s, 0.0), self.length)
+        r = self.radius
+        c, sn = math.cos(s / r), math.sin(s / r)
+        (a1, a2, a3), (b1, b2, b3), (o1, o2, o3) = self.e1, self.e2, self.centre
+        ux, uy, uz = c * a1 + sn * b1, c * a2 + sn * b2, c * a3 + sn * b3
+        k = -1.0 / r
+        return (
+            o1 + r * ux,
+            o2 + r * uy,
+            o3 + r * uz,
+            -sn * a1 + c * b1,
+            -sn * a2 + c * b2,
+            -sn * a3 + c * b3,
+            k * ux,
+            k * uy,
+            k * uz,
+        )
+
+
+class Circle(Arc):
+    """Full circle of radius ``radius`` about ``centre`` in the plane ⊥ ``normal``.
+
+    s = 0 at centre + radius·``start``; travel is counter-clockwise about ``normal``.
+    """
+
+    def __init__(
+        self,
+        centre: Sequence[float],
+        radius: float,
+        normal: Sequence[float] = (0.0, 0.0, 1.0),
+        start: Sequence[float] | None = None,
+    ) -> None:
+        n = unit(list(normal), "normal")
+        if start is None:  # any direction ⊥ n
+            helper = (1.0, 0.0, 0.0) if abs(n[0]) < 0.9 else (0.0, 1.0, 0.0)
+            start = cross(cross(n, helper), n)
+        st = unit(list(start), "start")
+        st = (st[0] - dot(st, n) * n[0], st[1] - dot(st, n) * n[1], st[2] - dot(st, n) * n[2])
+        e1 = unit(list(st), "start (⊥ normal)")
+        super().__init__(centre, radius, e1, cross(n, e1))
+
+
+class Helix(Path):
+    """Helix about ``axis`` through ``centre``: radius r, rise ``pitch`` (m) per turn.
+
+    R_p(s) = c + r (cos u e1 + sin u e2) + b u a with u = s/√(r² + b²), b = pitch/(2π).
+    """
+
+    def __init__(
+        self,
+        centre: Sequence[float],
+        radius: float,
+        pitch: float,
+        turns: float,
+        axis: Sequence[float] = (0.0, 0.0, 1.0),
+        start: Sequence[float] | None = None,
+    ) -> None:
+        if not (math.isfinite(radius) and radius > 0):
+            raise PathError(f"radius = {radius!r}: must be > 0")
+        if not (math.isfinite(turns) and turns > 0):
+            raise PathError(f"turns = {turns!r}: must be > 0")
+        if not math.isfinite(pitch):
+            raise PathError(f"pitch = {pitch!r}: must be finite")
+        base = Circle(centre, radius, axis, start)
+        self.centre, self.radius = base.centre, base.radius
+        self.e1, self.e2, self.axis = base.e1, base.e2, base.normal
+        self.b = pitch / (2 * math.pi)
+        self.ell = math.sqrt(radius * radius + self.b * self.b)
+        self.length = 2 * math.pi * turns * self.ell
+        self.closed = False
+
+    def evaluate(self, s: float) -> Eval:
+        s = min(max(s, 0.0), self.length)
+        r, b, ell = self.radius, self.b, self.ell
+        u = s / ell
+        c, sn = math.cos(u), math.sin(u)
+        (a1, a2, a3), (b1, b2, b3), (n1, n2, n3) = self.e1, self.e2, self.axis
+        o1, o2, o3 = self.centre
+        ux, uy, uz = c * a1 + sn * b1, c * a2 + sn * b2, c * a3 + sn * b3
+        vx, vy, vz = -sn * a1 + c * b1, -sn * a2 + c * b2, -sn * a3 + c * b3
+        k = -r / (ell * ell)
+        return (
+            o1 + r * ux + b * u * n1,
+            o2 + r * uy + b * u * n2,
+            o3 + r * uz + b * u * n3,
+            (r * vx + b * n1) / ell,
+            (r * vy + b * n2) / ell,
+            (r * vz + b * n3) / ell,
+            k * ux,
+            k * uy,
+            k * uz,
+        )
+
+
+class CompositePath(Path):
+    """Pieces joined end to start (G1: tangents continuous), e.g. lines with corner arcs."""
+
+    def __init__(self, pieces: Sequence[Path], closed: bool = False) -> None:
+        if not pieces:
+            raise PathError("a composite path needs at least one piece")
+        for a, b in itertools.pairwise(pieces):
+            end, start = a.evaluate(a.length), b.evaluate(0.0)
+            gap = math.dist(end[:3], start[:3])
+            if gap > 1e-9:
+                raise PathError(f"composite path: pieces do not join (gap {gap:.3g} m)")
+        self.pieces = list(pieces)
+        self._starts = [0.0]
+        for p in self.pieces:
+            self._starts.append(self._starts[-1] + p.length)
+        self.length = self._starts[-1]
+        self.closed = closed
+
+    def evaluate(self, s: float) -> Eval:
+        s = s % self.length if self.closed else min(max(s, 0.0), self.length)
+        i = min(bisect.bisect_right(self._starts, s) - 1, len(self.pieces) - 1)
+        return self.pieces[i].evaluate(s - self._starts[i])

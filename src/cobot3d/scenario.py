@@ -1,0 +1,286 @@
+"""Scenarios as data: ``scenarios/*.toml`` → :class:`cobot3d.sim.Simulation`.
+
+A scenario names a robot, a path, a start, a controller with gains in the thesis's
+units (mm⁻², mm⁻¹), the operator's speed profile, the steering actuators, the plant and
+the run length, plus what the thesis reports for the comparison table. Lengths are in mm
+in the file (the thesis's unit) and converted to SI here, at the boundary. Every error
+names the file, line, key and rule (pydantic with ``extra="forbid"``, strict types).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path as FilePath
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from cobot3d.config import key_line, validate_mapping
+from cobot3d.control.laws import Gains
+from cobot3d.errors import ConfigError
+from cobot3d.paths import Circle, Helix, Line, Path, PathError, Polyline, Spline
+from cobot3d.paths.shapes import Arc
+from cobot3d.paths.workspace import check_in_workspace
+from cobot3d.robot import Robot
+from cobot3d.sim.actuators import SteeringMotors
+from cobot3d.sim.operator import PushWander, SpeedProfile
+from cobot3d.sim.runner import Simulation
+
+__all__ = ["Scenario", "builtin_scenarios", "load_scenario", "scenario_dir"]
+
+Pos = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Vec = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+class _CirclePath(_Strict):
+    type: Literal["circle"]
+    centre_mm: Vec
+    radius_mm: Pos
+    normal: Vec = [0.0, 0.0, 1.0]
+    start: Vec | None = None
+
+
+class _ArcPath(_Strict):
+    type: Literal["arc"]
+    centre_mm: Vec
+    radius_mm: Pos
+    start: Vec
+    toward: Vec
+    angle_deg: Annotated[float, Field(gt=0, le=360)]
+
+
+class _LinePath(_Strict):
+    type: Literal["line"]
+    start_mm: Vec
+    end_mm: Vec
+
+
+class _HelixPath(_Strict):
+    type: Literal["helix"]
+    centre_mm: Vec
+    radius_mm: Pos
+    pitch_mm: Finite
+    turns: Pos
+    axis: Vec = [0.0, 0.0, 1.0]
+    start: Vec | None = None
+
+
+class _PolylinePath(_Strict):
+    type: Literal["polyline"]
+    points_mm: Annotated[list[Vec], Field(min_length=2)]
+    corner_radius_mm: Pos
+
+
+class _SplinePath(_Strict):
+    type: Literal["spline"]
+    points_mm: Annotated[list[Vec], Field(min_length=2)]
+    closed: bool = False
+
+
+_AnyPath = Annotated[
+    _CirclePath | _ArcPath | _LinePath | _HelixPath | _PolylinePath | _SplinePath,
+    Field(discriminator="type"),
+]
+
+
+class _Start(_Strict):
+    position_mm: Vec
+    s_mm: Finite | None = None
+
+
+class _Controller(_Strict):
+    type: Literal["general", "tangent"]
+    G_R_per_mm2: NonNeg
+    G_T_per_mm: NonNeg = 0.0
+    projection: bool = True
+
+
+class _Operator(_Strict):
+    speed_mm_per_s: Pos
+    start_s: NonNeg = 0.0
+    ramp_s: NonNeg = 0.5
+    variation: Annotated[float, Field(ge=0, lt=1)] = 0.0
+    period_s: Pos = 3.0
+    wander: NonNeg = 0.0
+    wander_tau_s: Pos = 1.0
+    seed: int = 0
+
+
+class _Actuators(_Strict):
+    ideal: bool = True
+    tau_s: NonNeg = 0.02
+    rate_max_rad_per_s: Pos = 20.0
+    accel_max_rad_per_s2: Pos = 500.0
+    kp_per_s: Pos = 60.0
+    encoder_counts: Annotated[int, Field(gt=0)] = 4096
+
+
+class _Plant(_Strict):
+    creep_sigma: Pos = 0.01
+    slip: Annotated[float, Field(ge=0, lt=1)] = 0.0
+
+
+class _Run(_Strict):
+    duration_s: Pos
+    dt_s: Annotated[float, Field(gt=0, le=0.1)] = 0.001
+
+
+class _Thesis(_Strict):
+    figures: str = ""
+    reports: str = ""
+    on_path_by_s: Pos | None = None
+    error_band_mm: Annotated[list[NonNeg], Field(min_length=2, max_length=2)] | None = None
+    iac_near_minus_one: str | None = None
+
+
+class _ScenarioFile(_Strict):
+    name: str
+    title: str = ""
+    robot: str = "prototype"
+    path: _AnyPath
+    start: _Start
+    controller: _Controller
+    operator: _Operator
+    actuators: _Actuators = _Actuators()
+    plant: _Plant = _Plant()
+    run: _Run
+    thesis: _Thesis = _Thesis()
+
+
+class Scenario:
+    """A loaded scenario: the :class:`Simulation` it defines plus its description."""
+
+    def __init__(
+        self,
+        name: str,
+        title: str,
+        simulation: Simulation,
+        thesis: dict[str, Any],
+        source: FilePath | None,
+    ) -> None:
+        self.name = name
+        self.title = title
+        self.simulation = simulation
+        self.thesis = thesis
+        self.source = source
+
+    def __repr__(self) -> str:
+        return f"Scenario({self.name!r})"
+
+
+def _mm(v: list[float]) -> tuple[float, float, float]:
+    return (v[0] * 1e-3, v[1] * 1e-3, v[2] * 1e-3)
+
+
+def _build_path(p: Any) -> Path:
+    if p.type == "circle":
+        return Circle(_mm(p.centre_mm), p.radius_mm * 1e-3, p.normal, p.start)
+    if p.type == "arc":
+        return Arc(
+            _mm(p.centre_mm), p.radius_mm * 1e-3, p.start, p.toward, math.radians(p.angle_deg)
+        )
+    if p.type == "line":
+        return Line(_mm(p.start_mm), _mm(p.end_mm))
+    if p.type == "helix":
+        return Helix(
+            _mm(p.centre_mm), p.radius_mm * 1e-3, p.pitch_mm * 1e-3, p.turns, p.axis, p.start
+        )
+    if p.type == "polyline":
+        return Polyline([_mm(q) for q in p.points_mm], p.corner_radius_mm * 1e-3)
+    return Spline([_mm(q) for q in p.points_mm], closed=p.closed)
+
+
+def scenario_dir() -> FilePath:
+    """The directory of the scenarios shipped with cobot3d."""
+    return FilePath(str(resources.files("cobot3d") / "scenarios"))
+
+
+def builtin_scenarios() -> list[str]:
+    """Names of the shipped scenarios (thesis runs first)."""
+    names = sorted(p.stem for p in scenario_dir().glob("*.toml"))
+    return sorted(names, key=lambda n: (not n.startswith("thesis-"), n))
+
+
+def load_scenario(source: str | FilePath) -> Scenario:
+    """Load a scenario by file path or by the name of a shipped one (``thesis-6.3``)."""
+    path = FilePath(source)
+    if not path.exists():
+        candidate = scenario_dir() / f"{source}.toml"
+        if candidate.exists():
+            path = candidate
+        elif path.suffix != ".toml":
+            raise ConfigError(
+                f"no scenario named {str(source)!r} (shipped: {', '.join(builtin_scenarios())})"
+            )
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+    raw = validate_mapping(path, text, data, _ScenarioFile)
+
+    def where(key: str) -> str:
+        line = key_line(text, key)
+        return f"{path}:{line}" if line else str(path)
+
+    if raw.robot == "prototype":
+        robot = Robot.prototype()
+    else:
+        robot_path = FilePath(raw.robot)
+        if not robot_path.is_absolute():
+            robot_path = path.parent / robot_path
+        robot = Robot.from_toml(robot_path)
+    try:
+        curve = _build_path(raw.path)
+    except PathError as exc:
+        raise ConfigError(f"{where('path.type')}: path: {exc}", "path") from None
+    try:
+        check_in_workspace(curve, robot.params)
+    except PathError as exc:
+        raise ConfigError(f"{where('path.type')}: path: {exc}", "path") from None
+    start = _mm(raw.start.position_mm)
+    try:
+        robot.inverse_kinematics(start)
+    except Exception as exc:  # WorkspaceError / SingularityError
+        raise ConfigError(
+            f"{where('start.position_mm')}: start.position_mm: {exc}", "start.position_mm"
+        ) from None
+    a, c = raw.actuators, raw.controller
+    motors = SteeringMotors(
+        ideal=a.ideal,
+        tau=a.tau_s,
+        rate_max=a.rate_max_rad_per_s,
+        accel_max=a.accel_max_rad_per_s2,
+        kp=a.kp_per_s,
+        resolution=2 * math.pi / a.encoder_counts,
+    )
+    o = raw.operator
+    sim = Simulation(
+        robot=robot,
+        path=curve,
+        controller=c.type,
+        gains=Gains.from_thesis(c.G_R_per_mm2, c.G_T_per_mm),
+        start=start,
+        speed=SpeedProfile(o.speed_mm_per_s * 1e-3, o.start_s, o.ramp_s, o.variation, o.period_s),
+        motors=motors,
+        creep_sigma=raw.plant.creep_sigma,
+        slip=raw.plant.slip,
+        wander=PushWander(o.wander, o.wander_tau_s, o.seed),
+        duration=raw.run.duration_s,
+        dt=raw.run.dt_s,
+        projection=c.projection,
+        s_p0=None if raw.start.s_mm is None else raw.start.s_mm * 1e-3,
+        name=raw.name,
+    )
+    return Scenario(raw.name, raw.title, sim, raw.thesis.model_dump(), path)

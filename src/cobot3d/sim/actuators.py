@@ -1,0 +1,118 @@
+"""Steering actuators: velocity-commanded motors with limits and lag, and encoders.
+
+Each steering motor takes a velocity command v_c = φ̇_ff + k_p (φ_cmd − φ_meas) (a
+position loop closed on the *measured* angle, with feed-forward), clipped to the rate
+limit; its velocity follows v_c through a first-order lag of time constant ``tau``
+(exact discretisation) and an acceleration limit; the angle integrates the velocity.
+Encoders quantise the angle to ``resolution`` rad. ``ideal=True`` makes the wheels take
+the commanded angle exactly (the thesis's simulations).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+__all__ = ["MotorState", "SteeringMotors"]
+
+Vec3 = tuple[float, float, float]
+
+
+class MotorState(NamedTuple):
+    angle: Vec3  # true steering angles (rad)
+    velocity: Vec3  # true steering rates (rad/s)
+
+
+@dataclass(frozen=True, slots=True)
+class SteeringMotors:
+    """Three steering servos (SI). See module docstring for the model."""
+
+    ideal: bool = False
+    tau: float = 0.02  # velocity lag time constant (s)
+    rate_max: float = 20.0  # |φ̇| limit (rad/s)
+    accel_max: float = 500.0  # |φ̈| limit (rad/s²)
+    kp: float = 60.0  # position-loop gain (1/s)
+    resolution: float = 2 * math.pi / 4096  # steering encoder resolution (rad)
+
+    def __post_init__(self) -> None:
+        for name in ("tau", "resolution"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} = {v!r}: must be finite and >= 0")
+        for name in ("rate_max", "accel_max", "kp"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} = {v!r}: must be finite and > 0")
+
+    def measure(self, state: MotorState) -> Vec3:
+        """Encoder reading: the true angles quantised to ``resolution``."""
+        if self.ideal or self.resolution == 0:
+            return state.angle
+        q = self.resolution
+        a1, a2, a3 = state.angle
+        f = math.floor
+        return (f(a1 / q + 0.5) * q, f(a2 / q + 0.5) * q, f(a3 / q + 0.5) * q)
+
+    def step(
+        self, state: MotorState, command: Vec3, feedforward: Vec3, measured: Vec3, dt: float
+    ) -> MotorState:
+        """Advance the motors by ``dt`` toward ``command`` (angles) with ``feedforward``
+        rates, the position loop closed on ``measured``. Never returns NaN: a non-finite
+        command holds the motors (velocity 0)."""
+        if self.ideal:
+            return MotorState(command, feedforward)
+        alpha = 1.0 - math.exp(-dt / self.tau) if self.tau > 0 else 1.0
+        return MotorState(
+            *_servo3(
+                state,
+                command,
+                feedforward,
+                measured,
+                dt,
+                alpha,
+                self.accel_max * dt,
+                self.rate_max,
+                self.kp,
+            )
+        )
+
+
+def _servo1(
+    angle: float,
+    v0: float,
+    cmd: float,
+    ff: float,
+    meas: float,
+    dt: float,
+    alpha: float,
+    dv_max: float,
+    vmax: float,
+    kp: float,
+) -> tuple[float, float]:
+    vc = ff + kp * (cmd - meas)
+    if not math.isfinite(vc):
+        vc = 0.0
+    vc = vmax if vc > vmax else (-vmax if vc < -vmax else vc)
+    dv = alpha * (vc - v0)
+    dv = dv_max if dv > dv_max else (-dv_max if dv < -dv_max else dv)
+    v = v0 + dv
+    return angle + 0.5 * (v0 + v) * dt, v
+
+
+def _servo3(
+    state: MotorState,
+    cmd: Vec3,
+    ff: Vec3,
+    meas: Vec3,
+    dt: float,
+    alpha: float,
+    dv_max: float,
+    vmax: float,
+    kp: float,
+) -> tuple[Vec3, Vec3]:
+    (a1, a2, a3), (v1, v2, v3) = state
+    a1, v1 = _servo1(a1, v1, cmd[0], ff[0], meas[0], dt, alpha, dv_max, vmax, kp)
+    a2, v2 = _servo1(a2, v2, cmd[1], ff[1], meas[1], dt, alpha, dv_max, vmax, kp)
+    a3, v3 = _servo1(a3, v3, cmd[2], ff[2], meas[2], dt, alpha, dv_max, vmax, kp)
+    return (a1, a2, a3), (v1, v2, v3)

@@ -1,0 +1,87 @@
+"""The human operator of the kinematic simulation: how fast the handle is pushed.
+
+A cobot only steers; the person supplies the motion. Here the operator pushes with a
+speed profile U(t): nothing before ``start`` (the experiments' human starts at 4 s), a
+smooth (cosine) ramp over ``ramp`` seconds to ``speed``, and an optional slow variation
+U (1 + a sin(2π t / period)) for a hand that does not push evenly. The push keeps the
+handle's current direction of travel (the human does not reverse).
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass
+
+__all__ = ["PushWander", "SpeedProfile"]
+
+
+@dataclass(frozen=True, slots=True)
+class SpeedProfile:
+    """U(t) in m/s (see module docstring)."""
+
+    speed: float = 0.075
+    start: float = 0.0
+    ramp: float = 0.5
+    variation: float = 0.0
+    period: float = 3.0
+
+    def __post_init__(self) -> None:
+        checks = {
+            "speed": self.speed > 0,
+            "start": self.start >= 0,
+            "ramp": self.ramp >= 0,
+            "variation": 0 <= self.variation < 1,
+            "period": self.period > 0,
+        }
+        for name, ok in checks.items():
+            v = getattr(self, name)
+            if not (math.isfinite(v) and ok):
+                rule = {"variation": "in [0, 1)", "speed": "> 0", "period": "> 0"}.get(name, ">= 0")
+                raise ValueError(f"{name} = {v!r}: must be finite and {rule}")
+
+    def __call__(self, t: float) -> float:
+        if t <= self.start:
+            return 0.0
+        u = self.speed
+        if t < self.start + self.ramp:
+            u *= 0.5 - 0.5 * math.cos(math.pi * (t - self.start) / self.ramp)
+        if self.variation:
+            u *= 1.0 + self.variation * math.sin(2 * math.pi * (t - self.start) / self.period)
+        return u
+
+
+@dataclass(frozen=True, slots=True)
+class PushWander:
+    """How far the push direction wanders from the direction of travel.
+
+    A 3-D Ornstein–Uhlenbeck process n(t) with stationary standard deviation ``sigma``
+    per component (dimensionless: lateral push / forward push) and correlation time
+    ``tau`` (s), seeded for reproducibility. The plant uses the part of n ⊥ the motion.
+    ``sigma = 0`` is a perfect operator.
+    """
+
+    sigma: float = 0.0
+    tau: float = 1.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.sigma) and self.sigma >= 0):
+            raise ValueError(f"sigma = {self.sigma!r}: must be finite and >= 0")
+        if not (math.isfinite(self.tau) and self.tau > 0):
+            raise ValueError(f"tau = {self.tau!r}: must be > 0 s")
+
+    def generator(self, dt: float) -> random.Random:
+        """A seeded random source for one run."""
+        return random.Random(self.seed)
+
+    def step(
+        self, n: tuple[float, float, float], dt: float, rng: random.Random
+    ) -> tuple[float, float, float]:
+        """Advance the process by ``dt`` (exact OU discretisation)."""
+        if self.sigma == 0:
+            return n
+        a = math.exp(-dt / self.tau)
+        b = self.sigma * math.sqrt(1.0 - a * a)
+        g = rng.gauss
+        return (a * n[0] + b * g(0.0, 1.0), a * n[1] + b * g(0.0, 1.0), a * n[2] + b * g(0.0, 1.0))
