@@ -15,6 +15,19 @@ ROOMS = {  # module -> packages it must not pull in
     "cobot3d.kinematics.chain": ["numpy", "cobot3d.steering", "cobot3d.robot", "matplotlib"],
     "cobot3d.steering": ["cobot3d.robot", "cobot3d.cli", "matplotlib", "pydantic"],
     "cobot3d.robot": ["cobot3d.cli", "matplotlib", "typer", "pydantic"],
+    "cobot3d.paths": ["cobot3d.control", "cobot3d.sim", "cobot3d.cli", "matplotlib", "pydantic"],
+    "cobot3d.control": [
+        "cobot3d.sim",
+        "cobot3d.record",
+        "cobot3d.viz",
+        "cobot3d.cli",
+        "matplotlib",
+        "pydantic",
+    ],
+    "cobot3d.sim": ["cobot3d.record", "cobot3d.viz", "cobot3d.cli", "matplotlib", "pydantic"],
+    "cobot3d.record": ["cobot3d.viz", "cobot3d.cli", "matplotlib"],
+    "cobot3d.viz": ["cobot3d.cli", "matplotlib"],
+    "cobot3d.cli": ["matplotlib", "numpy", "pydantic"],
 }
 
 
@@ -42,6 +55,12 @@ PUBLIC = [
     "cobot3d.robot",
     "cobot3d.params",
     "cobot3d.errors",
+    "cobot3d.paths",
+    "cobot3d.control",
+    "cobot3d.sim",
+    "cobot3d.record",
+    "cobot3d.viz",
+    "cobot3d.scenario",
 ]
 
 

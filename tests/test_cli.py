@@ -53,8 +53,8 @@ def test_check_robot_ok():
     assert out.returncode == 0 and "OK" in out.stdout
 
 
-def test_demo_writes_report(tmp_path):
-    out = run("demo", "--out", str(tmp_path))
+def test_kinematics_report(tmp_path):
+    out = run("kinematics", "--out", str(tmp_path))
     assert out.returncode == 0, out.stderr
     report = (tmp_path / "report.md").read_text()
     assert "Home configuration" in report and "XY circle" in report

@@ -127,7 +127,7 @@ class _PathFollower:
     def reference(
         self, s_p: float, meas: Measurement
     ) -> tuple[float, tuple[float, ...], float, float, float]:
-        """(s_p updated by 5.1, path evaluation at it, k_c N_c components (5.2))."""
+        """(s_p updated by 5.1, the path evaluated there, k_c N_c components (5.2))."""
         x, y, z = meas.position
         s_p = update_path_parameter(self.path, s_p, x, y, z)
         ev = self.path.evaluate(s_p)
@@ -152,6 +152,7 @@ class TangentController(_PathFollower):
         return TangentState(self.path.wrap(s_p), meas.steering)
 
     def step(self, state: TangentState, meas: Measurement) -> tuple[TangentState, Command]:
+        """One control cycle: s_p (5.1), T_c (5.14), φ = steering_for_tangent(θ, T_c)."""
         s_p, ev, cx, cy, cz = self.reference(state.s_p, meas)
         step = meas.speed * self.dt
         Tcx, Tcy, Tcz = ev[3] + cx * step, ev[4] + cy * step, ev[5] + cz * step
@@ -190,6 +191,7 @@ class GeneralController(_PathFollower):
         return GeneralState(s_p, phi)
 
     def step(self, state: GeneralState, meas: Measurement) -> tuple[GeneralState, Command]:
+        """One control cycle: s_p (5.1), k_c N_c (5.2), φ̇ from the chain, φ += φ̇ Δt."""
         s_p, _, cx, cy, cz = self.reference(state.s_p, meas)
         t1, t2, t3 = meas.theta
         Tx, Ty, Tz = meas.tangent

@@ -85,7 +85,7 @@ class Spline(Path):
     """
 
     def __init__(
-        self, waypoints: ArrayLike, closed: bool = False, samples_per_segment: int = 32
+        self, waypoints: ArrayLike, closed: bool = False, samples_per_segment: int = 128
     ) -> None:
         from scipy.interpolate import CubicSpline
 
@@ -122,6 +122,7 @@ class Spline(Path):
         self._coef = [tuple(float(v) for v in c[:, i, :].ravel()) for i in range(c.shape[1])]
 
     def evaluate(self, s: float) -> Eval:
+        """R_p, T_p, kN_p at arc length ``s`` (see :meth:`Path.evaluate`)."""
         s = s % self.length if self.closed else min(max(s, 0.0), self.length)
         i = min(max(bisect.bisect_right(self._breaks, s) - 1, 0), len(self._coef) - 1)
         h = s - self._breaks[i]

@@ -37,6 +37,7 @@ class Line(Path):
         self._t = (d[0] / self.length, d[1] / self.length, d[2] / self.length)
 
     def evaluate(self, s: float) -> Eval:
+        """R_p, T_p, kN_p at arc length ``s`` (see :meth:`Path.evaluate`)."""
         s = min(max(s, 0.0), self.length)
         (x0, y0, z0), (tx, ty, tz) = self.start, self._t
         return (x0 + s * tx, y0 + s * ty, z0 + s * tz, tx, ty, tz, 0.0, 0.0, 0.0)
@@ -73,6 +74,7 @@ class Arc(Path):
         self.closed = abs(self.angle - 2 * math.pi) < 1e-12
 
     def evaluate(self, s: float) -> Eval:
+        """R_p, T_p, kN_p at arc length ``s`` (see :meth:`Path.evaluate`)."""
         if not self.closed:
             s = min(max(s, 0.0), self.length)
         r = self.radius
@@ -146,6 +148,7 @@ class Helix(Path):
         self.closed = False
 
     def evaluate(self, s: float) -> Eval:
+        """R_p, T_p, kN_p at arc length ``s`` (see :meth:`Path.evaluate`)."""
         s = min(max(s, 0.0), self.length)
         r, b, ell = self.radius, self.b, self.ell
         u = s / ell
@@ -187,6 +190,7 @@ class CompositePath(Path):
         self.closed = closed
 
     def evaluate(self, s: float) -> Eval:
+        """R_p, T_p, kN_p at arc length ``s`` (see :meth:`Path.evaluate`)."""
         s = s % self.length if self.closed else min(max(s, 0.0), self.length)
         i = min(bisect.bisect_right(self._starts, s) - 1, len(self.pieces) - 1)
         return self.pieces[i].evaluate(s - self._starts[i])

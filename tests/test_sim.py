@@ -1,0 +1,124 @@
+"""Steering actuators, the operator's speed profile and the kinematic plant."""
+
+import math
+
+import numpy as np
+import pytest
+
+from cobot3d import Robot
+from cobot3d.sim import KinematicCobot, MotorState, SpeedProfile, SteeringMotors
+from cobot3d.sim.operator import PushWander
+
+ROBOT = Robot.prototype()
+
+
+def _run_motor(motors, target, steps, dt=0.001):
+    state = MotorState((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    hist = []
+    for _ in range(steps):
+        state = motors.step(state, target, (0.0, 0.0, 0.0), motors.measure(state), dt)
+        hist.append(state)
+    return hist
+
+
+def test_motor_limits_and_lag():
+    m = SteeringMotors(tau=0.02, rate_max=5.0, accel_max=100.0, kp=50.0, resolution=0.0)
+    hist = _run_motor(m, (1.0, -1.0, 0.0), 2000)
+    v = np.array([h.velocity for h in hist])
+    a = np.array([h.angle for h in hist])
+    assert np.max(np.abs(v)) <= 5.0 + 1e-12  # rate limit
+    assert np.max(np.abs(np.diff(v, axis=0))) <= 100.0 * 0.001 + 1e-12  # accel limit
+    np.testing.assert_allclose(a[-1], [1.0, -1.0, 0.0], atol=1e-6)  # settles on target
+    # the first-order lag: with no limits active, a velocity step reaches 63 % in tau
+    free = SteeringMotors(tau=0.05, rate_max=1e3, accel_max=1e6, kp=1e-9, resolution=0.0)
+    state = MotorState((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    for _ in range(50):
+        state = free.step(state, (0.0, 0.0, 0.0), (1.0, 1.0, 1.0), state.angle, 0.001)
+    assert state.velocity[0] == pytest.approx(1 - math.exp(-1), rel=1e-6)
+
+
+def test_encoder_resolution_and_safe_commands():
+    m = SteeringMotors(resolution=2 * math.pi / 2000)
+    q = m.measure(MotorState((0.001, 0.0031, -0.0047), (0, 0, 0)))
+    step = 2 * math.pi / 2000
+    for v in q:
+        assert abs(v / step - round(v / step)) < 1e-9
+    state = MotorState((0.1, 0.2, 0.3), (0.0, 0.0, 0.0))
+    out = m.step(state, (math.nan, 0.2, 0.3), (0.0, math.inf, 0.0), state.angle, 0.001)
+    assert all(math.isfinite(v) for v in out.angle + out.velocity)  # never NaN to a motor
+    assert out.velocity[0] == 0.0 and out.velocity[1] == 0.0
+    ideal = SteeringMotors(ideal=True)
+    assert ideal.step(state, (1.0, 2.0, 3.0), (0.0, 0.0, 0.0), state.angle, 0.001).angle == (
+        1.0,
+        2.0,
+        3.0,
+    )
+    with pytest.raises(ValueError, match=r"rate_max = 0: must be finite and > 0"):
+        SteeringMotors(rate_max=0)
+
+
+def test_speed_profile():
+    u = SpeedProfile(speed=0.1, start=4.0, ramp=1.0, variation=0.2, period=2.0)
+    assert u(3.9) == 0.0 and u(4.0) == 0.0
+    assert 0 < u(4.5) < 0.1 * 1.2
+    assert u(6.0) == pytest.approx(0.1)  # at whole periods after the start
+    assert max(u(t) for t in np.linspace(5, 9, 400)) == pytest.approx(0.12, rel=1e-3)
+    with pytest.raises(ValueError, match=r"variation = 1.0: must be finite and in \[0, 1\)"):
+        SpeedProfile(variation=1.0)
+
+
+def test_push_wander_is_seeded_and_has_the_stated_spread():
+    w = PushWander(sigma=0.5, tau=0.5, seed=3)
+
+    def run():
+        rng, n, out = w.generator(0.001), (0.0, 0.0, 0.0), []
+        for _ in range(60000):
+            n = w.step(n, 0.001, rng)
+            out.append(n)
+        return np.array(out)
+
+    a, b = run(), run()
+    np.testing.assert_array_equal(a, b)
+    assert np.std(a[5000:]) == pytest.approx(0.5, rel=0.2)
+
+
+def test_plant_moves_along_the_allowed_direction():
+    plant = KinematicCobot(ROBOT.params)
+    theta = (0.1, -0.2, 0.3)
+    t = np.array([0.3, 0.5, -0.81])
+    t /= np.linalg.norm(t)
+    phi = tuple(ROBOT.steering_for_tangent(theta, t))
+    new, tangent, _speed, delta, sigma, stopped = plant.step(theta, phi, 0.1, tuple(t), 0.001)
+    assert not stopped and abs(delta) < 1e-12 and sigma < 1e-12
+    np.testing.assert_allclose(tangent, t, atol=1e-9)
+    dR = ROBOT.forward_kinematics(new) - ROBOT.forward_kinematics(theta)
+    assert np.linalg.norm(dR) == pytest.approx(0.1 * 0.001, rel=1e-3)
+    np.testing.assert_allclose(dR / np.linalg.norm(dR), t, atol=1e-3)
+    # pushing the other way keeps the human's direction
+    _, back, *_ = plant.step(theta, phi, 0.1, tuple(-t), 0.001)
+    np.testing.assert_allclose(back, -t, atol=1e-9)
+
+
+def test_inconsistent_wheels_creep_slowly():
+    plant = KinematicCobot(ROBOT.params, creep_sigma=0.01)
+    theta = (0.1, -0.2, 0.3)
+    phi = tuple(ROBOT.steering_for_tangent(theta, [0.0, 1.0, 0.0]))
+    for dphi, slower in ((0.001, False), (0.05, True)):
+        bad = (phi[0] + dphi, phi[1], phi[2])
+        _, _, speed, delta, sigma, _ = plant.step(theta, bad, 0.1, (0.0, 1.0, 0.0), 0.001)
+        assert abs(delta) > 0
+        factor = speed / 0.1
+        assert factor == pytest.approx(1 / (1 + (sigma / 0.01) ** 2), rel=1e-9)
+        assert (factor < 0.5) == slower
+
+
+def test_plant_stops_at_joint_limits():
+    plant = KinematicCobot(ROBOT.params)
+    _lo, hi = ROBOT.params.joint_limits[0]
+    theta = (hi - 1e-6, 0.0, 0.3)
+    R = ROBOT.forward_kinematics(theta)
+    lateral = np.cross(R, [1.0, 0, 0])  # ∂R/∂θ1 = w e_1: θ1 increasing
+    t = lateral / np.linalg.norm(lateral)
+    phi = tuple(ROBOT.steering_for_tangent(theta, t))
+    new, _, speed, *_, stopped = plant.step(theta, phi, 0.5, tuple(t), 0.01)
+    assert stopped and speed == 0.0 and new == theta
