@@ -248,6 +248,48 @@ def main() -> None:
         "",
     )
     console.print(imp)
+    simulation_benchmarks(console)
+
+
+def simulation_benchmarks(console: Console) -> None:
+    """Simulated seconds per wall second: cobot3d's scalar loop vs a numpy-per-step loop."""
+    import tempfile
+    from pathlib import Path
+
+    from cobot3d.cli.reproduce import run_scenarios
+    from cobot3d.scenario import builtin_scenarios, load_scenario
+    from cobot3d.sim import simulate
+    from sim_numpy import simulate_numpy
+
+    table = Table(title="simulation speed: simulated s per wall s (1 kHz control)")
+    for col in ("run", "cobot3d median", "best", "numpy-per-step loop", "ratio", "target"):
+        table.add_column(col, justify="right" if col != "run" else "left")
+    for name in ("thesis-5.4", "thesis-6.3"):
+        sim = load_scenario(name).simulation
+        walls = [simulate(sim).wall_time for _ in range(5)]
+        ours_med = sim.duration / statistics.median(walls)
+        ours_best = sim.duration / min(walls)
+        ref_dur = 2.0
+        ref = ref_dur / min(simulate_numpy(sim, ref_dur)[1] for _ in range(2))
+        table.add_row(
+            name,
+            f"{ours_med:.0f}×",
+            f"{ours_best:.0f}×",
+            f"{ref:.1f}×",
+            f"{ours_med / ref:.0f}×",
+            "≥ 50×",
+        )
+    console.print(table)
+    with tempfile.TemporaryDirectory() as tmp:
+        quiet = Console(file=open("/dev/null", "w"))  # noqa: SIM115
+        t0 = time.perf_counter()
+        run_scenarios([load_scenario(n) for n in builtin_scenarios()], Path(tmp), quiet)
+        total = time.perf_counter() - t0
+    rep = Table(title="cobot3d reproduce --all (simulation, figures, metrics, report)")
+    for col in ("scenarios", "wall time", "target"):
+        rep.add_column(col)
+    rep.add_row(str(len(builtin_scenarios())), f"{total:.1f} s", "< 60 s")
+    console.print(rep)
 
 
 def _us(seconds: float) -> str:

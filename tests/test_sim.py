@@ -69,17 +69,13 @@ def test_speed_profile():
 
 def test_push_wander_is_seeded_and_has_the_stated_spread():
     w = PushWander(sigma=0.5, tau=0.5, seed=3)
-
-    def run():
-        rng, n, out = w.generator(0.001), (0.0, 0.0, 0.0), []
-        for _ in range(60000):
-            n = w.step(n, 0.001, rng)
-            out.append(n)
-        return np.array(out)
-
-    a, b = run(), run()
+    a, b = np.array(w.sample(60000, 0.001)), np.array(w.sample(60000, 0.001))
     np.testing.assert_array_equal(a, b)
     assert np.std(a[5000:]) == pytest.approx(0.5, rel=0.2)
+    lag = int(0.5 / 0.001)  # correlation e^-1 at one tau
+    x = a[5000:, 0]
+    assert np.corrcoef(x[:-lag], x[lag:])[0, 1] == pytest.approx(math.exp(-1), abs=0.15)
+    assert PushWander().sample(3, 0.001) == [(0.0, 0.0, 0.0)] * 3
 
 
 def test_plant_moves_along_the_allowed_direction():

@@ -101,6 +101,7 @@ class _Controller(_Strict):
     G_R_per_mm2: NonNeg
     G_T_per_mm: NonNeg = 0.0
     projection: bool = True
+    integrator: Literal["euler", "ab2"] = "ab2"
 
 
 class _Operator(_Strict):
@@ -280,6 +281,7 @@ def load_scenario(source: str | FilePath) -> Scenario:
         duration=raw.run.duration_s,
         dt=raw.run.dt_s,
         projection=c.projection,
+        integrator=c.integrator,
         s_p0=None if raw.start.s_mm is None else raw.start.s_mm * 1e-3,
         name=raw.name,
     )

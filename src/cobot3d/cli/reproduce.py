@@ -14,11 +14,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from cobot3d.record.logs import save_log
-from cobot3d.record.metrics import run_metrics
+from cobot3d.record.metrics import consistency_series, run_metrics
 from cobot3d.scenario import Scenario
 from cobot3d.sim.runner import SimResult, simulate
 from cobot3d.viz.figures import drift_figure, run_figures
@@ -71,10 +72,12 @@ def _write_run(sc: Scenario, result: SimResult, out: Path) -> dict[str, Any]:
         )
         files["drift"] = drift_figure(euler, projected, out)
         metrics["drift_comparison"] = {
-            "euler_delta_abs_max": run_metrics(euler, sc.thesis)["steering_cmd"]["delta_abs_max"],
-            "projected_delta_abs_max": run_metrics(projected, sc.thesis)["steering_cmd"][
-                "delta_abs_max"
-            ],
+            "unprojected_delta_abs_max": float(
+                np.max(np.abs(consistency_series(euler, "cmd")["delta"]))
+            ),
+            "projected_delta_abs_max": float(
+                np.max(np.abs(consistency_series(projected, "cmd")["delta"]))
+            ),
         }
     save_log(result, out / "log.npz")
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2), encoding="utf-8")
@@ -169,8 +172,8 @@ def _report(sections: list[dict[str, Any]], total: float) -> str:
         if "drift_comparison" in m:
             d = m["drift_comparison"]
             lines.append(
-                f"| max \\|δ\\| of the integrated command: Euler / projected | "
-                f"{d['euler_delta_abs_max']:.2e} / {d['projected_delta_abs_max']:.2e}"
+                f"| max \\|δ\\| of the integrated command: unprojected / projected | "
+                f"{d['unprojected_delta_abs_max']:.2e} / {d['projected_delta_abs_max']:.2e}"
                 f" | drifts (Fig. 5.5) |"
             )
         lines.append("")

@@ -94,6 +94,7 @@ class TangentState(NamedTuple):
 class GeneralState(NamedTuple):
     s_p: float
     steering: tuple[float, float, float]  # integrated command φ
+    rates: tuple[float, float, float] | None = None  # previous φ̇ (for Adams–Bashforth 2)
 
 
 def update_path_parameter(path: Path, s_p: float, x: float, y: float, z: float) -> float:
@@ -109,7 +110,7 @@ def update_path_parameter(path: Path, s_p: float, x: float, y: float, z: float) 
 class _PathFollower:
     """Common part: gains, path, the robot's scalar kernel, the control period."""
 
-    __slots__ = ("L1", "L2", "_rates", "_steer", "dt", "gains", "kernel", "path")
+    __slots__ = ("L1", "L2", "_gr", "_gt", "_rates", "_steer", "dt", "gains", "kernel", "path")
 
     def __init__(self, robot: Robot, path: Path, gains: Gains, dt: float) -> None:
         if not (math.isfinite(dt) and dt > 0):
@@ -117,6 +118,7 @@ class _PathFollower:
         self.kernel: ChainKernel = robot.kernel
         self.path = path
         self.gains = gains
+        self._gr, self._gt = gains.G_R, gains.G_T
         self.dt = dt
         self.L1, self.L2 = robot.params.L1, robot.params.L2
         k = constants(robot.params)
@@ -129,11 +131,13 @@ class _PathFollower:
     ) -> tuple[float, tuple[float, ...], float, float, float]:
         """(s_p updated by 5.1, the path evaluated there, k_c N_c components (5.2))."""
         x, y, z = meas.position
-        s_p = update_path_parameter(self.path, s_p, x, y, z)
-        ev = self.path.evaluate(s_p)
+        path = self.path
+        px, py, pz, tx, ty, tz, _, _, _ = path.evaluate(s_p)  # (5.1), inlined
+        s_p = path.wrap(s_p + (x - px) * tx + (y - py) * ty + (z - pz) * tz)
+        ev = path.evaluate(s_p)
         px, py, pz, tx, ty, tz, kx, ky, kz = ev
         Tx, Ty, Tz = meas.tangent
-        gr, gt = self.gains.G_R, self.gains.G_T
+        gr, gt = self._gr, self._gt
         cx = kx - (gr * (x - px) + gt * (Tx - tx))
         cy = ky - (gr * (y - py) + gt * (Ty - ty))
         cz = kz - (gr * (z - pz) + gt * (Tz - tz))
@@ -153,9 +157,9 @@ class TangentController(_PathFollower):
 
     def step(self, state: TangentState, meas: Measurement) -> tuple[TangentState, Command]:
         """One control cycle: s_p (5.1), T_c (5.14), φ = steering_for_tangent(θ, T_c)."""
-        s_p, ev, cx, cy, cz = self.reference(state.s_p, meas)
+        s_p, (_, _, _, tx, ty, tz, _, _, _), cx, cy, cz = self.reference(state.s_p, meas)
         step = meas.speed * self.dt
-        Tcx, Tcy, Tcz = ev[3] + cx * step, ev[4] + cy * step, ev[5] + cz * step
+        Tcx, Tcy, Tcz = tx + cx * step, ty + cy * step, tz + cz * step
         n = math.sqrt(Tcx * Tcx + Tcy * Tcy + Tcz * Tcz)
         t1, t2, t3 = meas.theta
         p1, p2, p3 = state.steering
@@ -168,18 +172,31 @@ class TangentController(_PathFollower):
 class GeneralController(_PathFollower):
     """The general cobot controller (5.2): φ̇ from the chain, integrated each cycle.
 
-    ``projection=True`` moves the integrated φ back onto the consistent set δ = 0 after
-    every step (:func:`cobot3d.steering.project_consistent`), which removes the drift the
-    thesis saw in Fig. 5.5; ``False`` is the thesis's plain Euler integration.
+    ``integrator``: ``"euler"`` (φ += φ̇ Δt, the thesis's) or ``"ab2"`` (second-order
+    Adams–Bashforth, φ += Δt (3/2 φ̇_n − 1/2 φ̇_(n−1)): no extra chain evaluation; on the
+    thesis's §5.2 run it drifts about 3× less than Euler — most of the drift is made in
+    the first 0.1 s, when the 50 mm start offset commands a curvature of 100 /m).
+    ``projection=True`` then moves φ back onto the consistent set δ = 0 every cycle
+    (:func:`cobot3d.steering.project_consistent`), which removes the drift the thesis
+    saw in Fig. 5.5 altogether (|δ| stays at rounding level).
     """
 
-    __slots__ = ("projection",)
+    __slots__ = ("integrator", "projection")
 
     def __init__(
-        self, robot: Robot, path: Path, gains: Gains, dt: float, projection: bool = True
+        self,
+        robot: Robot,
+        path: Path,
+        gains: Gains,
+        dt: float,
+        projection: bool = True,
+        integrator: str = "ab2",
     ) -> None:
         super().__init__(robot, path, gains, dt)
+        if integrator not in ("euler", "ab2"):
+            raise ValueError(f"integrator = {integrator!r}: must be 'euler' or 'ab2'")
         self.projection = projection
+        self.integrator = integrator
 
     def initial_state(self, meas: Measurement, s_p: float) -> GeneralState:
         """Start at ``s_p`` with the wheels aligned to the path tangent there (SPEC §6)."""
@@ -198,7 +215,15 @@ class GeneralController(_PathFollower):
         rates = self._rates(t1, t2, t3, Tx, Ty, Tz, cx, cy, cz, meas.speed)
         dt = self.dt
         p1, p2, p3 = state.steering
-        phi = (p1 + rates[0] * dt, p2 + rates[1] * dt, p3 + rates[2] * dt)
+        r1, r2, r3 = rates
+        prev = state.rates
+        if self.integrator == "ab2" and prev is not None:
+            r1, r2, r3 = (
+                1.5 * r1 - 0.5 * prev[0],
+                1.5 * r2 - 0.5 * prev[1],
+                1.5 * r3 - 0.5 * prev[2],
+            )
+        phi = (p1 + r1 * dt, p2 + r2 * dt, p3 + r3 * dt)
         if self.projection:
             phi = project_consistent(phi[0], phi[1], phi[2])
-        return GeneralState(s_p, phi), Command(phi, rates)
+        return GeneralState(s_p, phi, rates), Command(phi, rates)

@@ -47,6 +47,7 @@ __all__ = [
 WHEEL_TOL = 1e-6
 _TINY = 1e-300
 _PI = math.pi
+_INV_PI = 1.0 / math.pi
 
 ChainConstants = tuple[float, ...]
 
@@ -148,13 +149,21 @@ def steering_core(
     """
     W1, W2, W3 = _first_order(m, k, t1, t2, t3, Tx, Ty, Tz)[13:]
     cut = (W1 * W1 + W2 * W2 + W3 * W3) * (WHEEL_TOL * WHEEL_TOL)
+    atan2, floor = m.atan2, m.floor
+    # x_i, y_i of each CVT (the z_i rows are unused here)
+    (a1, b1, c1, d1, e1, f1, _, _, _, a2, b2, c2, d2, e2, f2, _, _, _, a3, b3, c3, d3, e3, f3) = k[
+        4:28
+    ]
+    # per wheel: t = (−y_i·Ω, x_i·Ω), φ = atan2(t_y, t_x) moved by kπ toward the previous
     out = []
-    for i, prev in ((4, p1), (13, p2), (22, p3)):
-        tx = -(k[i + 3] * W1 + k[i + 4] * W2 + k[i + 5] * W3)  # −y_i·Ω
-        ty = k[i] * W1 + k[i + 1] * W2 + k[i + 2] * W3  # x_i·Ω
-        raw = m.atan2(ty, tx)
-        step = _PI * m.floor((raw - prev) / _PI + 0.5) * has_previous
+    for tx, ty, prev in (
+        (-(d1 * W1 + e1 * W2 + f1 * W3), a1 * W1 + b1 * W2 + c1 * W3, p1),
+        (-(d2 * W1 + e2 * W2 + f2 * W3), a2 * W1 + b2 * W2 + c2 * W3, p2),
+        (-(d3 * W1 + e3 * W2 + f3 * W3), a3 * W1 + b3 * W2 + c3 * W3, p3),
+    ):
+        raw = atan2(ty, tx)
         moving = (tx * tx + ty * ty) > cut
+        step = _PI * floor((raw - prev) * _INV_PI + 0.5) * has_previous
         out.append(moving * (raw - step) + (1 - moving) * prev)
     return out[0], out[1], out[2]
 

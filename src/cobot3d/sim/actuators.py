@@ -63,56 +63,17 @@ class SteeringMotors:
         if self.ideal:
             return MotorState(command, feedforward)
         alpha = 1.0 - math.exp(-dt / self.tau) if self.tau > 0 else 1.0
-        return MotorState(
-            *_servo3(
-                state,
-                command,
-                feedforward,
-                measured,
-                dt,
-                alpha,
-                self.accel_max * dt,
-                self.rate_max,
-                self.kp,
-            )
-        )
-
-
-def _servo1(
-    angle: float,
-    v0: float,
-    cmd: float,
-    ff: float,
-    meas: float,
-    dt: float,
-    alpha: float,
-    dv_max: float,
-    vmax: float,
-    kp: float,
-) -> tuple[float, float]:
-    vc = ff + kp * (cmd - meas)
-    if not math.isfinite(vc):
-        vc = 0.0
-    vc = vmax if vc > vmax else (-vmax if vc < -vmax else vc)
-    dv = alpha * (vc - v0)
-    dv = dv_max if dv > dv_max else (-dv_max if dv < -dv_max else dv)
-    v = v0 + dv
-    return angle + 0.5 * (v0 + v) * dt, v
-
-
-def _servo3(
-    state: MotorState,
-    cmd: Vec3,
-    ff: Vec3,
-    meas: Vec3,
-    dt: float,
-    alpha: float,
-    dv_max: float,
-    vmax: float,
-    kp: float,
-) -> tuple[Vec3, Vec3]:
-    (a1, a2, a3), (v1, v2, v3) = state
-    a1, v1 = _servo1(a1, v1, cmd[0], ff[0], meas[0], dt, alpha, dv_max, vmax, kp)
-    a2, v2 = _servo1(a2, v2, cmd[1], ff[1], meas[1], dt, alpha, dv_max, vmax, kp)
-    a3, v3 = _servo1(a3, v3, cmd[2], ff[2], meas[2], dt, alpha, dv_max, vmax, kp)
-    return (a1, a2, a3), (v1, v2, v3)
+        dv_max, vmax, kp = self.accel_max * dt, self.rate_max, self.kp
+        angles, vels = state
+        new_a, new_v = [], []
+        for k in range(3):
+            vc = feedforward[k] + kp * (command[k] - measured[k])
+            if not math.isfinite(vc):
+                vc = 0.0  # never a NaN or an infinite command to a motor
+            vc = vmax if vc > vmax else (-vmax if vc < -vmax else vc)
+            v0 = vels[k]
+            dv = alpha * (vc - v0)
+            dv = dv_max if dv > dv_max else (-dv_max if dv < -dv_max else dv)
+            new_v.append(v0 + dv)
+            new_a.append(angles[k] + (v0 + 0.5 * dv) * dt)
+        return MotorState((new_a[0], new_a[1], new_a[2]), (new_v[0], new_v[1], new_v[2]))

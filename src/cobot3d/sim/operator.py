@@ -10,8 +10,9 @@ handle's current direction of travel (the human does not reverse).
 from __future__ import annotations
 
 import math
-import random
 from dataclasses import dataclass
+
+import numpy as np
 
 __all__ = ["PushWander", "SpeedProfile"]
 
@@ -71,17 +72,15 @@ class PushWander:
         if not (math.isfinite(self.tau) and self.tau > 0):
             raise ValueError(f"tau = {self.tau!r}: must be > 0 s")
 
-    def generator(self, dt: float) -> random.Random:
-        """A seeded random source for one run."""
-        return random.Random(self.seed)
-
-    def step(
-        self, n: tuple[float, float, float], dt: float, rng: random.Random
-    ) -> tuple[float, float, float]:
-        """Advance the process by ``dt`` (exact OU discretisation)."""
+    def sample(self, steps: int, dt: float) -> list[tuple[float, float, float]]:
+        """The process at ``steps`` instants ``dt`` apart, from n(0) = 0 (exact OU
+        discretisation, numpy-seeded with ``seed``); drawn once per run, before the loop."""
         if self.sigma == 0:
-            return n
+            return [(0.0, 0.0, 0.0)] * steps
+        from scipy.signal import lfilter
+
         a = math.exp(-dt / self.tau)
         b = self.sigma * math.sqrt(1.0 - a * a)
-        g = rng.gauss
-        return (a * n[0] + b * g(0.0, 1.0), a * n[1] + b * g(0.0, 1.0), a * n[2] + b * g(0.0, 1.0))
+        noise = np.random.default_rng(self.seed).standard_normal((steps, 3))
+        path = lfilter([b], [1.0, -a], noise, axis=0)
+        return [(x, y, z) for x, y, z in path.tolist()]

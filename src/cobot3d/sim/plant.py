@@ -37,7 +37,7 @@ PlantStep = tuple[Vec3, Vec3, float, float, float, bool]
 class KinematicCobot:
     """The kinematic 3D Cobot (see module docstring). Stateless: state is passed in."""
 
-    __slots__ = ("_k", "creep_sigma", "params", "slip")
+    __slots__ = ("_k", "_limits", "creep_sigma", "params", "slip")
 
     def __init__(self, params: RobotParams, creep_sigma: float = 0.01, slip: float = 0.0) -> None:
         if not (math.isfinite(creep_sigma) and creep_sigma > 0):
@@ -49,6 +49,7 @@ class KinematicCobot:
         self.slip = slip
         rows = [v for rot in params.cvt for row in rot[:2] for v in row]  # x_i, y_i
         self._k = (params.L1, params.L2, params.rho, *rows)
+        self._limits = tuple(v for pair in params.joint_limits for v in pair)
 
     def __repr__(self) -> str:
         return (
@@ -145,7 +146,7 @@ class KinematicCobot:
             )
             nv = math.sqrt(vx * vx + vy * vy + vz * vz)
             tangent, u = (vx / nv, vy / nv, vz / nv), nv
-        (l1, h1_), (l2, h2_), (l3, h3_) = self.params.joint_limits
+        l1, h1_, l2, h2_, l3, h3_ = self._limits
         if not (l1 <= new[0] <= h1_ and l2 <= new[1] <= h2_ and l3 <= new[2] <= h3_):
             return theta, tangent, 0.0, -det, sigma, True
         return new, tangent, abs(u), -det, sigma, False

@@ -50,6 +50,7 @@ class Simulation:
     duration: float = 15.0
     dt: float = 0.001
     projection: bool = True
+    integrator: str = "ab2"
     s_p0: float | None = None
     name: str = "run"
 
@@ -110,18 +111,19 @@ def simulate(sim: Simulation, progress: Callable[[float], Any] | None = None) ->
     if sim.controller == "tangent":
         law = TangentController(robot, path, sim.gains, dt)
     else:
-        law = GeneralController(robot, path, sim.gains, dt, projection=sim.projection)
+        law = GeneralController(
+            robot, path, sim.gains, dt, projection=sim.projection, integrator=sim.integrator
+        )
     # initial wheels: aligned with the path tangent at the start (SPEC §6)
     phi0 = robot.kernel.steering_for_tangent(*theta, *tangent, has_previous=False)
     motors, plant = sim.motors, KinematicCobot(robot.params, sim.creep_sigma, sim.slip)
-    wander, rng = sim.wander, sim.wander.generator(dt)
-    lateral = (0.0, 0.0, 0.0)
+    n = sim.steps
+    laterals = sim.wander.sample(n, dt)
     end = None if path.closed else path.length - 1e-9
     reached_end = False
     mstate = MotorState(phi0, (0.0, 0.0, 0.0))
     meas = Measurement(theta, (x0, y0, z0), motors.measure(mstate), tangent, 0.0)
     cstate: Any = law.initial_state(meas, s_p)
-    n = sim.steps
     cols: dict[str, list[Any]] = {
         k: [] for k in ("t", "R", "s", "cmd", "true", "meas", "speed", "push", "sigma")
     }
@@ -149,9 +151,8 @@ def simulate(sim: Simulation, progress: Callable[[float], Any] | None = None) ->
         meas = Measurement(theta, R, phi_meas, tangent, speed if speed > 0 else push)
         cstate, cmd = law.step(cstate, meas)
         mstate = motors.step(mstate, cmd.steering, cmd.rates, phi_meas, dt)
-        lateral = wander.step(lateral, dt, rng)
         theta, tangent, speed, _, sigma, _ = plant.step(
-            theta, mstate.angle, push, tangent, dt, lateral
+            theta, mstate.angle, push, tangent, dt, laterals[i]
         )
         rec_t(t)
         rec_R(R)

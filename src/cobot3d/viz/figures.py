@@ -132,8 +132,8 @@ def run_figures(
 
 
 def drift_figure(euler: SimResult, projected: SimResult, out: Path, stride: int = 5) -> Path:
-    """δ and i_ac of the general controller's integrated steering, plain Euler (the
-    thesis) vs projected onto δ = 0 after every step."""
+    """δ and i_ac of the general controller's integrated steering without (``euler``:
+    the thesis used plain Euler) and with the projection onto δ = 0 every step."""
     plt = _plt()
     a, b = consistency_series(euler, "cmd"), consistency_series(projected, "cmd")
     fig, axes = plt.subplots(2, 1, figsize=(6.4, 5.2), sharex=True)
@@ -161,6 +161,12 @@ def drift_figure(euler: SimResult, projected: SimResult, out: Path, stride: int 
     for ax in axes:
         ax.grid(alpha=0.3)
     return _save(fig, out / "drift.png", plt)
+
+
+def _integ(result: SimResult) -> str:
+    return {"euler": "Euler", "ab2": "Adams–Bashforth 2"}.get(
+        result.sim.integrator, result.sim.integrator
+    )
 
 
 def _save(fig: Any, path: Path, plt: Any) -> Path:
