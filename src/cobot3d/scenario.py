@@ -10,16 +10,15 @@ names the file, line, key and rule (pydantic with ``extra="forbid"``, strict typ
 from __future__ import annotations
 
 import math
-import tomllib
 from importlib import resources
 from pathlib import Path as FilePath
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from cobot3d.config import key_line, validate_mapping
+from cobot3d.config import key_line, load_toml_model
 from cobot3d.control.laws import Gains
-from cobot3d.errors import ConfigError
+from cobot3d.errors import Cobot3dError, ConfigError
 from cobot3d.paths import Circle, Helix, Line, Path, PathError, Polyline, Spline
 from cobot3d.paths.shapes import Arc
 from cobot3d.paths.workspace import check_in_workspace
@@ -221,15 +220,7 @@ def load_scenario(source: str | FilePath) -> Scenario:
             raise ConfigError(
                 f"no scenario named {str(source)!r} (shipped: {', '.join(builtin_scenarios())})"
             )
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: not valid TOML: {exc}") from None
-    raw = validate_mapping(path, text, data, _ScenarioFile)
+    raw, text = load_toml_model(path, _ScenarioFile)
 
     def where(key: str) -> str:
         line = key_line(text, key)
@@ -253,7 +244,7 @@ def load_scenario(source: str | FilePath) -> Scenario:
     start = _mm(raw.start.position_mm)
     try:
         robot.inverse_kinematics(start)
-    except Exception as exc:  # WorkspaceError / SingularityError
+    except Cobot3dError as exc:  # WorkspaceError / SingularityError
         raise ConfigError(
             f"{where('start.position_mm')}: start.position_mm: {exc}", "start.position_mm"
         ) from None
