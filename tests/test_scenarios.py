@@ -173,4 +173,21 @@ def test_reproduce_writes_figures_metrics_and_report(tmp_path):
         assert set(m["t_reach_s"]) == {"20mm", "5mm", "1mm"}
         log = np.load(tmp_path / run / "log.npz")
         assert log["t_s"].shape[0] == log["position_m"].shape[0] > 1000
+        from scipy.io import loadmat
+
+        mat = loadmat(tmp_path / run / "log.mat")
+        np.testing.assert_array_equal(mat["position_m"], log["position_m"])
     assert "3–11" in report  # the thesis's band is quoted next to ours
+
+
+def test_overrides_are_validated_and_applied(tmp_path):
+    sc = load_scenario("thesis-5.4", {"operator.speed_mm_per_s": 80.0, "run.duration_s": 1.0})
+    assert sc.simulation.speed.speed == pytest.approx(0.08) and sc.simulation.duration == 1.0
+    with pytest.raises(ConfigError, match=r"\(--set operator\.sped\): operator\.sped: unknown"):
+        load_scenario("thesis-5.4", {"operator.sped": 1.0})
+    from cobot3d.config import parse_override
+
+    assert parse_override("controller.type=tangent") == ("controller.type", "tangent")
+    assert parse_override("path.centre_mm=[1, 2, 3]") == ("path.centre_mm", [1, 2, 3])
+    with pytest.raises(ConfigError, match=r"expected KEY=VALUE"):
+        parse_override("speed")

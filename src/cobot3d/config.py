@@ -19,7 +19,15 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from cobot3d.errors import ConfigError
 from cobot3d.params import MassProperties, RobotParams
 
-__all__ = ["key_line", "load_robot_params", "load_toml_model"]
+__all__ = [
+    "apply_overrides",
+    "key_line",
+    "load_robot_params",
+    "load_toml_model",
+    "parse_override",
+    "read_toml",
+    "validate_mapping",
+]
 
 M = TypeVar("M", bound=BaseModel)
 
@@ -133,8 +141,8 @@ def _where(path: Path, text: str, key: str) -> str:
     return f"{path}:{line}" if line is not None else str(path)
 
 
-def load_toml_model(path: str | Path, model: type[M]) -> tuple[M, str]:
-    """Read ``path`` as TOML and validate it against ``model``; return (model, text)."""
+def read_toml(path: str | Path) -> tuple[dict[str, Any], str]:
+    """(parsed data, text) of a TOML file; :class:`ConfigError` if unreadable or invalid."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -143,14 +151,68 @@ def load_toml_model(path: str | Path, model: type[M]) -> tuple[M, str]:
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{path}: cannot read: {exc}") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text), text
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
+
+
+def apply_overrides(data: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """``data`` with dotted keys set (``{"operator.speed_mm_per_s": 80.0}``), tables created
+    as needed; the input is not modified."""
+    out: dict[str, Any] = _deep_copy(data)
+    for dotted, value in overrides.items():
+        node = out
+        parts = dotted.split(".")
+        for part in parts[:-1]:
+            child = node.setdefault(part, {})
+            if not isinstance(child, dict):
+                raise ConfigError(f"--set {dotted}: {part!r} is a value, not a table")
+            node = child
+        node[parts[-1]] = value
+    return out
+
+
+def _deep_copy(data: dict[str, Any]) -> dict[str, Any]:
+    return {k: _deep_copy(v) if isinstance(v, dict) else v for k, v in data.items()}
+
+
+def parse_override(item: str) -> tuple[str, Any]:
+    """``"key.sub=value"`` → (key, value); the value is read as TOML (``80``, ``true``,
+    ``[1, 2, 3]``), or kept as a string if it is not valid TOML (``tangent``)."""
+    key, sep, raw = item.partition("=")
+    key = key.strip()
+    if not sep or not key or not all(p.strip() for p in key.split(".")):
+        raise ConfigError(
+            f"--set {item!r}: expected KEY=VALUE with a dotted KEY, e.g. operator.speed_mm_per_s=80"
+        )
+    try:
+        return key, tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        return key, raw.strip()
+
+
+def load_toml_model(path: str | Path, model: type[M]) -> tuple[M, str]:
+    """Read ``path`` as TOML and validate it against ``model``; return (model, text)."""
+    path = Path(path)
+    data, text = read_toml(path)
     return validate_mapping(path, text, data, model), text
 
 
-def validate_mapping(path: Path, text: str, data: dict[str, Any], model: type[M]) -> M:
-    """Validate already-parsed TOML ``data`` against ``model`` (errors name key and line)."""
+def validate_mapping(
+    path: Path,
+    text: str,
+    data: dict[str, Any],
+    model: type[M],
+    overridden: frozenset[str] = frozenset(),
+) -> M:
+    """Validate already-parsed TOML ``data`` against ``model`` (errors name key and line;
+    keys in ``overridden`` are named as ``--set`` instead of a line)."""
+
+    def _where_key(key: str) -> str:
+        if any(key == o or key.startswith(o + ".") or o.startswith(key + ".") for o in overridden):
+            return f"{path} (--set {key})"
+        return _where(path, text, key)
+
     try:
         return model.model_validate(data)
     except ValidationError as exc:
@@ -162,12 +224,12 @@ def validate_mapping(path: Path, text: str, data: dict[str, Any], model: type[M]
                 table = ".".join(str(p) for p in err["loc"][:-1])
                 allowed = _allowed_keys(model, err["loc"][:-1])
                 rule = f"unknown key (allowed in [{table or 'top level'}]: {allowed})"
-                messages.append(f"{_where(path, text, key)}: {key}: {rule}")
+                messages.append(f"{_where_key(key)}: {key}: {rule}")
             elif kind == "missing":
-                messages.append(f"{_where(path, text, key)}: {key}: required key is missing")
+                messages.append(f"{_where_key(key)}: {key}: required key is missing")
             else:
                 value = err.get("input")
-                messages.append(f"{_where(path, text, key)}: {key} = {value!r}: {err['msg']}")
+                messages.append(f"{_where_key(key)}: {key} = {value!r}: {err['msg']}")
         raise ConfigError("\n".join(messages), ".".join(map(str, exc.errors()[0]["loc"]))) from None
 
 

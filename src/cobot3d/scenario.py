@@ -16,7 +16,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from cobot3d.config import key_line, load_toml_model
+from cobot3d.config import apply_overrides, key_line, read_toml, validate_mapping
 from cobot3d.control.laws import Gains
 from cobot3d.errors import Cobot3dError, ConfigError
 from cobot3d.paths import Circle, Helix, Line, Path, PathError, Polyline, Spline
@@ -209,8 +209,12 @@ def builtin_scenarios() -> list[str]:
     return sorted(names, key=lambda n: (not n.startswith("thesis-"), n))
 
 
-def load_scenario(source: str | FilePath) -> Scenario:
-    """Load a scenario by file path or by the name of a shipped one (``thesis-6.3``)."""
+def load_scenario(source: str | FilePath, overrides: dict[str, Any] | None = None) -> Scenario:
+    """Load a scenario by file path or by the name of a shipped one (``thesis-6.3``).
+
+    ``overrides`` sets dotted keys before validation, e.g.
+    ``{"operator.speed_mm_per_s": 80.0, "controller.G_R_per_mm2": 0.05}`` (the CLI's
+    ``--set``); they are validated like the file's own keys."""
     path = FilePath(source)
     if not path.exists():
         candidate = scenario_dir() / f"{source}.toml"
@@ -220,7 +224,11 @@ def load_scenario(source: str | FilePath) -> Scenario:
             raise ConfigError(
                 f"no scenario named {str(source)!r} (shipped: {', '.join(builtin_scenarios())})"
             )
-    raw, text = load_toml_model(path, _ScenarioFile)
+    data, text = read_toml(path)
+    overrides = overrides or {}
+    if overrides:
+        data = apply_overrides(data, overrides)
+    raw = validate_mapping(path, text, data, _ScenarioFile, frozenset(overrides))
 
     def where(key: str) -> str:
         line = key_line(text, key)

@@ -90,11 +90,24 @@ def kinematics(
     run_demo(_robot(robot), out)
 
 
+SetOpt = Annotated[
+    list[str] | None,
+    typer.Option("--set", help="Override a scenario key, e.g. --set operator.speed_mm_per_s=80"),
+]
+
+
+def _overrides(items: list[str] | None) -> dict[str, object]:
+    from cobot3d.config import parse_override
+
+    return dict(parse_override(i) for i in items or [])
+
+
 @app.command()
 def reproduce(
     names: Annotated[list[str] | None, typer.Argument(help="Scenario names or files.")] = None,
     all_: Annotated[bool, typer.Option("--all", help="Every shipped scenario.")] = False,
     out: Annotated[Path, typer.Option(help="Output directory.")] = Path("out"),
+    set_: SetOpt = None,
 ) -> None:
     """Run the thesis's runs (and others): figures, metrics.json, report.md."""
     from cobot3d.cli.reproduce import run_scenarios
@@ -108,19 +121,21 @@ def reproduce(
             param_hint="NAMES",
         )
     chosen = builtin_scenarios() if all_ else list(names or [])
-    run_scenarios([load_scenario(n) for n in chosen], out)
+    over = _overrides(set_)
+    run_scenarios([load_scenario(n, over) for n in chosen], out)
 
 
 @app.command()
 def simulate(
     scenario: Annotated[Path, typer.Argument(help="Scenario TOML file.")],
     out: Annotated[Path, typer.Option(help="Output directory.")] = Path("out"),
+    set_: SetOpt = None,
 ) -> None:
     """Run a user's scenario file: figures, metrics.json, report.md."""
     from cobot3d.cli.reproduce import run_scenarios
     from cobot3d.scenario import load_scenario
 
-    run_scenarios([load_scenario(scenario)], out)
+    run_scenarios([load_scenario(scenario, _overrides(set_))], out)
 
 
 @app.command()
@@ -128,7 +143,7 @@ def demo(
     out: Annotated[Path, typer.Option(help="Output directory.")] = Path("out"),
 ) -> None:
     """The main job: reproduce every shipped scenario and write out/report.md."""
-    reproduce(None, True, out)
+    reproduce(None, True, out, None)
 
 
 def _three(values: list[float], name: str) -> list[float]:

@@ -1,9 +1,10 @@
 """``cobot3d reproduce`` / ``cobot3d simulate``: run scenarios, write figures, metrics, report.
 
 For each scenario: ``DIR/<name>/`` gets the figures (PNG), ``metrics.json`` and the full
-log (``log.npz``); ``DIR/report.md`` collects every figure and a table comparing each
-metric with what the thesis reports. A general-controller scenario is also run with the
-projection onto δ = 0 switched the other way, for the drift figure (cf. Fig. 5.5).
+log (``log.npz``, and ``log.mat`` for MATLAB); ``DIR/report.md`` collects every figure
+and a table comparing each metric with what the thesis reports. A general-controller
+scenario is also run with the projection onto δ = 0 switched the other way, for the
+drift figure (cf. Fig. 5.5).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from cobot3d.record.logs import save_log
+from cobot3d.record.logs import save_log, save_mat
 from cobot3d.record.metrics import consistency_series, run_metrics
 from cobot3d.scenario import Scenario
 from cobot3d.sim.runner import SimResult, simulate
@@ -80,6 +81,7 @@ def _write_run(sc: Scenario, result: SimResult, out: Path) -> dict[str, Any]:
             ),
         }
     save_log(result, out / "log.npz")
+    save_mat(result, out / "log.mat")
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2), encoding="utf-8")
     return {"scenario": sc, "metrics": metrics, "files": files, "dir": out}
 

@@ -8,13 +8,12 @@ import numpy as np
 
 from cobot3d.sim.runner import SimResult
 
-__all__ = ["save_log"]
+__all__ = ["log_columns", "save_log", "save_mat"]
 
 
-def save_log(result: SimResult, path: Path) -> Path:
-    """Write all columns of ``result`` to ``path`` (.npz, SI units; one row per period)."""
-    np.savez_compressed(
-        path,
+def log_columns(result: SimResult) -> dict[str, np.ndarray]:
+    """Every logged column of ``result`` by name (SI units in the names)."""
+    return dict(
         t_s=result.t,
         position_m=result.position,
         path_parameter_m=result.s_p,
@@ -25,4 +24,17 @@ def save_log(result: SimResult, path: Path) -> Path:
         push_speed_m_per_s=result.push,
         sigma_min_estimate=result.sigma_est,
     )
+
+
+def save_log(result: SimResult, path: Path) -> Path:
+    """Write all columns of ``result`` to ``path`` (.npz, SI units; one row per period)."""
+    np.savez_compressed(path, **log_columns(result))
+    return path
+
+
+def save_mat(result: SimResult, path: Path) -> Path:
+    """The same columns as a MATLAB .mat file (what the thesis analysed its logs in)."""
+    from scipy.io import savemat
+
+    savemat(path, log_columns(result), do_compression=True, oned_as="column")
     return path

@@ -7,7 +7,8 @@ Definitions (all from the logged run, none assumed):
 * "on the path": e ≤ the upper end of the thesis's reported error band for that run (20
   mm for §6.3, 11 mm for §6.4), or 5 mm where the thesis reports none; ``on_path_s`` is
   the first such time after the operator starts pushing;
-* error band after convergence: statistics of e over [on_path_s + 1 s, end];
+* error band after convergence: statistics of e over [on_path_s + 1 s, end] (from
+  on_path_s if the run ends within that second);
 * i_ac: fraction of samples with |i_ac + 1| ≤ 0.05 (the thesis's "i_ac ≈ −1"), for the
   commanded and the measured steering; δ = c1c2c3 + s1s2s3 and σ_min(N) likewise, with
   "consistent" meaning |δ| ≤ 1e-3.
@@ -76,6 +77,8 @@ def run_metrics(
     pushing = t >= sim.speed.start
     on_path = _first(t, pushing & (e_mm <= threshold))
     after = e_mm[t >= on_path + 1.0] if on_path is not None else np.array([])
+    if on_path is not None and after.size == 0:  # a short run: from reaching the path on
+        after = e_mm[t >= on_path]
     out: dict[str, Any] = {
         "name": sim.name,
         "controller": sim.controller,
