@@ -191,3 +191,21 @@ def test_overrides_are_validated_and_applied(tmp_path):
     assert parse_override("path.centre_mm=[1, 2, 3]") == ("path.centre_mm", [1, 2, 3])
     with pytest.raises(ConfigError, match=r"expected KEY=VALUE"):
         parse_override("speed")
+
+
+def test_ctrl_c_during_reproduce_keeps_the_partial_run(tmp_path):
+    import signal
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "cobot3d", "reproduce", "thesis-6.3",
+                             "--set", "run.duration_s=600", "--out", str(tmp_path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    log = np.load(tmp_path / "thesis-6.3" / "log.npz")
+    t = log["t_s"]
+    assert t.size > 1000 and np.allclose(np.diff(t), 0.001)  # every step up to Ctrl-C
+    assert "Interrupted" in (tmp_path / "report.md").read_text()

@@ -118,3 +118,25 @@ def test_plant_stops_at_joint_limits():
     phi = tuple(ROBOT.steering_for_tangent(theta, t))
     new, _, speed, *_, stopped = plant.step(theta, phi, 0.5, tuple(t), 0.01)
     assert stopped and speed == 0.0 and new == theta
+
+
+def test_ctrl_c_keeps_every_sample_logged_so_far():
+    from cobot3d.control import Gains
+    from cobot3d.paths import Circle
+    from cobot3d.sim import Simulation, simulate
+
+    sim = Simulation(ROBOT, Circle([0.2, 0, 0.4], 0.1), "tangent", Gains.from_thesis(0.09),
+                     (0.25, 0.0, 0.4), SpeedProfile(speed=0.05), duration=2.0, s_p0=0.0)
+    calls = []
+
+    def progress(frac):
+        calls.append(frac)
+        if frac >= 0.5:
+            raise KeyboardInterrupt
+
+    res = simulate(sim, progress=progress)
+    assert res.interrupted
+    n = len(res.t)
+    assert 0.5 * sim.steps <= n < 0.6 * sim.steps
+    np.testing.assert_allclose(res.t, np.arange(n) * sim.dt)  # no gaps
+    assert res.position.shape == (n, 3) and np.all(np.isfinite(res.position))

@@ -159,3 +159,6 @@ def main() -> None:
     except (Cobot3dError, ValueError) as exc:
         typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
         sys.exit(2)
+    except KeyboardInterrupt as exc:
+        typer.secho(str(exc) or "interrupted", err=True)
+        sys.exit(130)

@@ -49,6 +49,8 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
 
             result = simulate(sc.simulation, progress=advance)
             sections.append(_write_run(sc, result, out / sc.name))
+            if result.interrupted:  # Ctrl-C: write what we have, then stop
+                break
     total = time.perf_counter() - wall0
     report = out / "report.md"
     report.write_text(_report(sections, total), encoding="utf-8")
@@ -57,6 +59,11 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
         encoding="utf-8",
     )
     console.print(f"wrote {report} ({len(sections)} runs, {total:.1f} s)")
+    if sections and sections[-1]["result"].interrupted:
+        import typer
+
+        console.print(f"interrupted: the partial run and the report are in {out}")
+        raise typer.Exit(code=130)
     return report
 
 
@@ -83,7 +90,7 @@ def _write_run(sc: Scenario, result: SimResult, out: Path) -> dict[str, Any]:
     save_log(result, out / "log.npz")
     save_mat(result, out / "log.mat")
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2), encoding="utf-8")
-    return {"scenario": sc, "metrics": metrics, "files": files, "dir": out}
+    return {"scenario": sc, "metrics": metrics, "files": files, "dir": out, "result": result}
 
 
 def _fmt(v: float | None, unit: str = "", digits: int = 1) -> str:
@@ -142,6 +149,7 @@ def _report(sections: list[dict[str, Any]], total: float) -> str:
             f"{m['operator_starts_s']:g} s; "
             + ("ideal steering actuators" if m["ideal_actuators"] else "servo actuators")
             + f"; simulated {m['simulated_s']:.2f} s in {m['wall_time_s']:.2f} s."
+            + (" **Interrupted (Ctrl-C): a partial run.**" if m["interrupted"] else "")
             + (" The run stopped at the end of the (open) path." if m["reached_path_end"] else ""),
             "",
             "| metric | ours | thesis |",

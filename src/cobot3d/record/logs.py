@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -11,7 +12,7 @@ from cobot3d.sim.runner import SimResult
 __all__ = ["log_columns", "save_log", "save_mat"]
 
 
-def log_columns(result: SimResult) -> dict[str, np.ndarray]:
+def log_columns(result: SimResult) -> dict[str, Any]:
     """Every logged column of ``result`` by name (SI units in the names)."""
     return dict(
         t_s=result.t,

@@ -91,6 +91,7 @@ def run_metrics(
         "ideal_actuators": sim.motors.ideal,
         "simulated_s": float(t[-1] + sim.dt) if t.size else 0.0,
         "reached_path_end": result.reached_end,
+        "interrupted": result.interrupted,
         "wall_time_s": result.wall_time,
         "realtime_factor": (
             float(t.size * sim.dt / result.wall_time) if result.wall_time > 0 else math.inf

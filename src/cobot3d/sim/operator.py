@@ -41,6 +41,10 @@ class SpeedProfile:
                 rule = {"variation": "in [0, 1)", "speed": "> 0", "period": "> 0"}.get(name, ">= 0")
                 raise ValueError(f"{name} = {v!r}: must be finite and {rule}")
 
+    def sample(self, steps: int, dt: float) -> list[float]:
+        """U at t = 0, dt, …, (steps − 1) dt (drawn once per run, before the loop)."""
+        return [self(i * dt) for i in range(steps)]
+
     def __call__(self, t: float) -> float:
         if t <= self.start:
             return 0.0

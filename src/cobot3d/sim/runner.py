@@ -83,6 +83,7 @@ class SimResult:
     sigma_est: F64  # plant's σ_min(N) estimate of the true wheels
     wall_time: float
     reached_end: bool = False  # an open path's end was reached (the run stopped there)
+    interrupted: bool = False  # Ctrl-C: the samples up to then are all here
 
     def reference(self) -> F64:
         """R_p(s_p) (n, 3): the path point the controller tracked at each step."""
@@ -118,70 +119,63 @@ def simulate(sim: Simulation, progress: Callable[[float], Any] | None = None) ->
     phi0 = robot.kernel.steering_for_tangent(*theta, *tangent, has_previous=False)
     motors, plant = sim.motors, KinematicCobot(robot.params, sim.creep_sigma, sim.slip)
     n = sim.steps
-    laterals = sim.wander.sample(n, dt)
+    laterals = sim.wander.sample(n, dt)  # the operator's inputs, drawn before the loop
+    pushes = sim.speed.sample(n, dt)
     end = None if path.closed else path.length - 1e-9
     reached_end = False
     mstate = MotorState(phi0, (0.0, 0.0, 0.0))
     meas = Measurement(theta, (x0, y0, z0), motors.measure(mstate), tangent, 0.0)
     cstate: Any = law.initial_state(meas, s_p)
-    cols: dict[str, list[Any]] = {
-        k: [] for k in ("t", "R", "s", "cmd", "true", "meas", "speed", "push", "sigma")
-    }
-    rec_t, rec_R, rec_s, rec_cmd = (
-        cols["t"].append,
-        cols["R"].append,
-        cols["s"].append,
-        cols["cmd"].append,
-    )
-    rec_true, rec_meas, rec_speed = cols["true"].append, cols["meas"].append, cols["speed"].append
-    rec_push, rec_sigma = cols["push"].append, cols["sigma"].append
+    rows: list[tuple[Any, ...]] = []
+    record = rows.append
     L1, L2 = robot.params.L1, robot.params.L2
-    push_of = sim.speed
+    measure, ideal = motors.measure, motors.ideal
     every = max(1, n // 100)
     wall0 = time.perf_counter()
     speed = 0.0
     sin, cos = math.sin, math.cos
-    for i in range(n):
-        t = i * dt
-        push = push_of(t)
-        phi_meas = motors.measure(mstate)
-        t1, t2, t3 = theta
-        w = L2 * sin(t2 + t3) + L1 * cos(t2)
-        R = (L2 * cos(t2 + t3) - L1 * sin(t2), sin(t1) * w, cos(t1) * w)  # FK (4.5)
-        meas = Measurement(theta, R, phi_meas, tangent, speed if speed > 0 else push)
-        cstate, cmd = law.step(cstate, meas)
-        mstate = motors.step(mstate, cmd.steering, cmd.rates, phi_meas, dt)
-        theta, tangent, speed, _, sigma, _ = plant.step(
-            theta, mstate.angle, push, tangent, dt, laterals[i]
-        )
-        rec_t(t)
-        rec_R(R)
-        rec_s(cstate.s_p)
-        rec_cmd(cmd.steering)
-        rec_true(mstate.angle)
-        rec_meas(phi_meas)
-        rec_speed(speed)
-        rec_push(push)
-        rec_sigma(sigma)
-        if progress is not None and i % every == 0:
-            progress(i / n)
-        if end is not None and cstate.s_p >= end:  # the open path ends: the run stops
-            reached_end = True
-            break
+    interrupted = False
+    try:
+        for i in range(n):
+            push = pushes[i]
+            phi_meas = mstate.angle if ideal else measure(mstate)
+            t1, t2, t3 = theta
+            w = L2 * sin(t2 + t3) + L1 * cos(t2)
+            R = (L2 * cos(t2 + t3) - L1 * sin(t2), sin(t1) * w, cos(t1) * w)  # FK (4.5)
+            meas = Measurement(theta, R, phi_meas, tangent, speed if speed > 0 else push)
+            cstate, cmd = law.step(cstate, meas)
+            mstate = motors.step(mstate, cmd.steering, cmd.rates, phi_meas, dt)
+            theta, tangent, speed, _, sigma, _ = plant.step(
+                theta, mstate.angle, push, tangent, dt, laterals[i]
+            )
+            record(
+                (i * dt, R, cstate.s_p, cmd.steering, mstate.angle, phi_meas, speed, push, sigma)
+            )
+            if progress is not None and i % every == 0:
+                progress(i / n)
+            if end is not None and cstate.s_p >= end:  # the open path ends: the run stops
+                reached_end = True
+                break
+    except KeyboardInterrupt:  # Ctrl-C: keep every sample logged so far
+        interrupted = True
     wall = time.perf_counter() - wall0
-    if progress is not None:
+    if progress is not None and not interrupted:
         progress(1.0)
+    if not rows:
+        raise ValueError("the run recorded no samples (interrupted before the first step)")
+    t_, R_, s_, cmd_, true_, meas_, speed_, push_, sigma_ = zip(*rows, strict=True)
     return SimResult(
         sim=sim,
-        t=np.array(cols["t"]),
-        position=np.array(cols["R"]).reshape(-1, 3),
-        s_p=np.array(cols["s"]),
-        steering_cmd=np.array(cols["cmd"]).reshape(-1, 3),
-        steering_true=np.array(cols["true"]).reshape(-1, 3),
-        steering_meas=np.array(cols["meas"]).reshape(-1, 3),
-        speed=np.array(cols["speed"]),
-        push=np.array(cols["push"]),
-        sigma_est=np.array(cols["sigma"]),
+        t=np.array(t_),
+        position=np.array(R_).reshape(-1, 3),
+        s_p=np.array(s_),
+        steering_cmd=np.array(cmd_).reshape(-1, 3),
+        steering_true=np.array(true_).reshape(-1, 3),
+        steering_meas=np.array(meas_).reshape(-1, 3),
+        speed=np.array(speed_),
+        push=np.array(push_),
+        sigma_est=np.array(sigma_),
         wall_time=wall,
         reached_end=reached_end,
+        interrupted=interrupted,
     )

@@ -142,13 +142,13 @@ def drift_figure(euler: SimResult, projected: SimResult, out: Path, stride: int 
         euler.t[::stride],
         np.abs(a["delta"][::stride]) + floor,
         "C3",
-        label="Euler integration of φ̇ (thesis)",
+        label=f"{_integ(euler)} integration of φ̇, no projection",
     )
     axes[0].semilogy(
         projected.t[::stride],
         np.abs(b["delta"][::stride]) + floor,
         "C2",
-        label="Euler + projection onto δ = 0",
+        label=f"{_integ(projected)} + projection onto δ = 0",
     )
     axes[0].set_ylabel("|δ| of the command")
     axes[0].legend(fontsize=8)
