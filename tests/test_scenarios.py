@@ -197,9 +197,22 @@ def test_ctrl_c_during_reproduce_keeps_the_partial_run(tmp_path):
     import signal
     import time
 
-    proc = subprocess.Popen([sys.executable, "-m", "cobot3d", "reproduce", "thesis-6.3",
-                             "--set", "run.duration_s=600", "--out", str(tmp_path)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "cobot3d",
+            "reproduce",
+            "thesis-6.3",
+            "--set",
+            "run.duration_s=600",
+            "--out",
+            str(tmp_path),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     time.sleep(6.0)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)

@@ -125,8 +125,16 @@ def test_ctrl_c_keeps_every_sample_logged_so_far():
     from cobot3d.paths import Circle
     from cobot3d.sim import Simulation, simulate
 
-    sim = Simulation(ROBOT, Circle([0.2, 0, 0.4], 0.1), "tangent", Gains.from_thesis(0.09),
-                     (0.25, 0.0, 0.4), SpeedProfile(speed=0.05), duration=2.0, s_p0=0.0)
+    sim = Simulation(
+        ROBOT,
+        Circle([0.2, 0, 0.4], 0.1),
+        "tangent",
+        Gains.from_thesis(0.09),
+        (0.25, 0.0, 0.4),
+        SpeedProfile(speed=0.05),
+        duration=2.0,
+        s_p0=0.0,
+    )
     calls = []
 
     def progress(frac):
