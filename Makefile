@@ -18,9 +18,9 @@ $(BENCH_STAMP): $(STAMP)
 	$(PY) -m pip install --quiet -e '.[dev,plot,bench]'
 	touch $@
 
-## demo: set up, then run the main job (writes $(OUT)/)
+## demo: set up, then reproduce the thesis's runs (writes $(OUT)/report.md)
 demo: $(STAMP)
-	$(VENV)/bin/cobot3d demo --out $(OUT)
+	$(VENV)/bin/cobot3d reproduce --all --out $(OUT)
 
 ## test: set up, then run the test suite
 test: $(STAMP)
