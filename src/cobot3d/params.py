@@ -41,9 +41,11 @@ class MassProperties:
 
     The thesis gives none of these numbers; ``estimated`` says they are estimates.
     ``inertia_link1``/``inertia_link2`` are the principal inertias (Ix, Iy, Iz) about each
-    link's centre of mass in the link frame; ``com_link1``/``com_link2`` the distances a1, a2
-    of the centres of mass along the links; ``inertia_ball`` the (isotropic) moment of
-    inertia of the sphere; ``inertia_ball_z`` its inertia about the shaft (I_bz).
+    link's centre of mass in the thesis's link frames (appendix C): link 1 with x along
+    the link, link 2 with y along the link and x ⊥ it in the arm plane, z the joint axis
+    for both; ``com_link1``/``com_link2`` the distances a1, a2 of the centres of mass along
+    the links; ``inertia_ball`` the (isotropic) moment of inertia of the sphere;
+    ``inertia_ball_z`` its inertia about the shaft (I_bz).
     """
 
     mass_link1: float
