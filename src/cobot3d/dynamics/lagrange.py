@@ -74,19 +74,28 @@ def _terms(params: RobotParams, theta: ArrayLike) -> tuple[F64, ...]:
     )
 
 
-def mass_matrix(params: RobotParams, theta: ArrayLike, sphere: Sphere = "full") -> F64:
-    """M(θ) (..., 3, 3) in kg·m² (see module docstring)."""
+def _constants(params: RobotParams, sphere: Sphere) -> tuple[float, ...]:
+    """(m1, m2, a1, a2, L1, ρ, Ix1, Iy1, Iz1, Ix2, Iy2, Iz2, I_b (0 for "shaft"), I_bz)."""
+    if sphere not in ("full", "shaft"):
+        raise ValueError(f"sphere = {sphere!r}: must be 'full' or 'shaft'")
     mp = _mass(params)
-    m1, m2, a1, a2, L1, rho = (
+    return (
         mp.mass_link1,
         mp.mass_link2,
         mp.com_link1,
         mp.com_link2,
         params.L1,
         params.rho,
+        *mp.inertia_link1,
+        *mp.inertia_link2,
+        mp.inertia_ball if sphere == "full" else 0.0,
+        mp.inertia_ball_z,
     )
-    (Ix1, Iy1, Iz1), (Ix2, Iy2, Iz2) = mp.inertia_link1, mp.inertia_link2
-    Ib = mp.inertia_ball if sphere == "full" else 0.0
+
+
+def mass_matrix(params: RobotParams, theta: ArrayLike, sphere: Sphere = "full") -> F64:
+    """M(θ) (..., 3, 3) in kg·m² (see module docstring)."""
+    m1, m2, a1, a2, L1, rho, Ix1, Iy1, Iz1, Ix2, Iy2, Iz2, Ib, Ibz = _constants(params, sphere)
     _, _, s2, c2, s3, _, s23, c23 = _terms(params, theta)
     wc = a2 * s23 + L1 * c2
     M11 = (
@@ -100,7 +109,7 @@ def mass_matrix(params: RobotParams, theta: ArrayLike, sphere: Sphere = "full") 
     )
     M22 = m1 * a1**2 + Iz1 + m2 * (a2**2 + L1**2 + 2 * L1 * a2 * s3) + Iz2 + Ib + 0 * s2
     M23 = m2 * (a2**2 + L1 * a2 * s3) + Iz2 + 0 * s2
-    M33 = m2 * a2**2 + Iz2 + rho**2 * mp.inertia_ball_z + 0 * s2
+    M33 = m2 * a2**2 + Iz2 + rho**2 * Ibz + 0 * s2
     M13 = -rho * Ib * s2
     zero = 0 * s2
     return np.stack(
@@ -115,17 +124,7 @@ def mass_matrix(params: RobotParams, theta: ArrayLike, sphere: Sphere = "full") 
 
 def mass_matrix_derivatives(params: RobotParams, theta: ArrayLike, sphere: Sphere = "full") -> F64:
     """∂M/∂θ (..., 3, 3, 3): ``[..., i, j, k]`` = ∂M_ij/∂θ_k (M depends on θ2, θ3 only)."""
-    mp = _mass(params)
-    m1, m2, a1, a2, L1, rho = (
-        mp.mass_link1,
-        mp.mass_link2,
-        mp.com_link1,
-        mp.com_link2,
-        params.L1,
-        params.rho,
-    )
-    (Ix1, Iy1, _), (Ix2, Iy2, _) = mp.inertia_link1, mp.inertia_link2
-    Ib = mp.inertia_ball if sphere == "full" else 0.0
+    m1, m2, a1, a2, L1, rho, Ix1, Iy1, _, Ix2, Iy2, _, Ib, _ = _constants(params, sphere)
     _, _, s2, c2, _, c3, s23, c23 = _terms(params, theta)
     wc = a2 * s23 + L1 * c2
     d = np.zeros((*s2.shape, 3, 3, 3))
