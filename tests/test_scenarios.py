@@ -205,7 +205,7 @@ def test_ctrl_c_during_reproduce_keeps_the_partial_run(tmp_path):
             "reproduce",
             "thesis-6.3",
             "--set",
-            "run.duration_s=600",
+            "run.duration_s=900",  # the loop starts after ~4 s and runs for > 9 s
             "--out",
             str(tmp_path),
         ],
@@ -213,7 +213,7 @@ def test_ctrl_c_during_reproduce_keeps_the_partial_run(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(6.0)
+    time.sleep(7.0)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
