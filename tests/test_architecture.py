@@ -15,8 +15,13 @@ ROOMS = {  # module -> packages it must not pull in
     "cobot3d.kinematics.chain": ["numpy", "cobot3d.steering", "cobot3d.robot", "matplotlib"],
     "cobot3d.steering": ["cobot3d.robot", "cobot3d.cli", "matplotlib", "pydantic"],
     "cobot3d.robot": ["cobot3d.cli", "matplotlib", "typer", "pydantic"],
-    "cobot3d.dynamics": ["cobot3d.paths", "cobot3d.control", "cobot3d.sim", "matplotlib",
-                         "pydantic"],
+    "cobot3d.dynamics": [
+        "cobot3d.paths",
+        "cobot3d.control",
+        "cobot3d.sim",
+        "matplotlib",
+        "pydantic",
+    ],
     "cobot3d.paths": ["cobot3d.control", "cobot3d.sim", "cobot3d.cli", "matplotlib", "pydantic"],
     "cobot3d.control": [
         "cobot3d.sim",

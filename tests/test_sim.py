@@ -148,3 +148,15 @@ def test_ctrl_c_keeps_every_sample_logged_so_far():
     assert 0.5 * sim.steps <= n < 0.6 * sim.steps
     np.testing.assert_allclose(res.t, np.arange(n) * sim.dt)  # no gaps
     assert res.position.shape == (n, 3) and np.all(np.isfinite(res.position))
+
+
+def test_plant_sigma_estimate_brackets_sigma_min(rng):
+    from cobot3d import steering
+
+    plant = KinematicCobot(ROBOT.params)
+    for _ in range(500):
+        phi = tuple(rng.uniform(-math.pi, math.pi, 3))
+        *_, delta, sigma, _ = plant.step((0.1, -0.2, 0.3), phi, 0.0, (0.0, 1.0, 0.0), 0.001)
+        smin = float(steering.sigma_min(ROBOT.params, phi))
+        assert smin - 1e-12 <= sigma <= math.sqrt(3) * smin + 1e-12
+        assert delta == pytest.approx(float(steering.consistency(phi)), abs=1e-12)

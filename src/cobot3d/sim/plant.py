@@ -8,10 +8,11 @@ travels at the operator's speed U in the direction it was going.
 
 **Locked / creep model** (lateral contact compliance). Inconsistent wheels admit no
 rotation; a real ball creeps through contact compliance and slip. Here the sphere turns
-about the same (least-squares) axis at the reduced speed U / (1 + (σ/σ_c)²), with
-σ ≈ σ_min(N) estimated as |det N| / max |d_i × d_j| (within a factor of about √3 of the
-true σ_min) and σ_c = ``creep_sigma``: wheels inconsistent by σ_c rad (in σ_min) halve
-the speed; well beyond it the handle is effectively locked.
+about that same axis (a cheap stand-in for the least-squares axis, equal to it when the
+wheels are consistent) at the reduced speed U / (1 + (σ/σ_c)²), with σ ≈ σ_min(N)
+estimated as |det N| / max |d_i × d_j| — the d_i × d_j are the columns of adj(N)ᵀ, so
+σ_min ≤ σ ≤ √3 σ_min — and σ_c = ``creep_sigma``: wheels inconsistent by σ_c (in σ_min)
+halve the speed; well beyond it the handle is effectively locked.
 
 **Slip.** A person never pushes exactly along the allowed direction; the lateral part of
 the push makes the wheels slip sideways. With ``slip`` = s the handle gains the lateral
