@@ -58,3 +58,13 @@ def test_kinematics_report(tmp_path):
     assert out.returncode == 0, out.stderr
     report = (tmp_path / "report.md").read_text()
     assert "Home configuration" in report and "XY circle" in report
+
+
+def test_version_scenarios_and_verbose(tmp_path):
+    out = run("--version")
+    assert out.returncode == 0 and out.stdout.startswith("cobot3d 0.")
+    out = run("scenarios")
+    assert out.returncode == 0 and out.stdout.splitlines()[0].startswith("thesis-5.2")
+    out = run("-v", "reproduce", "line", "--set", "run.duration_s=0.3", "--out", str(tmp_path))
+    assert out.returncode == 0, out.stderr
+    assert "running line" in out.stdout + out.stderr

@@ -6,6 +6,7 @@ exits with status 2 — never a traceback.
 
 from __future__ import annotations
 
+import logging
 import math
 import sys
 from pathlib import Path
@@ -24,6 +25,35 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+
+log = logging.getLogger("cobot3d")
+
+
+def _version(value: bool) -> None:
+    if value:
+        from cobot3d import __version__
+
+        typer.echo(f"cobot3d {__version__}")
+        raise typer.Exit
+
+
+@app.callback()
+def _main(
+    verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Log what is done.")] = False,
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print the version.")
+    ] = False,
+) -> None:
+    """Kinematics, control and simulation of the 3D Cobot (Sirikasemsuk 2008)."""
+    from rich.logging import RichHandler
+
+    logging.basicConfig(
+        level=logging.WARNING,
+        format="%(message)s",
+        handlers=[RichHandler(show_path=False, rich_tracebacks=False)],
+    )
+    log.setLevel(logging.INFO if verbose else logging.WARNING)  # ours only, not matplotlib's
+
 
 RobotOpt = Annotated[
     Path | None,
@@ -123,6 +153,16 @@ def reproduce(
     chosen = builtin_scenarios() if all_ else list(names or [])
     over = _overrides(set_)
     run_scenarios([load_scenario(n, over) for n in chosen], out)
+
+
+@app.command()
+def scenarios() -> None:
+    """List the shipped scenarios (the thesis's runs first)."""
+    from cobot3d.scenario import builtin_scenarios, load_scenario
+
+    for name in builtin_scenarios():
+        sc = load_scenario(name)
+        typer.echo(f"{name:16s} {sc.title}")
 
 
 @app.command()

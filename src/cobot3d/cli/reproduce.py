@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
 import time
 from pathlib import Path
 from typing import Any
@@ -26,6 +27,8 @@ from cobot3d.sim.runner import SimResult, simulate
 from cobot3d.viz.figures import drift_figure, run_figures
 
 __all__ = ["run_scenarios"]
+
+log = logging.getLogger("cobot3d.reproduce")
 
 
 def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None = None) -> Path:
@@ -47,7 +50,15 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
             def advance(frac: float, task: Any = task) -> None:
                 bar.update(task, completed=frac)
 
+            log.info(
+                "running %s (%s, %.1f s at %g ms)",
+                sc.name,
+                sc.simulation.controller,
+                sc.simulation.duration,
+                sc.simulation.dt * 1e3,
+            )
             result = simulate(sc.simulation, progress=advance)
+            log.info("%s: %d steps in %.2f s", sc.name, result.t.size, result.wall_time)
             sections.append(_write_run(sc, result, out / sc.name))
             if result.interrupted:  # Ctrl-C: write what we have, then stop
                 break
