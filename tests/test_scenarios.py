@@ -222,3 +222,14 @@ def test_ctrl_c_during_reproduce_keeps_the_partial_run(tmp_path):
     t = log["t_s"]
     assert t.size > 1000 and np.allclose(np.diff(t), 0.001)  # every step up to Ctrl-C
     assert "Interrupted" in (tmp_path / "report.md").read_text()
+
+
+def test_dynamic_scenario_follows_the_path_and_the_wanted_speed():
+    sc = load_scenario("dynamic-circle")
+    assert sc.simulation.dynamics is not None
+    res = simulate(sc.simulation)
+    e = res.error()
+    assert e[-1] < 0.005 and np.all(np.isfinite(res.position))
+    late = res.t > 9.0  # a proportional "person" leaves a speed shortfall
+    assert 0.05 < np.mean(res.speed[late]) < 0.12
+    assert res.force is not None and np.max(np.linalg.norm(res.force, axis=1)) <= 40.0 + 1e-9

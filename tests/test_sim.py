@@ -160,3 +160,61 @@ def test_plant_sigma_estimate_brackets_sigma_min(rng):
         smin = float(steering.sigma_min(ROBOT.params, phi))
         assert smin - 1e-12 <= sigma <= math.sqrt(3) * smin + 1e-12
         assert delta == pytest.approx(float(steering.consistency(phi)), abs=1e-12)
+
+
+def test_dynamic_plant_work_energy_balance():
+    """With no friction, the person's work ∫ F·Ṙ dt equals the change of kinetic plus
+    potential energy of the arm and sphere (the wheels' reaction does no work)."""
+    from cobot3d.dynamics import kinetic_energy, potential_energy
+    from cobot3d.sim import DynamicCobot, DynamicState
+
+    plant = DynamicCobot(ROBOT.params, damping=0.0)
+    theta = (0.05, -0.1, 0.2)
+    t = np.array([0.1, 1.0, 0.05])
+    t /= np.linalg.norm(t)
+    phi = tuple(ROBOT.steering_for_tangent(theta, t))  # fixed, consistent wheels
+    state, direction, dt = DynamicState(theta, 0.0, None), tuple(t), 2e-4
+    force = np.array([0.0, 0.4, 0.0])
+
+    def energy(s):
+        q, _, _, _ = plant.allowed(s.theta, phi, direction)
+        return float(
+            kinetic_energy(ROBOT.params, s.theta, q * s.speed)
+            + potential_energy(ROBOT.params, s.theta)
+        )
+
+    e0, work = energy(state), 0.0
+    for _ in range(1500):  # 0.3 s
+        R0 = ROBOT.forward_kinematics(state.theta)
+        state, direction, sigma = plant.step(state, phi, tuple(force), direction, dt)
+        work += float(force @ (ROBOT.forward_kinematics(state.theta) - R0))
+        assert sigma < 1e-9
+    assert state.speed > 0.05 and state.q is not None  # it accelerated, no joint stop
+    assert energy(state) - e0 == pytest.approx(work, rel=0.02)
+
+
+def test_dynamic_plant_locked_wheels_resist():
+    from cobot3d.sim import DynamicCobot, DynamicState
+
+    plant = DynamicCobot(ROBOT.params)
+    theta = (0.05, -0.1, 0.2)
+    phi = tuple(ROBOT.steering_for_tangent(theta, [0.0, 1.0, 0.0]))
+    bad = (phi[0] + 0.3, phi[1], phi[2])
+    s_ok = s_bad = DynamicState(theta, 0.0, None)
+    for _ in range(200):
+        s_ok, _, _ = plant.step(s_ok, phi, (0.0, 1.0, 0.0), (0.0, 1.0, 0.0), 0.001)
+        s_bad, _, _ = plant.step(s_bad, bad, (0.0, 1.0, 0.0), (0.0, 1.0, 0.0), 0.001)
+    assert s_ok.q is not None and s_ok.speed > 0.05
+    assert s_bad.speed < 0.05 * s_ok.speed
+
+
+def test_force_operator():
+    from cobot3d.sim import ForceOperator
+
+    op = ForceOperator(gain=20.0, feedforward=2.0, force_max=5.0)
+    assert op.force(0.0, 0.0, (1.0, 0.0, 0.0), (0.0, 0.0, 0.0)) == (0.0, 0.0, 0.0)
+    f = op.force(0.1, 0.05, (1.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    assert f == pytest.approx((0.2 + 1.0, 0.0, 0.0))
+    assert np.linalg.norm(op.force(1.0, 0.0, (0.0, 1.0, 0.0), (0.3, 0.5, 0.0))) == pytest.approx(
+        5.0
+    )  # clipped; the push leans sideways by the lateral part

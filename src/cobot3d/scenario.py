@@ -24,8 +24,8 @@ from cobot3d.paths.shapes import Arc
 from cobot3d.paths.workspace import check_in_workspace
 from cobot3d.robot import Robot
 from cobot3d.sim.actuators import SteeringMotors
-from cobot3d.sim.operator import PushWander, SpeedProfile
-from cobot3d.sim.runner import Simulation
+from cobot3d.sim.operator import ForceOperator, PushWander, SpeedProfile
+from cobot3d.sim.runner import DynamicConfig, Simulation
 
 __all__ = ["Scenario", "builtin_scenarios", "load_scenario", "scenario_dir"]
 
@@ -112,6 +112,9 @@ class _Operator(_Strict):
     wander: NonNeg = 0.0
     wander_tau_s: Pos = 1.0
     seed: int = 0
+    force_gain_n_s_per_m: NonNeg = 20.0  # dynamic plant: the person pushes with a force
+    force_feedforward_n_s_per_m: NonNeg = 2.0
+    force_max_n: NonNeg = 40.0
 
 
 class _Actuators(_Strict):
@@ -124,8 +127,12 @@ class _Actuators(_Strict):
 
 
 class _Plant(_Strict):
+    model: Literal["kinematic", "dynamic"] = "kinematic"
     creep_sigma: Pos = 0.01
-    slip: Annotated[float, Field(ge=0, lt=1)] = 0.0
+    slip: Annotated[float, Field(ge=0, lt=1)] = 0.0  # kinematic model
+    damping_n_s_per_m: NonNeg = 2.0  # dynamic model
+    lock_damping_n_s_per_m: NonNeg = 2000.0
+    slip_m_per_s_per_n: NonNeg = 0.0
 
 
 class _Run(_Strict):
@@ -283,5 +290,15 @@ def load_scenario(source: str | FilePath, overrides: dict[str, Any] | None = Non
         integrator=c.integrator,
         s_p0=None if raw.start.s_mm is None else raw.start.s_mm * 1e-3,
         name=raw.name,
+        dynamics=None
+        if raw.plant.model == "kinematic"
+        else DynamicConfig(
+            damping=raw.plant.damping_n_s_per_m,
+            lock_damping=raw.plant.lock_damping_n_s_per_m,
+            slip_compliance=raw.plant.slip_m_per_s_per_n,
+            operator=ForceOperator(
+                o.force_gain_n_s_per_m, o.force_feedforward_n_s_per_m, o.force_max_n
+            ),
+        ),
     )
     return Scenario(raw.name, raw.title, sim, raw.thesis.model_dump(), path)

@@ -206,6 +206,7 @@ def _report(sections: list[dict[str, Any]], total: float) -> str:
             ("iac", "axis-check index i_ac vs time"),
             ("consistency", "δ and σ_min(N) vs time"),
             ("drift", "drift of the integrated steering, Euler vs projected"),
+            ("force", "the operator's force and the handle speed (dynamic plant)"),
         ):
             if key in files:
                 lines.append(f"![{m['name']}: {caption}]({rel}/{files[key].name})")

@@ -27,9 +27,15 @@ def log_columns(result: SimResult) -> dict[str, Any]:
     )
 
 
+def _with_force(result: SimResult, cols: dict[str, Any]) -> dict[str, Any]:
+    if result.force is not None:
+        cols["handle_force_n"] = result.force
+    return cols
+
+
 def save_log(result: SimResult, path: Path) -> Path:
     """Write all columns of ``result`` to ``path`` (.npz, SI units; one row per period)."""
-    np.savez_compressed(path, **log_columns(result))
+    np.savez_compressed(path, **_with_force(result, log_columns(result)))
     return path
 
 
@@ -37,5 +43,5 @@ def save_mat(result: SimResult, path: Path) -> Path:
     """The same columns as a MATLAB .mat file (what the thesis analysed its logs in)."""
     from scipy.io import savemat
 
-    savemat(path, log_columns(result), do_compression=True, oned_as="column")
+    savemat(path, _with_force(result, log_columns(result)), do_compression=True, oned_as="column")
     return path

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PushWander", "SpeedProfile"]
+__all__ = ["ForceOperator", "PushWander", "SpeedProfile"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,3 +88,43 @@ class PushWander:
         noise = np.random.default_rng(self.seed).standard_normal((steps, 3))
         path = lfilter([b], [1.0, -a], noise, axis=0)
         return [(x, y, z) for x, y, z in path.tolist()]
+
+
+@dataclass(frozen=True, slots=True)
+class ForceOperator:
+    """A person pushing with a force, for the dynamic plant.
+
+    They want the speed U(t) of a :class:`SpeedProfile` and push along their intended
+    direction (the direction of travel plus the :class:`PushWander` lateral part) with
+    |F| = clip(b_ff U + K (U − v), 0, F_max): a feed-forward against friction plus a
+    proportional correction of the speed shortfall (the person's "gain" K, N·s/m).
+    """
+
+    gain: float = 20.0
+    feedforward: float = 2.0
+    force_max: float = 40.0
+
+    def __post_init__(self) -> None:
+        for name in ("gain", "feedforward", "force_max"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} = {v!r}: must be finite and >= 0")
+
+    def force(
+        self,
+        wanted: float,
+        speed: float,
+        direction: tuple[float, float, float],
+        lateral: tuple[float, float, float],
+    ) -> tuple[float, float, float]:
+        """The handle force (N, in {B})."""
+        if wanted <= 0:
+            return (0.0, 0.0, 0.0)
+        f = self.feedforward * wanted + self.gain * (wanted - speed)
+        f = min(max(f, 0.0), self.force_max)
+        dx, dy, dz = direction
+        lx, ly, lz = lateral
+        a = lx * dx + ly * dy + lz * dz
+        px, py, pz = dx + lx - a * dx, dy + ly - a * dy, dz + lz - a * dz
+        n = math.sqrt(px * px + py * py + pz * pz)
+        return (f * px / n, f * py / n, f * pz / n)

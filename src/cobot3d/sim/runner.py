@@ -25,12 +25,23 @@ from cobot3d.control.laws import (
 from cobot3d.paths.base import Path
 from cobot3d.robot import Robot
 from cobot3d.sim.actuators import MotorState, SteeringMotors
-from cobot3d.sim.operator import PushWander, SpeedProfile
+from cobot3d.sim.dynamic_plant import DynamicCobot, DynamicState
+from cobot3d.sim.operator import ForceOperator, PushWander, SpeedProfile
 from cobot3d.sim.plant import KinematicCobot
 
-__all__ = ["SimResult", "Simulation", "simulate"]
+__all__ = ["DynamicConfig", "SimResult", "Simulation", "simulate"]
 
 F64 = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class DynamicConfig:
+    """Parameters of the dynamic plant and the force-level operator (SI)."""
+
+    damping: float = 2.0  # viscous friction of the mechanism (N·s/m)
+    lock_damping: float = 2000.0  # resistance of wheels inconsistent by creep_sigma (N·s/m)
+    slip_compliance: float = 0.0  # lateral slip (m/s per N of lateral force)
+    operator: ForceOperator = field(default_factory=ForceOperator)
 
 
 @dataclass(frozen=True)
@@ -53,6 +64,9 @@ class Simulation:
     integrator: str = "ab2"
     s_p0: float | None = None
     name: str = "run"
+    #: None: the kinematic plant; a DynamicCobot config: the constrained dynamics, pushed
+    #: by ``force_operator`` (wanting the speed profile ``speed``)
+    dynamics: DynamicConfig | None = None
 
     def __post_init__(self) -> None:
         if self.controller not in ("general", "tangent"):
@@ -82,6 +96,7 @@ class SimResult:
     push: F64  # operator's speed U(t) (m/s)
     sigma_est: F64  # plant's σ_min(N) estimate of the true wheels
     wall_time: float
+    force: F64 | None = None  # (n, 3) handle force (N, in {B}); dynamic plant only
     reached_end: bool = False  # an open path's end was reached (the run stopped there)
     interrupted: bool = False  # Ctrl-C: the samples up to then are all here
 
@@ -98,6 +113,35 @@ class SimResult:
             px, py, pz = path.evaluate(sc)[:3]
             out[i] = math.sqrt((x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2)
         return out
+
+
+class _DynamicAdapter:
+    """The dynamic plant behind the kinematic plant's step signature (the runner's loop
+    stays one loop); it holds the 1-DOF state and the last handle force."""
+
+    def __init__(
+        self,
+        sim: Simulation,
+        config: DynamicConfig,
+        theta: tuple[float, float, float],
+    ) -> None:
+        self.plant = DynamicCobot(
+            sim.robot.params,
+            config.damping,
+            config.lock_damping,
+            sim.creep_sigma,
+            config.slip_compliance,
+        )
+        self.operator = config.operator
+        self.state = DynamicState(theta, 0.0, None)
+        self.force: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def step(
+        self, theta: Any, phi: Any, push: float, direction: Any, dt: float, lateral: Any
+    ) -> tuple[Any, ...]:
+        self.force = self.operator.force(push, self.state.speed, direction, lateral)
+        self.state, tangent, sigma = self.plant.step(self.state, phi, self.force, direction, dt)
+        return self.state.theta, tangent, abs(self.state.speed), 0.0, sigma, False
 
 
 def simulate(sim: Simulation, progress: Callable[[float], Any] | None = None) -> SimResult:
@@ -121,6 +165,10 @@ def simulate(sim: Simulation, progress: Callable[[float], Any] | None = None) ->
     n = sim.steps
     laterals = sim.wander.sample(n, dt)  # the operator's inputs, drawn before the loop
     pushes = sim.speed.sample(n, dt)
+    dynamic = None
+    if sim.dynamics is not None:
+        dynamic = _DynamicAdapter(sim, sim.dynamics, theta)
+        plant = dynamic  # type: ignore[assignment]
     end = None if path.closed else path.length - 1e-9
     reached_end = False
     mstate = MotorState(phi0, (0.0, 0.0, 0.0))
@@ -149,7 +197,18 @@ def simulate(sim: Simulation, progress: Callable[[float], Any] | None = None) ->
                 theta, mstate.angle, push, tangent, dt, laterals[i]
             )
             record(
-                (i * dt, R, cstate.s_p, cmd.steering, mstate.angle, phi_meas, speed, push, sigma)
+                (
+                    i * dt,
+                    R,
+                    cstate.s_p,
+                    cmd.steering,
+                    mstate.angle,
+                    phi_meas,
+                    speed,
+                    push,
+                    sigma,
+                    dynamic.force if dynamic is not None else None,
+                )
             )
             if progress is not None and i % every == 0:
                 progress(i / n)
@@ -163,7 +222,7 @@ def simulate(sim: Simulation, progress: Callable[[float], Any] | None = None) ->
         progress(1.0)
     if not rows:
         raise ValueError("the run recorded no samples (interrupted before the first step)")
-    t_, R_, s_, cmd_, true_, meas_, speed_, push_, sigma_ = zip(*rows, strict=True)
+    t_, R_, s_, cmd_, true_, meas_, speed_, push_, sigma_, force_ = zip(*rows, strict=True)
     return SimResult(
         sim=sim,
         t=np.array(t_),
@@ -178,4 +237,5 @@ def simulate(sim: Simulation, progress: Callable[[float], Any] | None = None) ->
         wall_time=wall,
         reached_end=reached_end,
         interrupted=interrupted,
+        force=None if dynamic is None else np.array(force_).reshape(-1, 3),
     )

@@ -128,6 +128,20 @@ def run_figures(
     for ax in axes:
         ax.grid(alpha=0.3)
     files["consistency"] = _save(fig, out / "consistency.png", plt)
+
+    if result.force is not None:  # the dynamic plant: what the person did
+        fig, axes = plt.subplots(2, 1, figsize=(6.4, 5.0), sharex=True)
+        axes[0].plot(t, np.linalg.norm(result.force[::stride], axis=1), "C3")
+        axes[0].set_ylabel("|F| handle force (N)")
+        axes[0].set_title(f"{title}: the operator's force and the handle speed")
+        axes[1].plot(t, result.push[::stride] * 1e3, "k--", lw=1, label="wanted U(t)")
+        axes[1].plot(t, result.speed[::stride] * 1e3, "C0", label="handle speed")
+        axes[1].set_ylabel("speed (mm/s)")
+        axes[1].set_xlabel("time (s)")
+        axes[1].legend(fontsize=8)
+        for ax in axes:
+            ax.grid(alpha=0.3)
+        files["force"] = _save(fig, out / "force.png", plt)
     return files
 
 
