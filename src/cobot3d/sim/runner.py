@@ -7,6 +7,7 @@ motors, plant) receive and return their state explicitly; the loop below owns it
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections.abc import Callable
@@ -183,6 +184,10 @@ def simulate(sim: Simulation, progress: Callable[[float], Any] | None = None) ->
     speed = 0.0
     sin, cos = math.sin, math.cos
     interrupted = False
+    # no cyclic-GC pauses inside the fixed-step loop (nothing in it makes reference cycles;
+    # the collector's scans of the growing log would cost ~30 % and add jitter)
+    gc_was_enabled = gc.isenabled()
+    gc.disable()
     try:
         for i in range(n):
             push = pushes[i]
@@ -217,6 +222,9 @@ def simulate(sim: Simulation, progress: Callable[[float], Any] | None = None) ->
                 break
     except KeyboardInterrupt:  # Ctrl-C: keep every sample logged so far
         interrupted = True
+    finally:
+        if gc_was_enabled:
+            gc.enable()
     wall = time.perf_counter() - wall0
     if progress is not None and not interrupted:
         progress(1.0)
