@@ -24,7 +24,14 @@ F64 = NDArray[np.float64]
 
 
 def _plt() -> Any:
-    import matplotlib
+    try:
+        import matplotlib
+    except ImportError:
+        from cobot3d.errors import Cobot3dError
+
+        raise Cobot3dError(
+            "figures need matplotlib, an optional extra: pip install 'cobot3d[plot]'"
+        ) from None
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
