@@ -89,3 +89,12 @@ def test_every_public_name_exists_and_is_documented(module):
 def test_robot_methods_reject_unknown_keywords(robot):
     with pytest.raises(TypeError):
         robot.inverse_kinematics([0.25, 0, 0.4], brnach="home")  # type: ignore[call-arg]
+
+
+def test_missing_matplotlib_extra_is_a_clear_error(monkeypatch):
+    from cobot3d import Cobot3dError
+    from cobot3d.viz import figures
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # as if not installed
+    with pytest.raises(Cobot3dError, match=r"pip install 'cobot3d\[plot\]'"):
+        figures._plt()
