@@ -16,8 +16,9 @@ from cobot3d.dynamics import GRAVITY, coriolis, gravity, mass_matrix
 from cobot3d.params import MassProperties
 
 P0 = Robot.prototype().params
-MASS = MassProperties(0.8, 0.5, 0.2, 0.125, (0.0003, 0.0107, 0.0101), (0.0026, 0.0002, 0.0024),
-                      7.0, 0.0, 0.0)
+MASS = MassProperties(
+    0.8, 0.5, 0.2, 0.125, (0.0003, 0.0107, 0.0101), (0.0026, 0.0002, 0.0024), 7.0, 0.0, 0.0
+)
 PARAMS = replace(P0, mass=MASS)
 
 
@@ -30,14 +31,21 @@ def _model() -> tuple[pin.Model, pin.Data]:
     j2 = model.addJoint(j1, pin.JointModelRY(), pin.SE3.Identity(), "theta2")
     # link 1 along +z of joint 2's frame; thesis frame (x along the link, z joint axis):
     # body (x, y, z) = (⊥ in plane, joint axis, along) → diag(Iy1, Iz1, Ix1)
-    model.appendBodyToJoint(j2, pin.Inertia(m.mass_link1, np.array([0, 0, m.com_link1]),
-                                            np.diag([Iy1, Iz1, Ix1])), pin.SE3.Identity())
-    j3 = model.addJoint(j2, pin.JointModelRY(),
-                        pin.SE3(np.eye(3), np.array([0, 0, PARAMS.L1])), "theta3")
+    model.appendBodyToJoint(
+        j2,
+        pin.Inertia(m.mass_link1, np.array([0, 0, m.com_link1]), np.diag([Iy1, Iz1, Ix1])),
+        pin.SE3.Identity(),
+    )
+    j3 = model.addJoint(
+        j2, pin.JointModelRY(), pin.SE3(np.eye(3), np.array([0, 0, PARAMS.L1])), "theta3"
+    )
     # link 2 along +x of joint 3's frame; thesis frame (y along the link, z joint axis):
     # body (x, y, z) = (along, joint axis, ⊥ in plane) → diag(Iy2, Iz2, Ix2)
-    model.appendBodyToJoint(j3, pin.Inertia(m.mass_link2, np.array([m.com_link2, 0, 0]),
-                                            np.diag([Iy2, Iz2, Ix2])), pin.SE3.Identity())
+    model.appendBodyToJoint(
+        j3,
+        pin.Inertia(m.mass_link2, np.array([m.com_link2, 0, 0]), np.diag([Iy2, Iz2, Ix2])),
+        pin.SE3.Identity(),
+    )
     return model, model.createData()
 
 
