@@ -218,3 +218,4 @@ def test_force_operator():
     assert np.linalg.norm(op.force(1.0, 0.0, (0.0, 1.0, 0.0), (0.3, 0.5, 0.0))) == pytest.approx(
         5.0
     )  # clipped; the push leans sideways by the lateral part
+    assert op.force(0.1, 0.3, (1.0, 0.0, 0.0), (0.0, 0.0, 0.0))[0] < 0  # holds back

@@ -131,7 +131,7 @@ class _Plant(_Strict):
     creep_sigma: Pos = 0.01
     slip: Annotated[float, Field(ge=0, lt=1)] = 0.0  # kinematic model
     damping_n_s_per_m: NonNeg = 2.0  # dynamic model
-    lock_damping_n_s_per_m: NonNeg = 2000.0
+    lock_damping_n_s_per_m: NonNeg = 20.0
     slip_m_per_s_per_n: NonNeg = 0.0
 
 

@@ -49,7 +49,7 @@ class DynamicCobot:
         self,
         params: RobotParams,
         damping: float = 2.0,
-        lock_damping: float = 2000.0,
+        lock_damping: float = 20.0,
         creep_sigma: float = 0.01,
         slip_compliance: float = 0.0,
         sphere: Sphere = "full",

@@ -96,8 +96,9 @@ class ForceOperator:
 
     They want the speed U(t) of a :class:`SpeedProfile` and push along their intended
     direction (the direction of travel plus the :class:`PushWander` lateral part) with
-    |F| = clip(b_ff U + K (U − v), 0, F_max): a feed-forward against friction plus a
-    proportional correction of the speed shortfall (the person's "gain" K, N·s/m).
+    f = clip(b_ff U + K (U − v), −F_max, F_max): a feed-forward against friction plus a
+    proportional correction of the speed error (the person's "gain" K, N·s/m); f < 0 is
+    the person holding the handle back (when gravity speeds the arm up).
     """
 
     gain: float = 20.0
@@ -121,7 +122,7 @@ class ForceOperator:
         if wanted <= 0:
             return (0.0, 0.0, 0.0)
         f = self.feedforward * wanted + self.gain * (wanted - speed)
-        f = min(max(f, 0.0), self.force_max)
+        f = min(max(f, -self.force_max), self.force_max)
         dx, dy, dz = direction
         lx, ly, lz = lateral
         a = lx * dx + ly * dy + lz * dz

@@ -40,7 +40,7 @@ class DynamicConfig:
     """Parameters of the dynamic plant and the force-level operator (SI)."""
 
     damping: float = 2.0  # viscous friction of the mechanism (N·s/m)
-    lock_damping: float = 2000.0  # resistance of wheels inconsistent by creep_sigma (N·s/m)
+    lock_damping: float = 20.0  # resistance of wheels inconsistent by creep_sigma (N·s/m)
     slip_compliance: float = 0.0  # lateral slip (m/s per N of lateral force)
     operator: ForceOperator = field(default_factory=ForceOperator)
 
