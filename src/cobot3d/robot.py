@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cobot3d import steering as _steer
-from cobot3d._backend import MATH, NUMPY
+from cobot3d._backend import MATH, backend, columns
 from cobot3d.errors import JointLimitError
 from cobot3d.kinematics import chain as _chain
 from cobot3d.kinematics import joint as _joint
@@ -146,19 +146,6 @@ class ChainKernel:
         return out
 
 
-def _split(arr: F64) -> tuple[Any, Any, Any]:
-    """Columns of a (..., 3) array: floats for a single vector (the scalar backend)."""
-    if arr.ndim == 1:
-        return float(arr[0]), float(arr[1]), float(arr[2])
-    return arr[..., 0], arr[..., 1], arr[..., 2]
-
-
-def _backend(shape: tuple[int, ...]) -> Any:
-    """Scalar ``math`` for a single configuration (≈ 40× faster than numpy on 0-d arrays),
-    numpy elementwise for batches. Both run the same formulas (:mod:`cobot3d._backend`)."""
-    return MATH if len(shape) == 1 else NUMPY
-
-
 def _scalar_or(value: F64) -> Any:
     return float(value) if value.ndim == 0 else value
 
@@ -178,7 +165,7 @@ class Robot:
             raise TypeError(f"params: expected RobotParams, got {type(params).__name__}")
         self.params = params
         self.kernel = ChainKernel(params)
-        self._k = _chain.constants(params)
+        self._k = self.kernel._k
         self._jw = coupling_jacobians(params)
 
     def __repr__(self) -> str:
@@ -278,11 +265,11 @@ class Robot:
         shape = np.broadcast_shapes(th.shape, T.shape, K.shape, (*U.shape, 3))
         th, T, K = (np.broadcast_to(a, shape) for a in (th, T, K))
         o = _chain.chain_core(
-            _backend(shape),
+            backend(len(shape)),
             self._k,
-            *_split(th),
-            *_split(T),
-            *_split(K),
+            *columns(th),
+            *columns(T),
+            *columns(K),
             _scalar_or(np.broadcast_to(U, shape[:-1])),
         )
         batch = shape[:-1]
@@ -346,11 +333,11 @@ class Robot:
         if shape != th.shape or shape != T.shape or shape != K.shape:
             th, T, K = (np.broadcast_to(a, shape) for a in (th, T, K))
         r = _chain.rates_core(
-            _backend(shape),
+            backend(len(shape)),
             self._k,
-            *_split(th),
-            *_split(T),
-            *_split(K),
+            *columns(th),
+            *columns(T),
+            *columns(K),
             _scalar_or(np.broadcast_to(U, shape[:-1])),
         )
         if len(shape) == 1:
@@ -375,11 +362,11 @@ class Robot:
         if shape != th.shape or shape != T.shape or shape != P.shape:
             th, T, P = (np.broadcast_to(a, shape) for a in (th, T, P))
         out = _chain.steering_core(
-            _backend(shape),
+            backend(len(shape)),
             self._k,
-            *_split(th),
-            *_split(T),
-            *_split(P),
+            *columns(th),
+            *columns(T),
+            *columns(P),
             1.0 if has_prev else 0.0,
         )
         if len(shape) == 1:

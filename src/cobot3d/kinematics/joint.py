@@ -21,7 +21,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from cobot3d._backend import MATH, NUMPY
+from cobot3d._backend import NUMPY, backend, columns
 from cobot3d.errors import SingularityError, WorkspaceError
 
 __all__ = [
@@ -291,7 +291,7 @@ def ik_jacobian(L1: float, L2: float, theta: ArrayLike, tol: float = SINGULAR_TO
     appendix B (B.3–B.36) on the home branch.
     """
     th = check_theta(L1, L2, theta, tol)
-    J = ik_derivatives_core(_backend(th), L1, L2, *_cols(th), hessians=False)
+    J = ik_derivatives_core(backend(th.ndim), L1, L2, *columns(th), hessians=False)
     return _assemble(J, th.shape[:-1], (3, 3))
 
 
@@ -302,20 +302,9 @@ def ik_hessians(L1: float, L2: float, theta: ArrayLike, tol: float = SINGULAR_TO
     (:func:`ik_derivatives_core`); agrees with appendix B (B.40–B.85) on the home branch.
     """
     th = check_theta(L1, L2, theta, tol)
-    v = ik_derivatives_core(_backend(th), L1, L2, *_cols(th))[9:]
+    v = ik_derivatives_core(backend(th.ndim), L1, L2, *columns(th))[9:]
     full = [v[6 * i + _PAIR[a][b]] for i in range(3) for a in range(3) for b in range(3)]
     return _assemble(tuple(full), th.shape[:-1], (3, 3, 3))
-
-
-def _backend(arr: F64) -> Any:
-    """Scalar ``math`` for a single configuration (fast), numpy for batches."""
-    return MATH if arr.ndim == 1 else NUMPY
-
-
-def _cols(arr: F64) -> tuple[Any, Any, Any]:
-    if arr.ndim == 1:
-        return float(arr[0]), float(arr[1]), float(arr[2])
-    return arr[..., 0], arr[..., 1], arr[..., 2]
 
 
 def _assemble(values: tuple[Any, ...], batch: tuple[int, ...], tail: tuple[int, ...]) -> F64:

@@ -101,10 +101,6 @@ class SimResult:
     reached_end: bool = False  # an open path's end was reached (the run stopped there)
     interrupted: bool = False  # Ctrl-C: the samples up to then are all here
 
-    def reference(self) -> F64:
-        """R_p(s_p) (n, 3): the path point the controller tracked at each step."""
-        return np.array([self.sim.path.evaluate(float(s))[:3] for s in self.s_p])
-
     def error(self) -> F64:
         """Distance (m) from the handle to the path's closest point (local, from s_p)."""
         path = self.sim.path
