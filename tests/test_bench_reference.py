@@ -14,6 +14,6 @@ from sim_numpy import simulate_numpy
 
 def test_numpy_reference_loop_matches_the_scalar_loop():
     sim = load_scenario("thesis-5.4", {"run.duration_s": 1.0}).simulation  # ideal servos
-    ours = simulate(sim).position
+    ours = simulate(sim, estimator="truth").position  # the reference feeds the truth
     ref, _ = simulate_numpy(sim, 1.0)
     np.testing.assert_allclose(ref, ours, atol=1e-12)

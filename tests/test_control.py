@@ -141,7 +141,8 @@ def test_projection_keeps_delta_at_rounding_level_and_removes_the_drift():
             s_p0=0.0,
             projection=projection,
         )
-        runs[projection] = simulate(sim)
+        # the plant's truth fed to the law: the integrator's drift alone, not the estimator's
+        runs[projection] = simulate(sim, estimator="truth")
     euler = np.abs(consistency_series(runs[False], "cmd")["delta"])
     proj = np.abs(consistency_series(runs[True], "cmd")["delta"])
     assert np.max(proj) < 1e-12

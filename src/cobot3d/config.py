@@ -17,7 +17,7 @@ from typing import Annotated, Any, TypeVar
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from cobot3d.errors import ConfigError
-from cobot3d.params import MassProperties, RobotParams
+from cobot3d.params import MassProperties, RobotParams, SensorParams
 
 __all__ = [
     "apply_overrides",
@@ -78,12 +78,33 @@ class _Mass(_Strict):
     ball_shaft_inertia_kg_m2: NonNegFloat
 
 
+Counts = Annotated[list[Annotated[int, Field(ge=4, le=2**30)]], Field(min_length=3, max_length=3)]
+Signs = Annotated[list[Annotated[int, Field(ge=-1, le=1)]], Field(min_length=3, max_length=3)]
+Offsets = Annotated[
+    list[Annotated[int, Field(ge=-(2**31) + 1, le=2**31 - 1)]], Field(min_length=3, max_length=3)
+]
+Force = Annotated[
+    list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=3, max_length=3)
+]
+
+
+class _Sensors(_Strict):
+    joint_counts_per_rev: Counts = [1048576, 1048576, 1048576]
+    joint_direction: Signs = [1, 1, 1]
+    joint_offset_counts: Offsets = [0, 0, 0]
+    steering_counts_per_rev: Counts = [4096, 4096, 4096]
+    steering_direction: Signs = [1, 1, 1]
+    steering_offset_counts: Offsets = [0, 0, 0]
+    force_tare_n: Force = [0.0, 0.0, 0.0]
+
+
 class _RobotFile(_Strict):
     name: str = "3D Cobot"
     geometry: _Geometry
     cvt: _Cvt
     limits: _Limits
     mass: _Mass | None = None
+    sensors: _Sensors = _Sensors()
 
 
 # RobotParams field -> TOML key, to locate errors raised by RobotParams.validate().
@@ -101,6 +122,8 @@ _PARAM_KEYS = {
     "steering_limits": "limits.steering_deg",
     "steering_rate_max": "limits.steering_rate_max_rad_per_s",
     "steering_accel_max": "limits.steering_accel_max_rad_per_s2",
+    "joint_direction": "sensors.joint_direction",
+    "steering_direction": "sensors.steering_direction",
 }
 
 
@@ -274,7 +297,21 @@ def load_robot_params(path: str | Path) -> RobotParams:
             estimated=m.estimated,
         )
     steer = lim.steering_deg
+    se = raw.sensors
+
+    def t3(v: list[Any]) -> Any:
+        return (v[0], v[1], v[2])
+
     try:
+        sensors = SensorParams(
+            joint_counts_per_rev=t3(se.joint_counts_per_rev),
+            joint_direction=t3(se.joint_direction),
+            joint_offset_counts=t3(se.joint_offset_counts),
+            steering_counts_per_rev=t3(se.steering_counts_per_rev),
+            steering_direction=t3(se.steering_direction),
+            steering_offset_counts=t3(se.steering_offset_counts),
+            force_tare_n=t3(se.force_tare_n),
+        )
         return RobotParams(
             name=raw.name,
             L1=raw.geometry.L1_m,
@@ -294,6 +331,7 @@ def load_robot_params(path: str | Path) -> RobotParams:
             steering_rate_max=lim.steering_rate_max_rad_per_s,
             steering_accel_max=lim.steering_accel_max_rad_per_s2,
             mass=mass,
+            sensors=sensors,
         )
     except ConfigError as exc:
         key = _PARAM_KEYS.get(exc.key or "", exc.key or "")

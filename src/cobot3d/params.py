@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 from cobot3d.errors import ConfigError
 
-__all__ = ["ORTHONORMAL_TOL", "THESIS_CVT", "MassProperties", "RobotParams", "Vec3"]
+__all__ = ["ORTHONORMAL_TOL", "THESIS_CVT", "MassProperties", "RobotParams", "SensorParams", "Vec3"]
 
 Vec3 = tuple[float, float, float]
 Mat3 = tuple[Vec3, Vec3, Vec3]
@@ -61,6 +61,43 @@ class MassProperties:
 
 
 @dataclass(frozen=True, slots=True)
+class SensorParams:
+    """The robot's encoders and force sensor (robot file ``[sensors]``).
+
+    A joint angle is read as θ_j = direction_j · 2π (counts_j − offset_j) / counts_per_rev_j;
+    ``joint_offset_counts`` is the count at θ = 0 as last calibrated (homing, thesis §6.2,
+    replaces it at run time). The steering encoders read φ_i the same way. The handle force
+    sensor reads in link 2's frame; ``force_tare_n`` is its zero reading (N).
+    The defaults are estimates: the thesis gives none of these numbers.
+    """
+
+    joint_counts_per_rev: tuple[int, int, int] = (1048576, 1048576, 1048576)
+    joint_direction: tuple[int, int, int] = (1, 1, 1)
+    joint_offset_counts: tuple[int, int, int] = (0, 0, 0)
+    steering_counts_per_rev: tuple[int, int, int] = (4096, 4096, 4096)
+    steering_direction: tuple[int, int, int] = (1, 1, 1)
+    steering_offset_counts: tuple[int, int, int] = (0, 0, 0)
+    force_tare_n: Vec3 = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        for key in ("joint_counts_per_rev", "steering_counts_per_rev"):
+            for v in getattr(self, key):
+                if not (isinstance(v, int) and 4 <= v <= 2**30):
+                    raise ConfigError(f"{key} = {v!r}: must be an integer in [4, 2**30]", key)
+        for key in ("joint_direction", "steering_direction"):
+            for v in getattr(self, key):
+                if v not in (1, -1):
+                    raise ConfigError(f"{key} = {v!r}: must be +1 or -1", key)
+        for key in ("joint_offset_counts", "steering_offset_counts"):
+            for v in getattr(self, key):
+                if not (isinstance(v, int) and abs(v) < 2**31):
+                    raise ConfigError(f"{key} = {v!r}: must be an int32 count", key)
+        for v in self.force_tare_n:
+            if not math.isfinite(v):
+                raise ConfigError(f"force_tare_n = {v!r}: must be finite", "force_tare_n")
+
+
+@dataclass(frozen=True, slots=True)
 class RobotParams:
     """Geometry and limits of a 3D Cobot (SI units; angles in rad).
 
@@ -75,6 +112,7 @@ class RobotParams:
         steering_rate_max: |φ̇| limit of the steering motors (rad/s).
         steering_accel_max: |φ̈| limit of the steering motors (rad/s²).
         mass: mass properties for the dynamics.
+        sensors: encoders and force sensor (counts, directions, offsets, tare).
     """
 
     name: str
@@ -88,6 +126,7 @@ class RobotParams:
     steering_rate_max: float = 20.0
     steering_accel_max: float = 500.0
     mass: MassProperties | None = field(default=None)
+    sensors: SensorParams = field(default_factory=SensorParams)
 
     def __post_init__(self) -> None:
         self.validate()

@@ -9,6 +9,7 @@ names the file, line, key and rule (pydantic with ``extra="forbid"``, strict typ
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from importlib import resources
 from pathlib import Path as FilePath
@@ -123,7 +124,7 @@ class _Actuators(_Strict):
     rate_max_rad_per_s: Pos = 20.0
     accel_max_rad_per_s2: Pos = 500.0
     kp_per_s: Pos = 60.0
-    encoder_counts: Annotated[int, Field(gt=0)] = 4096
+    encoder_counts: Annotated[int, Field(ge=4, le=2**30)] | None = None  # default: robot file
 
 
 class _Plant(_Strict):
@@ -264,14 +265,21 @@ def load_scenario(source: str | FilePath, overrides: dict[str, Any] | None = Non
             f"{where('start.position_mm')}: start.position_mm: {exc}", "start.position_mm"
         ) from None
     a, c = raw.actuators, raw.controller
-    motors = SteeringMotors(
-        ideal=a.ideal,
-        tau=a.tau_s,
-        rate_max=a.rate_max_rad_per_s,
-        accel_max=a.accel_max_rad_per_s2,
-        kp=a.kp_per_s,
-        resolution=2 * math.pi / a.encoder_counts,
+    # one source of truth per limit: the run's steering limits and encoder live in the
+    # robot's parameters (the scenario's [actuators] values override the robot file's)
+    sensors = robot.params.sensors
+    if a.encoder_counts is not None:
+        n = a.encoder_counts
+        sensors = dataclasses.replace(sensors, steering_counts_per_rev=(n, n, n))
+    robot = Robot(
+        dataclasses.replace(
+            robot.params,
+            steering_rate_max=a.rate_max_rad_per_s,
+            steering_accel_max=a.accel_max_rad_per_s2,
+            sensors=sensors,
+        )
     )
+    motors = SteeringMotors.from_params(robot.params, ideal=a.ideal, tau=a.tau_s, kp=a.kp_per_s)
     o = raw.operator
     sim = Simulation(
         robot=robot,

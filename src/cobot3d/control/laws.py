@@ -24,6 +24,7 @@ from cobot3d.kinematics.chain import constants, rates_core, steering_core
 from cobot3d.paths.base import Path
 from cobot3d.robot import ChainKernel, Robot
 from cobot3d.steering.noslip import project_consistent
+from cobot3d.types import Estimate
 
 __all__ = [
     "Command",
@@ -79,6 +80,11 @@ class Measurement(NamedTuple):
     speed: float  # handle speed U (m/s)
 
 
+#: What the laws read: a :class:`Measurement`, or a :class:`cobot3d.types.Estimate`
+#: (the same field names: theta, position, steering, tangent, speed).
+Measured = Measurement | Estimate
+
+
 class Command(NamedTuple):
     """Steering command: angles (rad) and feed-forward rates (rad/s)."""
 
@@ -89,12 +95,14 @@ class Command(NamedTuple):
 class TangentState(NamedTuple):
     s_p: float  # path parameter (m)
     steering: tuple[float, float, float]  # last commanded angles (for the mod-π choice)
+    error: float = 0.0  # |R − R_p(s_p)| at the updated s_p (m)
 
 
 class GeneralState(NamedTuple):
     s_p: float
     steering: tuple[float, float, float]  # integrated command φ
     rates: tuple[float, float, float] | None = None  # previous φ̇ (for Adams–Bashforth 2)
+    error: float = 0.0  # |R − R_p(s_p)| at the updated s_p (m)
 
 
 def update_path_parameter(path: Path, s_p: float, x: float, y: float, z: float) -> float:
@@ -127,7 +135,7 @@ class _PathFollower:
         self._rates = partial(rates_core, MATH, k)
 
     def reference(
-        self, s_p: float, meas: Measurement
+        self, s_p: float, meas: Measured
     ) -> tuple[float, tuple[float, ...], float, float, float]:
         """(s_p updated by 5.1, the path evaluated there, k_c N_c components (5.2))."""
         x, y, z = meas.position
@@ -151,22 +159,29 @@ class TangentController(_PathFollower):
     κ/G_R on a curve of curvature κ.
     """
 
-    def initial_state(self, meas: Measurement, s_p: float) -> TangentState:
+    def initial_state(self, meas: Measured, s_p: float) -> TangentState:
         """Start at path parameter ``s_p``, wheels as the encoders read them."""
         return TangentState(self.path.wrap(s_p), meas.steering)
 
-    def step(self, state: TangentState, meas: Measurement) -> tuple[TangentState, Command]:
-        """One control cycle: s_p (5.1), T_c (5.14), φ = steering_for_tangent(θ, T_c)."""
-        s_p, (_, _, _, tx, ty, tz, _, _, _), cx, cy, cz = self.reference(state.s_p, meas)
-        step = meas.speed * self.dt
+    def step(
+        self, state: TangentState, meas: Measured, dt: float | None = None
+    ) -> tuple[TangentState, Command]:
+        """One control cycle: s_p (5.1), T_c (5.14), φ = steering_for_tangent(θ, T_c).
+        ``dt``: the measured period (default: the nominal one)."""
+        if dt is None:
+            dt = self.dt
+        s_p, (px, py, pz, tx, ty, tz, _, _, _), cx, cy, cz = self.reference(state.s_p, meas)
+        x, y, z = meas.position
+        error = math.sqrt((x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2)
+        step = meas.speed * dt
         Tcx, Tcy, Tcz = tx + cx * step, ty + cy * step, tz + cz * step
         n = math.sqrt(Tcx * Tcx + Tcy * Tcy + Tcz * Tcz)
         t1, t2, t3 = meas.theta
         p1, p2, p3 = state.steering
         phi = self._steer(t1, t2, t3, Tcx / n, Tcy / n, Tcz / n, p1, p2, p3, 1.0)
-        inv = 1.0 / self.dt
+        inv = 1.0 / dt
         rates = ((phi[0] - p1) * inv, (phi[1] - p2) * inv, (phi[2] - p3) * inv)
-        return TangentState(s_p, phi), Command(phi, rates)
+        return TangentState(s_p, phi, error), Command(phi, rates)
 
 
 class GeneralController(_PathFollower):
@@ -198,7 +213,7 @@ class GeneralController(_PathFollower):
         self.projection = projection
         self.integrator = integrator
 
-    def initial_state(self, meas: Measurement, s_p: float) -> GeneralState:
+    def initial_state(self, meas: Measured, s_p: float) -> GeneralState:
         """Start at ``s_p`` with the wheels aligned to the path tangent there (SPEC §6)."""
         s_p = self.path.wrap(s_p)
         tx, ty, tz = self.path.evaluate(s_p)[3:6]
@@ -207,13 +222,19 @@ class GeneralController(_PathFollower):
         phi = self.kernel.steering_for_tangent(t1, t2, t3, tx, ty, tz, p1, p2, p3)
         return GeneralState(s_p, phi)
 
-    def step(self, state: GeneralState, meas: Measurement) -> tuple[GeneralState, Command]:
-        """One control cycle: s_p (5.1), k_c N_c (5.2), φ̇ from the chain, φ += φ̇ Δt."""
-        s_p, _, cx, cy, cz = self.reference(state.s_p, meas)
+    def step(
+        self, state: GeneralState, meas: Measured, dt: float | None = None
+    ) -> tuple[GeneralState, Command]:
+        """One control cycle: s_p (5.1), k_c N_c (5.2), φ̇ from the chain, φ += φ̇ Δt.
+        ``dt``: the measured period (default: the nominal one)."""
+        if dt is None:
+            dt = self.dt
+        s_p, ev, cx, cy, cz = self.reference(state.s_p, meas)
+        x, y, z = meas.position
+        error = math.sqrt((x - ev[0]) ** 2 + (y - ev[1]) ** 2 + (z - ev[2]) ** 2)
         t1, t2, t3 = meas.theta
         Tx, Ty, Tz = meas.tangent
         rates = self._rates(t1, t2, t3, Tx, Ty, Tz, cx, cy, cz, meas.speed)
-        dt = self.dt
         p1, p2, p3 = state.steering
         r1, r2, r3 = rates
         prev = state.rates
@@ -226,4 +247,4 @@ class GeneralController(_PathFollower):
         phi = (p1 + r1 * dt, p2 + r2 * dt, p3 + r3 * dt)
         if self.projection:
             phi = project_consistent(phi[0], phi[1], phi[2])
-        return GeneralState(s_p, phi, rates), Command(phi, rates)
+        return GeneralState(s_p, phi, rates, error), Command(phi, rates)

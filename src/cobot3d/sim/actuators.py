@@ -14,6 +14,8 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from cobot3d.params import RobotParams
+
 __all__ = ["MotorState", "SteeringMotors"]
 
 Vec3 = tuple[float, float, float]
@@ -44,6 +46,22 @@ class SteeringMotors:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} = {v!r}: must be finite and > 0")
+
+    @classmethod
+    def from_params(
+        cls, params: RobotParams, ideal: bool = False, tau: float = 0.02, kp: float = 60.0
+    ) -> SteeringMotors:
+        """Servos with the robot's rate and acceleration limits and steering encoder
+        resolution (one source of truth: ``RobotParams``); wheel 1's encoder sets the
+        resolution (the three are alike on the prototype)."""
+        return cls(
+            ideal=ideal,
+            tau=tau,
+            rate_max=params.steering_rate_max,
+            accel_max=params.steering_accel_max,
+            kp=kp,
+            resolution=2 * math.pi / params.sensors.steering_counts_per_rev[0],
+        )
 
     def measure(self, state: MotorState) -> Vec3:
         """Encoder reading: the true angles quantised to ``resolution``."""

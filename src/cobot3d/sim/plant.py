@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 
 from cobot3d.params import RobotParams
+from cobot3d.steering.motion import allowed_motion, motion_constants
 
 __all__ = ["KinematicCobot", "PlantStep"]
 
@@ -48,8 +49,7 @@ class KinematicCobot:
         self.params = params
         self.creep_sigma = creep_sigma
         self.slip = slip
-        rows = [v for rot in params.cvt for row in rot[:2] for v in row]  # x_i, y_i
-        self._k = (params.L1, params.L2, params.rho, *rows)
+        self._k = motion_constants(params)
         self._limits = tuple(v for pair in params.joint_limits for v in pair)
 
     def __repr__(self) -> str:
@@ -70,52 +70,12 @@ class KinematicCobot:
         """Advance θ by ``dt`` with the wheels at ``phi`` and the operator pushing at
         ``speed`` (m/s), keeping to ``direction``, with push direction error ``lateral``
         (only its part ⊥ the motion counts; it slips the handle when ``slip`` > 0)."""
-        (L1, L2, rho, a1, a2, a3, b1, b2, b3, e1, e2, e3, f1, f2, f3, g1, g2, g3, h1, h2, h3) = (
-            self._k
-        )
-        c, s = math.cos(phi[0]), math.sin(phi[0])
-        u1, u2, u3 = c * a1 + s * b1, c * a2 + s * b2, c * a3 + s * b3
-        c, s = math.cos(phi[1]), math.sin(phi[1])
-        v1, v2, v3 = c * e1 + s * f1, c * e2 + s * f2, c * e3 + s * f3
-        c, s = math.cos(phi[2]), math.sin(phi[2])
-        r1, r2, r3 = c * g1 + s * h1, c * g2 + s * h2, c * g3 + s * h3
-        # pairwise axes d1×d2, d2×d3, d3×d1 (5.3–5.11); the largest is the best-conditioned
-        x12, y12, z12 = u2 * v3 - u3 * v2, u3 * v1 - u1 * v3, u1 * v2 - u2 * v1
-        x23, y23, z23 = v2 * r3 - v3 * r2, v3 * r1 - v1 * r3, v1 * r2 - v2 * r1
-        x31, y31, z31 = r2 * u3 - r3 * u2, r3 * u1 - r1 * u3, r1 * u2 - r2 * u1
-        n12 = x12 * x12 + y12 * y12 + z12 * z12
-        n23 = x23 * x23 + y23 * y23 + z23 * z23
-        n31 = x31 * x31 + y31 * y31 + z31 * z31
-        if n12 >= n23 and n12 >= n31:
-            n, w1, w2, w3 = n12, x12, y12, z12
-        elif n23 >= n31:
-            n, w1, w2, w3 = n23, x23, y23, z23
-        else:
-            n, w1, w2, w3 = n31, x31, y31, z31
-        n = math.sqrt(n)
-        w1, w2, w3 = w1 / n, w2 / n, w3 / n
-        det = u1 * x23 + u2 * y23 + u3 * z23  # d1·(d2×d3)
-        sigma = abs(det) / n
         t1, t2, t3 = theta
-        s1, c1, s2, c2 = math.sin(t1), math.cos(t1), math.sin(t2), math.cos(t2)
-        if abs(c2) < 1e-6:
+        m = allowed_motion(self._k, t1, t2, t3, phi[0], phi[1], phi[2])
+        det, sigma = m.det, m.sigma
+        if m.singular:
             return theta, direction, 0.0, -det, sigma, True
-        # θ′ = J_B⁻¹ ω̂ (closed form of the inverse of 4.19)
-        q2 = -(c1 * w2 - s1 * w3)
-        q3 = -(s1 * w2 + c1 * w3) / (rho * c2)
-        q1 = -w1 + rho * s2 * q3
-        # Ṙ = J_R θ′ in the arm frame (e_x, e_w, e_1), then in {B}
-        s23, c23 = math.sin(t2 + t3), math.cos(t2 + t3)
-        x = L2 * c23 - L1 * s2
-        w = L2 * s23 + L1 * c2
-        vx = -w * q2 - L2 * s23 * q3
-        vw = x * q2 + L2 * c23 * q3
-        vl = w * q1
-        vy = s1 * vw + c1 * vl
-        vz = c1 * vw - s1 * vl
-        nv = math.sqrt(vx * vx + vy * vy + vz * vz)
-        if nv < 1e-12:
-            return theta, direction, 0.0, -det, sigma, True
+        q1, q2, q3, vx, vy, vz, nv = m.q1, m.q2, m.q3, m.vx, m.vy, m.vz, m.nv
         if vx * direction[0] + vy * direction[1] + vz * direction[2] < 0:
             nv = -nv
         tangent = (vx / nv, vy / nv, vz / nv)
@@ -133,6 +93,11 @@ class KinematicCobot:
                 g * (lz - a * tangent[2]),
             )
             # θ += J_J (slip displacement), J_J in the arm frame (4.7)
+            s1, c1, s2, c2 = math.sin(t1), math.cos(t1), math.sin(t2), math.cos(t2)
+            s23, c23 = math.sin(t2 + t3), math.cos(t2 + t3)
+            L1, L2 = self.params.L1, self.params.L2
+            x = L2 * c23 - L1 * s2
+            w = L2 * s23 + L1 * c2
             sw = s1 * sy + c1 * sz
             D = x * L2 * s23 - w * L2 * c23
             new = (

@@ -1,8 +1,9 @@
-"""Fixed-step simulation of a path-following run: controller, steering motors, plant.
+"""Simulation of a path-following run through the one control cycle.
 
-One control period ``dt`` (1 ms, as on the thesis's QNX controller): read the encoders
-→ controller step → motor step → plant step → record. Stateless parts (controller,
-motors, plant) receive and return their state explicitly; the loop below owns it.
+``simulate()`` = :class:`cobot3d.step.ControlCycle` + the simulated robot
+(:class:`cobot3d.hw.sim.SimRobotIO`: a plant of :mod:`cobot3d.sim.plants` with the person
+outside it) + a fixed-step clock that runs faster than real time. The same cycle runs
+against hardware in ``cobot3d run``.
 """
 
 from __future__ import annotations
@@ -12,25 +13,26 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from cobot3d.control.laws import (
-    Gains,
-    GeneralController,
-    Measurement,
-    TangentController,
-)
+from cobot3d.control.laws import Gains, GeneralController, TangentController
+from cobot3d.estimation.state import EncoderEstimator, TruthEstimator
+from cobot3d.hw.sim import SimRobotIO
 from cobot3d.paths.base import Path
 from cobot3d.robot import Robot
-from cobot3d.sim.actuators import MotorState, SteeringMotors
-from cobot3d.sim.dynamic_plant import DynamicCobot, DynamicState
+from cobot3d.runlog import MemoryRecorder, RunLog
+from cobot3d.sim.actuators import SteeringMotors
+from cobot3d.sim.human import PushingOperator
 from cobot3d.sim.operator import ForceOperator, PushWander, SpeedProfile
-from cobot3d.sim.plant import KinematicCobot
+from cobot3d.sim.plants import DynamicPlant, KinematicPlant
+from cobot3d.step import ControlCycle, columns
+from cobot3d.types import EventKind, Recorder, Timing, Vec3
 
-__all__ = ["DynamicConfig", "SimResult", "Simulation", "simulate"]
+__all__ = ["DynamicConfig", "SimResult", "Simulation", "build_law", "build_robot_io", "simulate"]
 
 F64 = NDArray[np.float64]
 
@@ -68,6 +70,10 @@ class Simulation:
     #: None: the kinematic plant; a DynamicCobot config: the constrained dynamics, pushed
     #: by ``force_operator`` (wanting the speed profile ``speed``)
     dynamics: DynamicConfig | None = None
+    #: plant steps per control period (h = dt / physics_substeps)
+    physics_substeps: int = 1
+    #: the simulated joint encoders' counts at power-on (homing finds them)
+    power_on_counts: tuple[int, int, int] = (0, 0, 0)
 
     def __post_init__(self) -> None:
         if self.controller not in ("general", "tangent"):
@@ -84,25 +90,79 @@ class Simulation:
 
 @dataclass(frozen=True)
 class SimResult:
-    """Columnar log of a run; one row per control period."""
+    """A simulated run: its :class:`~cobot3d.runlog.RunLog` plus how it ended.
+
+    ``log`` is None when the rows went to a streaming recorder only (read the file with
+    ``cobot3d.record.read_log``). The array properties are views of the log's columns,
+    kept for scripts written against the pre-``RunLog`` result: ``position`` is the true
+    handle position (``position_true_m``), ``steering_meas`` the encoder reading.
+    """
 
     sim: Simulation
-    t: F64
-    position: F64  # (n, 3) handle R (m)
-    s_p: F64  # path parameter (m)
-    steering_cmd: F64  # (n, 3) commanded φ (rad)
-    steering_true: F64  # (n, 3) true wheel angles (rad)
-    steering_meas: F64  # (n, 3) encoder readings (rad)
-    speed: F64  # actual handle speed (m/s)
-    push: F64  # operator's speed U(t) (m/s)
-    sigma_est: F64  # plant's σ_min(N) estimate of the true wheels
+    log: RunLog | None
     wall_time: float
-    force: F64 | None = None  # (n, 3) handle force (N, in {B}); dynamic plant only
     reached_end: bool = False  # an open path's end was reached (the run stopped there)
     interrupted: bool = False  # Ctrl-C: the samples up to then are all here
+    cycles: int = 0
+
+    def _col(self, name: str) -> F64:
+        if self.log is None:
+            raise ValueError("this run was streamed to a file: read it with read_log()")
+        return self.log[name]
+
+    @property
+    def t(self) -> F64:
+        """Controller time of each row (s)."""
+        return self._col("t_s")
+
+    @property
+    def position(self) -> F64:
+        """True handle position R (m), (n, 3)."""
+        return self._col("position_true_m")
+
+    @property
+    def s_p(self) -> F64:
+        """Path parameter (m)."""
+        return self._col("path_parameter_m")
+
+    @property
+    def steering_cmd(self) -> F64:
+        """Commanded steering (rad), (n, 3)."""
+        return self._col("steering_cmd_rad")
+
+    @property
+    def steering_true(self) -> F64:
+        """True wheel angles (rad), (n, 3)."""
+        return self._col("steering_true_rad")
+
+    @property
+    def steering_meas(self) -> F64:
+        """Steering encoder readings (rad), (n, 3)."""
+        return self._col("steering_meas_rad")
+
+    @property
+    def speed(self) -> F64:
+        """True handle speed (m/s)."""
+        return self._col("handle_speed_m_per_s")
+
+    @property
+    def push(self) -> F64:
+        """The person's intended speed U(t) (m/s)."""
+        return self._col("push_speed_m_per_s")
+
+    @property
+    def sigma_est(self) -> F64:
+        """The plant's σ estimate of the true wheels."""
+        return self._col("sigma_min_estimate")
+
+    @property
+    def force(self) -> F64 | None:
+        """The person's force on the handle, {B} (N); None for the kinematic plant."""
+        return None if self.sim.dynamics is None else self._col("handle_force_true_n")
 
     def error(self) -> F64:
-        """Distance (m) from the handle to the path's closest point (local, from s_p)."""
+        """Distance (m) from the true handle position to the path's closest point (local,
+        from s_p)."""
         path = self.sim.path
         out = np.empty(len(self.t))
         for i, ((x, y, z), s) in enumerate(zip(self.position, self.s_p, strict=True)):
@@ -112,134 +172,118 @@ class SimResult:
         return out
 
 
-class _DynamicAdapter:
-    """The dynamic plant behind the kinematic plant's step signature (the runner's loop
-    stays one loop); it holds the 1-DOF state and the last handle force."""
-
-    def __init__(
-        self,
-        sim: Simulation,
-        config: DynamicConfig,
-        theta: tuple[float, float, float],
-    ) -> None:
-        self.plant = DynamicCobot(
-            sim.robot.params,
-            config.damping,
-            config.lock_damping,
-            sim.creep_sigma,
-            config.slip_compliance,
-        )
-        self.operator = config.operator
-        self.state = DynamicState(theta, 0.0, None)
-        self.force: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-    def step(
-        self, theta: Any, phi: Any, push: float, direction: Any, dt: float, lateral: Any
-    ) -> tuple[Any, ...]:
-        self.force = self.operator.force(push, self.state.speed, direction, lateral)
-        self.state, tangent, sigma = self.plant.step(self.state, phi, self.force, direction, dt)
-        return self.state.theta, tangent, abs(self.state.speed), 0.0, sigma, False
-
-
-def simulate(sim: Simulation, progress: Callable[[float], Any] | None = None) -> SimResult:
-    """Run ``sim``; ``progress(fraction)`` is called about 100 times if given."""
-    robot, path, dt = sim.robot, sim.path, sim.dt
+def build_robot_io(sim: Simulation) -> tuple[SimRobotIO, float, Vec3]:
+    """The simulated robot of ``sim`` (plant, person, timing) at its start; also the
+    starting path parameter and tangent."""
+    robot, path = sim.robot, sim.path
     theta0 = robot.inverse_kinematics(np.asarray(sim.start))
     theta = (float(theta0[0]), float(theta0[1]), float(theta0[2]))
     x0, y0, z0 = sim.start
     s_p = path.closest(x0, y0, z0) if sim.s_p0 is None else path.wrap(sim.s_p0)
-    tangent = path.evaluate(s_p)[3:6]
-    law: TangentController | GeneralController
-    if sim.controller == "tangent":
-        law = TangentController(robot, path, sim.gains, dt)
-    else:
-        law = GeneralController(
-            robot, path, sim.gains, dt, projection=sim.projection, integrator=sim.integrator
-        )
+    ev = path.evaluate(s_p)
+    tangent = (ev[3], ev[4], ev[5])
     # initial wheels: aligned with the path tangent at the start (SPEC §6)
     phi0 = robot.kernel.steering_for_tangent(*theta, *tangent, has_previous=False)
-    motors, plant = sim.motors, KinematicCobot(robot.params, sim.creep_sigma, sim.slip)
-    n = sim.steps
-    laterals = sim.wander.sample(n, dt)  # the operator's inputs, drawn before the loop
-    pushes = sim.speed.sample(n, dt)
-    dynamic = None
-    if sim.dynamics is not None:
-        dynamic = _DynamicAdapter(sim, sim.dynamics, theta)
-        plant = dynamic  # type: ignore[assignment]
+    params = robot.params
+    plant: KinematicPlant | DynamicPlant
+    force = None
+    if sim.dynamics is None:
+        plant = KinematicPlant(params, sim.motors, sim.creep_sigma, sim.slip)
+    else:
+        d = sim.dynamics
+        plant = DynamicPlant(
+            params, sim.motors, d.damping, d.lock_damping, sim.creep_sigma, d.slip_compliance
+        )
+        force = d.operator
+    human = PushingOperator(sim.speed, sim.wander, sim.dt, force)
+    timing = Timing(sim.dt, sim.physics_substeps)
+    io = SimRobotIO(plant, human, timing, theta, phi0, tangent, sim.power_on_counts)
+    return io, s_p, tangent
+
+
+def build_law(sim: Simulation) -> TangentController | GeneralController:
+    """The steering law of ``sim``."""
+    if sim.controller == "tangent":
+        return TangentController(sim.robot, sim.path, sim.gains, sim.dt)
+    return GeneralController(
+        sim.robot, sim.path, sim.gains, sim.dt, projection=sim.projection, integrator=sim.integrator
+    )
+
+
+def simulate(
+    sim: Simulation,
+    progress: Callable[[float], Any] | None = None,
+    recorder: Recorder | None = None,
+    meta: dict[str, Any] | None = None,
+    estimator: Literal["encoders", "truth"] = "encoders",
+) -> SimResult:
+    """Run ``sim`` through the one control cycle (:class:`cobot3d.step.ControlCycle`)
+    against the simulated robot, faster than real time; ``progress(fraction)`` is called
+    about 100 times if given. Rows go to ``recorder`` (default: kept in memory and
+    returned as ``SimResult.log``). ``estimator="truth"`` feeds the law the plant's truth
+    (test-only: the pre-refactor simulator's behaviour)."""
+    io, s_p, tangent = build_robot_io(sim)
+    law = build_law(sim)
+    io.configure()
+    io.activate()
+    offsets = io.home()
+    params = sim.robot.params
+    est: EncoderEstimator | TruthEstimator
+    if estimator == "truth":
+        est = TruthEstimator(params, io.truth, sim.speed)
+    elif estimator == "encoders":
+        est = EncoderEstimator(params, offsets, period=sim.dt)
+    else:
+        raise ValueError(f"estimator = {estimator!r}: must be 'encoders' or 'truth'")
+    rec: Recorder = MemoryRecorder() if recorder is None else recorder
+    path = sim.path
     end = None if path.closed else path.length - 1e-9
-    reached_end = False
-    mstate = MotorState(phi0, (0.0, 0.0, 0.0))
-    meas = Measurement(theta, (x0, y0, z0), motors.measure(mstate), tangent, 0.0)
-    cstate: Any = law.initial_state(meas, s_p)
-    rows: list[tuple[Any, ...]] = []
-    record = rows.append
-    L1, L2 = robot.params.L1, robot.params.L2
-    measure, ideal = motors.measure, motors.ideal
+    run_meta = {
+        "robot": params.name,
+        "scenario_name": sim.name,
+        "controller": sim.controller,
+        "control_period_s": sim.dt,
+        "physics_substeps": sim.physics_substeps,
+        "estimator": estimator,
+        "io": "sim",
+        "start_time": datetime.now(UTC).isoformat(),
+        **(meta or {}),
+    }
+    rec.open(columns(True), run_meta)
+    cycle = ControlCycle(
+        law, est, io, rec, s_p0=s_p, tangent0=tangent, truth=io.truth, path_end=end
+    )
+    cycle.start()
+    n = sim.steps
     every = max(1, n // 100)
-    wall0 = time.perf_counter()
-    speed = 0.0
-    sin, cos = math.sin, math.cos
+    dt = sim.dt
     interrupted = False
+    rec.event(0.0, EventKind.START, f"simulate {sim.name}")
+    wall0 = time.perf_counter()
     # no cyclic-GC pauses inside the fixed-step loop (nothing in it makes reference cycles;
     # the collector's scans of the growing log would cost ~30 % and add jitter)
     gc_was_enabled = gc.isenabled()
     gc.disable()
     try:
         for i in range(n):
-            push = pushes[i]
-            phi_meas = mstate.angle if ideal else measure(mstate)
-            t1, t2, t3 = theta
-            w = L2 * sin(t2 + t3) + L1 * cos(t2)
-            R = (L2 * cos(t2 + t3) - L1 * sin(t2), sin(t1) * w, cos(t1) * w)  # FK (4.5)
-            meas = Measurement(theta, R, phi_meas, tangent, speed if speed > 0 else push)
-            cstate, cmd = law.step(cstate, meas)
-            mstate = motors.step(mstate, cmd.steering, cmd.rates, phi_meas, dt)
-            theta, tangent, speed, _, sigma, _ = plant.step(
-                theta, mstate.angle, push, tangent, dt, laterals[i]
-            )
-            record(
-                (
-                    i * dt,
-                    R,
-                    cstate.s_p,
-                    cmd.steering,
-                    mstate.angle,
-                    phi_meas,
-                    speed,
-                    push,
-                    sigma,
-                    dynamic.force if dynamic is not None else None,
-                )
-            )
+            if not cycle(i, i * dt, dt):
+                break
             if progress is not None and i % every == 0:
                 progress(i / n)
-            if end is not None and cstate.s_p >= end:  # the open path ends: the run stops
-                reached_end = True
-                break
     except KeyboardInterrupt:  # Ctrl-C: keep every sample logged so far
         interrupted = True
     finally:
         if gc_was_enabled:
             gc.enable()
-    wall = time.perf_counter() - wall0
+        wall = time.perf_counter() - wall0
+        if interrupted:
+            rec.event(cycle.cycles * dt, EventKind.INTERRUPTED, "interrupted (Ctrl-C)")
+        rec.close(complete=not interrupted)
+        io.deactivate()
+        io.close()
     if progress is not None and not interrupted:
         progress(1.0)
-    if not rows:
+    if cycle.cycles == 0:
         raise ValueError("the run recorded no samples (interrupted before the first step)")
-    t_, R_, s_, cmd_, true_, meas_, speed_, push_, sigma_, force_ = zip(*rows, strict=True)
-    return SimResult(
-        sim=sim,
-        t=np.array(t_),
-        position=np.array(R_).reshape(-1, 3),
-        s_p=np.array(s_),
-        steering_cmd=np.array(cmd_).reshape(-1, 3),
-        steering_true=np.array(true_).reshape(-1, 3),
-        steering_meas=np.array(meas_).reshape(-1, 3),
-        speed=np.array(speed_),
-        push=np.array(push_),
-        sigma_est=np.array(sigma_),
-        wall_time=wall,
-        reached_end=reached_end,
-        interrupted=interrupted,
-        force=None if dynamic is None else np.array(force_).reshape(-1, 3),
-    )
+    log = rec.log if isinstance(rec, MemoryRecorder) else None
+    return SimResult(sim, log, wall, cycle.reached_end, interrupted, cycle.cycles)

@@ -1,0 +1,180 @@
+"""The state estimate the laws read: θ, R, direction of travel and speed from encoders.
+
+Only what the robot measures goes in: joint-encoder counts (→ θ through the robot file's
+counts per revolution, direction and the homing offsets), steering-encoder counts (→ φ),
+the force sensor (→ F in {B}, tare removed) and the clock. Per period:
+
+1. θ = angles_from_counts(joint counts); R = FK(θ) (4.5); φ likewise.
+2. **Velocity.** V̂ ← V̂ + a (ΔR / Δt − V̂), a = 1 − exp(−Δt / τ_v): a first-order
+   low-pass of the encoder-differenced handle velocity (Δt the measured period).
+   Lag τ_v (default 5 ms). Noise gain: a joint quantum q_j = 2π / counts makes a
+   position quantum q_R ≈ (L1 + L2) q_j, white with σ_q = q_R / √12 per sample; the raw
+   difference has σ = √2 σ_q / Δt and the filter passes √(a / (2 − a)) of it — about
+   0.5 mm/s for 2²⁰ counts per revolution at 1 kHz with τ_v = 5 ms
+   (:meth:`EncoderEstimator.speed_noise`).
+3. **Direction.** The wheels allow one direction (cobot3d.steering.motion): the unit
+   tangent T̂ is that direction for the *measured* steering, signed to agree with V̂. It
+   has no lag and no encoder-difference noise. Lateral slip of the wheels is not in T̂
+   (it shows up as position error, which the laws correct).
+4. **Speed** U = max(0, V̂ · T̂). When |V̂| is below ``rest_speed`` (default: 4 × the noise
+   above, at least 2 mm/s) the handle is taken to be at rest: U = 0 and T̂ is held at the
+   last valid tangent (the laws then steer toward the path tangent).
+
+:class:`TruthEstimator` is the test-only estimator that passes the simulated plant's
+truth through (θ, R, T, U), to compare the cycle with the pre-refactor simulator.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import NamedTuple
+
+from cobot3d.estimation.encoders import angles_from_counts, force_B_from_L2
+from cobot3d.params import RobotParams
+from cobot3d.steering.motion import allowed_motion, motion_constants
+from cobot3d.types import Estimate, RawSample, Truth, Vec3
+
+__all__ = ["EncoderEstimator", "EstimatorState", "TruthEstimator"]
+
+
+class EstimatorState(NamedTuple):
+    """What the estimator carries from one period to the next."""
+
+    position: Vec3 | None  # R of the previous period (None before the first sample)
+    velocity: Vec3  # low-passed handle velocity V̂ (m/s)
+    tangent: Vec3  # last valid unit tangent
+
+
+class EncoderEstimator:
+    """Estimate from encoders and steering (module docstring). Stateless: the state is
+    passed in and returned; ``offsets`` are the joint encoders' homing offsets."""
+
+    __slots__ = (
+        "L1",
+        "L2",
+        "_jc",
+        "_jd",
+        "_jo",
+        "_k",
+        "_sc",
+        "_sd",
+        "_so",
+        "_tare",
+        "params",
+        "rest_speed",
+        "tau_v",
+    )
+
+    def __init__(
+        self,
+        params: RobotParams,
+        offsets: tuple[int, int, int] | None = None,
+        tau_v: float = 0.005,
+        rest_speed: float | None = None,
+        period: float = 1e-3,
+    ) -> None:
+        if not (math.isfinite(tau_v) and tau_v > 0):
+            raise ValueError(f"tau_v = {tau_v!r}: must be > 0 s")
+        se = params.sensors
+        self.params = params
+        self.L1, self.L2 = params.L1, params.L2
+        self._jc, self._jd = se.joint_counts_per_rev, se.joint_direction
+        self._jo = se.joint_offset_counts if offsets is None else offsets
+        self._sc, self._sd, self._so = (
+            se.steering_counts_per_rev,
+            se.steering_direction,
+            se.steering_offset_counts,
+        )
+        self._tare = se.force_tare_n
+        self._k = motion_constants(params)
+        self.tau_v = tau_v
+        if rest_speed is None:
+            rest_speed = max(0.002, 4.0 * self.speed_noise(period))
+        if not (math.isfinite(rest_speed) and rest_speed >= 0):
+            raise ValueError(f"rest_speed = {rest_speed!r}: must be >= 0 m/s")
+        self.rest_speed = rest_speed
+
+    def speed_noise(self, period: float = 1e-3) -> float:
+        """Standard deviation (m/s) of V̂ per component from joint quantisation alone."""
+        q_R = (self.L1 + self.L2) * 2 * math.pi / min(self._jc)
+        a = 1.0 - math.exp(-period / self.tau_v)
+        return math.sqrt(2.0) * q_R / math.sqrt(12.0) / period * math.sqrt(a / (2.0 - a))
+
+    def initial_state(self, tangent: Vec3) -> EstimatorState:
+        """At rest, with ``tangent`` as the last valid direction (e.g. the path's)."""
+        return EstimatorState(None, (0.0, 0.0, 0.0), tangent)
+
+    def step(
+        self, state: EstimatorState, sample: RawSample, dt: float
+    ) -> tuple[EstimatorState, Estimate]:
+        """One period: the estimate from ``sample`` with the measured period ``dt``."""
+        theta = angles_from_counts(sample.joint_counts, self._jc, self._jd, self._jo)
+        phi = angles_from_counts(sample.steering_counts, self._sc, self._sd, self._so)
+        t1, t2, t3 = theta
+        L1, L2 = self.L1, self.L2
+        w = L2 * math.sin(t2 + t3) + L1 * math.cos(t2)
+        R = (L2 * math.cos(t2 + t3) - L1 * math.sin(t2), math.sin(t1) * w, math.cos(t1) * w)
+        prev = state.position
+        vx, vy, vz = state.velocity
+        if prev is not None and dt > 0:
+            a = 1.0 - math.exp(-dt / self.tau_v)
+            vx += a * ((R[0] - prev[0]) / dt - vx)
+            vy += a * ((R[1] - prev[1]) / dt - vy)
+            vz += a * ((R[2] - prev[2]) / dt - vz)
+        m = allowed_motion(self._k, t1, t2, t3, phi[0], phi[1], phi[2])
+        tangent = state.tangent
+        speed = 0.0
+        vn = math.sqrt(vx * vx + vy * vy + vz * vz)
+        moving = vn > self.rest_speed and not m.singular
+        if moving:
+            ux, uy, uz = m.vx / m.nv, m.vy / m.nv, m.vz / m.nv
+            along = ux * vx + uy * vy + uz * vz
+            if along < 0:
+                ux, uy, uz, along = -ux, -uy, -uz, -along
+            tangent = (ux, uy, uz)
+            speed = along
+        tx, ty, tz = self._tare
+        fs = sample.force_L2
+        force = force_B_from_L2(theta, (fs[0] - tx, fs[1] - ty, fs[2] - tz))
+        est = Estimate(sample.t, theta, R, phi, tangent, speed, moving, force, m.sigma, -m.det)
+        return EstimatorState(R, (vx, vy, vz), tangent), est
+
+
+class TruthEstimator:
+    """Test-only: θ, R, T and U from the simulated plant's truth (``truth()`` callable);
+    φ and the force still from the sample. Used to check the cycle against the
+    pre-refactor simulator, which fed the laws the plant's truth."""
+
+    __slots__ = ("_enc", "_truth", "push")
+
+    def __init__(
+        self,
+        params: RobotParams,
+        truth: Callable[[], Truth],
+        push: Callable[[float], float] | None = None,
+    ) -> None:
+        self._enc = EncoderEstimator(params)
+        self._truth = truth
+        #: the pre-refactor feed: with the handle at rest, the speed the person intends at
+        #: the sample's time, ``push(t)`` (None: the true speed, 0 at rest)
+        self.push = push
+
+    def initial_state(self, tangent: Vec3) -> EstimatorState:
+        """As :meth:`EncoderEstimator.initial_state`."""
+        return self._enc.initial_state(tangent)
+
+    def step(
+        self, state: EstimatorState, sample: RawSample, dt: float
+    ) -> tuple[EstimatorState, Estimate]:
+        """The encoder estimate with θ, R, T, U replaced by the truth."""
+        state, est = self._enc.step(state, sample, dt)
+        tr = self._truth()
+        speed = self.push(sample.t) if self.push is not None and tr.speed <= 0 else tr.speed
+        return state, est._replace(
+            theta=tr.theta,
+            position=tr.position,
+            tangent=tr.tangent,
+            speed=speed,
+            moving=tr.speed > 0,
+        )

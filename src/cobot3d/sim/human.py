@@ -1,0 +1,83 @@
+"""The person at the handle, as a stream of :class:`~cobot3d.types.HumanInput` per period.
+
+:class:`PushingOperator` wants the speed of a :class:`~cobot3d.sim.operator.SpeedProfile`,
+pushes along the handle's direction of travel with a wandering lateral error
+(:class:`~cobot3d.sim.operator.PushWander`, an Ornstein–Uhlenbeck process drawn *as the
+run goes*, in seeded chunks — the same numbers as drawing the whole run at once) and, for
+the dynamic plant, turns that into a force through a
+:class:`~cobot3d.sim.operator.ForceOperator`. The person sees the handle (the plant's
+true state); nothing of this reaches the controller except through the sensors.
+Memory is bounded: one chunk of normals at a time.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Protocol
+
+import numpy as np
+
+from cobot3d.sim.operator import ForceOperator, PushWander, SpeedProfile
+from cobot3d.types import HumanInput, Vec3
+
+__all__ = ["Human", "PushingOperator"]
+
+ZERO3: Vec3 = (0.0, 0.0, 0.0)
+_CHUNK = 4096
+
+
+class Human(Protocol):
+    """A source of human input, one call per control period."""
+
+    def reset(self) -> None:
+        """Back to the start of the run (the same seed gives the same inputs)."""
+
+    def input(self, t: float, speed: float, direction: Vec3) -> HumanInput:
+        """The input for the period starting at ``t``, seeing the handle move at
+        ``speed`` (m/s, signed along ``direction``)."""
+
+
+class PushingOperator:
+    """Speed profile + wandering push (+ force for the dynamic plant); see module doc."""
+
+    __slots__ = ("_a", "_b", "_buf", "_i", "_rng", "_state", "force", "period", "speed", "wander")
+
+    def __init__(
+        self,
+        speed: SpeedProfile,
+        wander: PushWander,
+        period: float,
+        force: ForceOperator | None = None,
+    ) -> None:
+        self.speed, self.wander, self.force, self.period = speed, wander, force, period
+        self._a = math.exp(-period / wander.tau)
+        self._b = wander.sigma * math.sqrt(1.0 - self._a * self._a)
+        self.reset()
+
+    def reset(self) -> None:
+        """Restart the seeded stream."""
+        self._rng = np.random.default_rng(self.wander.seed)
+        self._buf: list[list[float]] = []
+        self._i = 0
+        self._state = ZERO3
+
+    def _lateral(self) -> Vec3:
+        if self.wander.sigma == 0:
+            return ZERO3
+        if self._i >= len(self._buf):
+            self._buf = self._rng.standard_normal((_CHUNK, 3)).tolist()
+            self._i = 0
+        n = self._buf[self._i]
+        self._i += 1
+        a, b = self._a, self._b
+        x, y, z = self._state
+        self._state = (a * x + b * n[0], a * y + b * n[1], a * z + b * n[2])
+        return self._state
+
+    def input(self, t: float, speed: float, direction: Vec3) -> HumanInput:
+        """U(t), the lateral push error and (dynamic plant) the force."""
+        u = self.speed(t)
+        lateral = self._lateral()
+        if self.force is None:
+            return HumanInput(u, lateral, ZERO3)
+        return HumanInput(u, lateral, self.force.force(u, speed, direction, lateral))

@@ -1,0 +1,44 @@
+"""The one control cycle against the pre-refactor simulator's trajectories.
+
+``tests/data/golden/*.npz`` were recorded by the simulator whose loop body was the cycle
+(commit 083217b, ``make_golden.py``). Fed the plant's truth (the test-only
+``TruthEstimator``, with the old feed of the person's intended speed while the handle is
+at rest), the new cycle must reproduce them to 1e-9 m; with the real estimator (encoders,
+steering, clock only) the on-path time within ±0.2 s and the p5/p95 error band within
+±0.5 mm of the golden run (the issue's bounds).
+"""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cobot3d.record.metrics import run_metrics
+from cobot3d.scenario import load_scenario
+from cobot3d.sim import simulate
+
+GOLDEN = Path(__file__).parent / "data" / "golden"
+NAMES = ["thesis-5.2", "thesis-5.4", "thesis-6.3", "thesis-6.4", "line", "dynamic-circle"]
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_cycle_with_the_truth_reproduces_the_golden_trajectory(name):
+    g = np.load(GOLDEN / f"{name}.npz")
+    r = simulate(load_scenario(name).simulation, estimator="truth")
+    assert r.position.shape == g["position_m"].shape
+    np.testing.assert_allclose(r.position, g["position_m"], rtol=0, atol=1e-9)
+    # the old log's steering row i was the wheels *after* step i (φ(tᵢ₊₁) beside R(tᵢ));
+    # the new log takes every value of row i at tᵢ
+    np.testing.assert_allclose(r.steering_true[1:], g["steering_true_rad"][:-1], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_cycle_with_the_estimator_stays_within_the_golden_bands(name):
+    g = np.load(GOLDEN / f"{name}.npz")
+    sc = load_scenario(name)
+    r = simulate(sc.simulation)
+    m = run_metrics(r, sc.thesis)
+    assert m["on_path_s"] == pytest.approx(float(g["on_path_s"]), abs=0.2)
+    band = m["error_after_convergence_mm"]
+    assert band["p5"] == pytest.approx(float(g["band_p5_mm"]), abs=0.5)
+    assert band["p95"] == pytest.approx(float(g["band_p95_mm"]), abs=0.5)
