@@ -28,7 +28,14 @@ from cobot3d.sim.actuators import SteeringMotors
 from cobot3d.sim.operator import ForceOperator, PushWander, SpeedProfile
 from cobot3d.sim.runner import DynamicConfig, Simulation
 
-__all__ = ["Scenario", "builtin_scenarios", "load_scenario", "scenario_dir"]
+__all__ = [
+    "Scenario",
+    "builtin_scenarios",
+    "load_scenario",
+    "scenario_dir",
+    "scenario_from_dict",
+    "sim_robot_from_config",
+]
 
 Pos = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNeg = Annotated[float, Field(ge=0, allow_inf_nan=False)]
@@ -179,6 +186,24 @@ class Scenario:
         self.simulation = simulation
         self.thesis = thesis
         self.source = source
+        #: the scenario's mapping after overrides (what logs and CONFIGURE carry)
+        self.resolved: dict[str, Any] = {}
+        #: the robot file's text when the scenario names one (None: the prototype)
+        self.robot_toml: str | None = None
+
+    @property
+    def meta(self) -> dict[str, Any]:
+        """Log metadata of a run of this scenario."""
+        from cobot3d import __version__
+
+        return {
+            "scenario": self.resolved,
+            "robot_toml": self.robot_toml,
+            "thesis": self.thesis,
+            "title": self.title,
+            "cobot3d_version": __version__,
+            "seed": self.resolved.get("operator", {}).get("seed", 0),
+        }
 
     def __repr__(self) -> str:
         return f"Scenario({self.name!r})"
@@ -236,12 +261,38 @@ def load_scenario(source: str | FilePath, overrides: dict[str, Any] | None = Non
     overrides = overrides or {}
     if overrides:
         data = apply_overrides(data, overrides)
-    raw = validate_mapping(path, text, data, _ScenarioFile, frozenset(overrides))
+    return _build(path, text, data, frozenset(overrides))
+
+
+def scenario_from_dict(
+    data: dict[str, Any], robot_toml: str | None = None, where: str = "<scenario>"
+) -> Scenario:
+    """Rebuild a scenario from its resolved mapping (``Scenario.resolved``, as a log's
+    metadata or a plant's CONFIGURE message carries it); ``robot_toml`` is the robot
+    file's text when the scenario names a robot file rather than ``"prototype"``."""
+    data = dict(data)
+    if robot_toml is not None:
+        import tempfile
+
+        with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as f:
+            f.write(robot_toml)
+        data["robot"] = f.name
+        try:
+            return _build(FilePath(where), "", data, frozenset())
+        finally:
+            FilePath(f.name).unlink(missing_ok=True)
+    return _build(FilePath(where), "", data, frozenset())
+
+
+def _build(path: FilePath, text: str, data: dict[str, Any], overridden: frozenset[str]) -> Scenario:
+    raw = validate_mapping(path, text, data, _ScenarioFile, overridden)
 
     def where(key: str) -> str:
         line = key_line(text, key)
         return f"{path}:{line}" if line else str(path)
 
+    resolved = dict(data)
+    robot_toml: str | None = None
     if raw.robot == "prototype":
         robot = Robot.prototype()
     else:
@@ -249,6 +300,8 @@ def load_scenario(source: str | FilePath, overrides: dict[str, Any] | None = Non
         if not robot_path.is_absolute():
             robot_path = path.parent / robot_path
         robot = Robot.from_toml(robot_path)
+        resolved["robot"] = str(robot_path.resolve())
+        robot_toml = robot_path.read_text(encoding="utf-8")
     try:
         curve = _build_path(raw.path)
     except PathError as exc:
@@ -309,4 +362,20 @@ def load_scenario(source: str | FilePath, overrides: dict[str, Any] | None = Non
             ),
         ),
     )
-    return Scenario(raw.name, raw.title, sim, raw.thesis.model_dump(), path)
+    sc = Scenario(raw.name, raw.title, sim, raw.thesis.model_dump(), path)
+    sc.resolved = resolved
+    sc.robot_toml = robot_toml
+    return sc
+
+
+def sim_robot_from_config(config: dict[str, Any]) -> Any:
+    """The simulated robot (:class:`cobot3d.hw.sim.SimRobotIO`) a plant process builds from
+    a runner's CONFIGURE message: ``{"scenario": resolved mapping, "robot_toml": text or
+    None}``. Raises :class:`ConfigError` naming the key for a bad configuration."""
+    from cobot3d.sim.runner import build_robot_io
+
+    if not isinstance(config, dict) or "scenario" not in config:
+        raise ConfigError("CONFIGURE: expected an object with a 'scenario' mapping")
+    sc = scenario_from_dict(config["scenario"], config.get("robot_toml"), "<CONFIGURE>")
+    io, _, _ = build_robot_io(sc.simulation)
+    return io
