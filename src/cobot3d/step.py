@@ -77,6 +77,8 @@ class ControlCycle:
         self.last_sample: RawSample | None = None
         self.last_applied: SteeringCommand | None = None
         self.cycles = 0
+        #: the loop's current overrun streak (set by the runtime before each period)
+        self.overrun_streak = 0
 
     def start(self) -> None:
         """Read the first sample and set up the estimator's and the law's state."""
@@ -116,10 +118,12 @@ class ControlCycle:
         self._es, est = self.estimator.step(self._es, sample, dt)
         wd = WatchdogState.ARMED
         if self.watchdog is not None:
-            why = self.watchdog.check(sample, self.last_applied, est.steering, 0)
-            if why is not None:
-                self.enter_safe_state(SafeState.LOCK, t, why)
+            why = self.watchdog.check(
+                sample, self.last_applied, est.steering, self.overrun_streak
+            )
+            if why is not None and self.safe == SafeState.NONE:
                 self.recorder.event(t, EventKind.WATCHDOG, why)
+                self.enter_safe_state(SafeState.LOCK, t, why)
             wd = self.watchdog.state
         ls = self._ls
         if self.safe == SafeState.NONE:

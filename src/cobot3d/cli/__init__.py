@@ -186,6 +186,67 @@ def demo(
     reproduce(None, True, out, None)
 
 
+@app.command()
+def run(
+    scenario: Annotated[str, typer.Argument(help="Scenario file or shipped name.")],
+    io: Annotated[str, typer.Option("--io", help="Robot: sim, or udp://HOST:PORT.")] = "sim",
+    log_file: Annotated[Path, typer.Option("--log", help="Streamed log file (.arrow).")] = Path(
+        "run.arrow"
+    ),
+    duration: Annotated[
+        float | None, typer.Option(help="Seconds to run (default: the scenario's).")
+    ] = None,
+    telemetry: Annotated[
+        str | None,
+        typer.Option(help="Publish state / accept commands on udp://HOST:PORT."),
+    ] = None,
+    realtime: Annotated[
+        bool, typer.Option("--realtime", help="SCHED_FIFO, mlockall, timer slack if allowed.")
+    ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No status line.")] = False,
+    set_: SetOpt = None,
+) -> None:
+    """Run the controller at 1 kHz against a robot (exit 3: the watchdog stopped it)."""
+    from cobot3d.cli.run import run_robot
+    from cobot3d.scenario import load_scenario
+
+    sc = load_scenario(scenario, _overrides(set_))
+    out = run_robot(sc, io, log_file, duration, telemetry, quiet, realtime)
+    st = out.stats
+    if st is not None:
+        typer.echo(
+            f"{out.cycles} periods run; lateness median {st.lateness_median_s * 1e6:.0f} µs, "
+            f"p99 {st.lateness_p99_s * 1e6:.0f} µs, max {st.lateness_max_s * 1e6:.0f} µs; "
+            f"missed {st.missed}; log {log_file}",
+            err=True,
+        )
+    if out.code:
+        typer.secho(f"{out.reason}", fg=typer.colors.RED, err=True)
+        raise typer.Exit(code=out.code)
+
+
+@app.command()
+def plant(
+    listen: Annotated[str, typer.Option(help="HOST:PORT to listen on (UDP).")] = "127.0.0.1:47100",
+    command_timeout_s: Annotated[
+        float, typer.Option(help="Safe state after this long without a valid command.")
+    ] = 0.05,
+) -> None:
+    """The networked simulated robot (configured by the runner's CONFIGURE)."""
+    from cobot3d.cli.run import serve_plant
+
+    serve_plant(listen, command_timeout_s)
+
+
+def _add_log_app() -> None:
+    from cobot3d.cli.logcmd import log_app
+
+    app.add_typer(log_app, name="log")
+
+
+_add_log_app()
+
+
 def _three(values: list[float], name: str) -> list[float]:
     if len(values) != 3:
         raise typer.BadParameter(f"expected 3 numbers, got {len(values)}", param_hint=name)
