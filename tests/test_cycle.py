@@ -1,0 +1,149 @@
+"""The one control cycle and the simulated robot behind RobotIO: safe states, applied
+commands, substeps, and the watchdog's path to the safe state."""
+
+import math
+
+import numpy as np
+import pytest
+
+from cobot3d.hw.base import lock_setting
+from cobot3d.runlog import MemoryRecorder
+from cobot3d.scenario import load_scenario
+from cobot3d.sim import simulate
+from cobot3d.sim.runner import build_law, build_robot_io
+from cobot3d.estimation import EncoderEstimator
+from cobot3d.step import ControlCycle, columns
+from cobot3d.steering import consistency, sigma_min
+from cobot3d.types import EventKind, Mode, SafeState, SteeringCommand, Timing
+
+SC = load_scenario("thesis-6.3", {"run.duration_s": 1.0})
+
+
+def _io(sc=SC):
+    io, s_p, tangent = build_robot_io(sc.simulation)
+    io.configure()
+    io.activate()
+    return io, s_p, tangent
+
+
+def test_timing_needs_an_integer_number_of_substeps():
+    assert Timing(1e-3, 4).physics_step == pytest.approx(2.5e-4)
+    with pytest.raises(ValueError, match=r"physics_substeps = 2.5: must be an integer"):
+        Timing(1e-3, 2.5)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"control_period = 0: must be in \(0, 0.1\] s"):
+        Timing(0)
+
+
+@pytest.mark.parametrize("current", [(0.1, 0.2, 0.3), (1.4, -1.7, 3.0), (-0.7, 0.8, 0.76)])
+def test_lock_setting_is_maximally_inconsistent_and_near(current):
+    lock = lock_setting(current)
+    assert abs(float(consistency(np.array(lock)))) == pytest.approx(1.0)
+    assert float(sigma_min(SC.simulation.robot.params, np.array(lock))) == pytest.approx(1.0)
+    assert max(abs(a - b) for a, b in zip(lock, current, strict=True)) <= math.pi / 2 + 1e-12
+
+
+def test_lock_brakes_the_handle_within_the_rate_limit():
+    io, _, _ = _io()
+    rmax, dt = io.plant.params.steering_rate_max, io.timing.control_period
+    io.safe_state(SafeState.LOCK)
+    prev = io.state.motors.angle
+    cmd = SteeringCommand(prev, (0.0, 0.0, 0.0))
+    applied = []
+    for _ in range(400):
+        a = io.write(cmd)
+        applied.append(a.steering)
+    steps = np.abs(np.diff(np.array([prev, *applied]), axis=0))
+    assert np.max(steps) <= rmax * dt + 1e-12  # the target moves within the rate limit
+    target = lock_setting(prev)
+    np.testing.assert_allclose(applied[-1], target, atol=1e-12)
+    # the wheels follow and the handle, pushed at the person's speed, barely moves
+    assert io.truth().sigma > 0.5
+    x0 = io.truth().position
+    for _ in range(200):
+        io.write(cmd)
+    moved = np.linalg.norm(np.subtract(io.truth().position, x0))
+    assert moved < 1e-3 * 0.2 * 0.1  # < 0.1 % of what a free push would move in 0.2 s
+    io.rearm()
+    assert io.write(SteeringCommand((0.1, 0.2, 0.3), (0.0, 0.0, 0.0))).steering == (0.1, 0.2, 0.3)
+
+
+def test_hold_freezes_the_steering_and_nan_is_never_applied():
+    io, _, _ = _io()
+    before = io.state.motors.angle
+    bad = SteeringCommand((math.nan, 0.0, 0.0), (0.0, math.inf, 0.0))
+    a = io.write(bad)
+    assert all(math.isfinite(v) for v in a.steering + a.rates) and io.rejected == 1
+    io.safe_state(SafeState.HOLD)
+    a = io.write(SteeringCommand((1.0, 1.0, 1.0), (5.0, 5.0, 5.0)))
+    np.testing.assert_allclose(a.steering, io.state.motors.angle, atol=0.05)
+    assert a.rates == (0.0, 0.0, 0.0)
+    assert len(before) == 3
+
+
+def test_substeps_converge_to_the_single_step_run():
+    base = load_scenario("thesis-5.4", {"run.duration_s": 2.0}).simulation
+    import dataclasses
+
+    one = simulate(base)
+    four = simulate(dataclasses.replace(base, physics_substeps=4))
+    # kinematic plant, smooth path: the difference is the plant's O(h) integration error
+    assert np.max(np.abs(one.position - four.position)) < 1e-4
+
+
+class _TripOnce:
+    """A watchdog stand-in that trips at period 100."""
+
+    state = 0
+
+    def __init__(self):
+        self.k = 0
+
+    def check(self, sample, applied, steering, streak):
+        self.k += 1
+        if self.k == 100:
+            self.state = 1
+            return "test trip"
+        return None
+
+    def rearm(self):
+        self.state = 0
+
+
+def test_a_watchdog_trip_puts_the_robot_in_lock_and_logs_it():
+    sim = SC.simulation
+    io, s_p, tangent = _io()
+    rec = MemoryRecorder()
+    rec.open(columns(True), {})
+    est = EncoderEstimator(sim.robot.params, io.home())
+    cycle = ControlCycle(
+        build_law(sim), est, io, rec, s_p0=s_p, tangent0=tangent, truth=io.truth,
+        watchdog=_TripOnce(),
+    )
+    cycle.start()
+    for k in range(300):
+        cycle(k, k * 1e-3, 1e-3)
+    rec.close()
+    log = rec.log
+    assert log is not None and len(log) == 300
+    mode = log["mode"]
+    assert np.all(mode[:99] == Mode.PATH) and np.all(mode[99:] == Mode.SAFE)
+    assert np.all(log["safe_state"][99:] == SafeState.LOCK)
+    kinds = [e.kind for e in log.events]
+    assert EventKind.WATCHDOG in kinds and EventKind.SAFE_STATE in kinds
+    assert np.all(np.isfinite(log["steering_applied_rad"]))
+    cycle.rearm(0.3)
+    assert io.safe == SafeState.NONE
+
+
+def test_every_row_is_taken_at_one_instant():
+    """Row i: the sample at tᵢ and the truth at tᵢ (the old log mixed R(tᵢ) with φ(tᵢ₊₁))."""
+    r = simulate(SC.simulation)
+    log = r.log
+    assert log is not None
+    # the measured steering is the true steering quantised to the encoder (same instant)
+    q = 2 * math.pi / SC.simulation.robot.params.sensors.steering_counts_per_rev[0]
+    assert np.max(np.abs(log["steering_meas_rad"] - log["steering_true_rad"])) <= q / 2 + 1e-12
+    # and the estimated position is FK of the quantised joints at the same instant
+    qj = 2 * math.pi / SC.simulation.robot.params.sensors.joint_counts_per_rev[0]
+    assert np.max(np.abs(log["theta_rad"] - log["theta_true_rad"])) <= qj / 2 + 1e-12
+    assert len(log) == r.cycles == round(SC.simulation.duration / SC.simulation.dt)
