@@ -76,7 +76,8 @@ class ControlCycle:
         self._append = recorder.append
         self.last_sample: RawSample | None = None
         self.last_applied: SteeringCommand | None = None
-        self.cycles = 0
+        self.cycles = 0  #: periods elapsed (the last period's index + 1; missed ones count)
+        self.rows = 0  #: periods run (= rows logged)
         #: the loop's current overrun streak (set by the runtime before each period)
         self.overrun_streak = 0
 
@@ -185,6 +186,7 @@ class ControlCycle:
                     self.recorder.event(t, EventKind.JOINT_LIMIT, "the arm stopped (joint limit)")
         self._append(row)
         self.cycles = k + 1
+        self.rows += 1
         end = self.path_end
         if end is not None and ls.s_p >= end:
             self.reached_end = True

@@ -306,7 +306,7 @@ def run_robot(
             slot.unlink()
         if not quiet:
             sys.stderr.write("\n")
-    return RunOutcome(code, reason, stats, 0 if cycle is None else cycle.cycles)
+    return RunOutcome(code, reason, stats, 0 if cycle is None else cycle.rows)
 
 
 def serve_plant(listen: str, command_timeout_s: float = 0.05) -> None:

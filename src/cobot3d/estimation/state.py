@@ -56,6 +56,7 @@ class EncoderEstimator:
         "_jc",
         "_jd",
         "_jo",
+        "_dt_a",
         "_k",
         "_sc",
         "_sd",
@@ -89,6 +90,7 @@ class EncoderEstimator:
         self._tare = se.force_tare_n
         self._k = motion_constants(params)
         self.tau_v = tau_v
+        self._dt_a = (period, 1.0 - math.exp(-period / tau_v))  # the filter gain at dt
         if rest_speed is None:
             rest_speed = max(0.002, 4.0 * self.speed_noise(period))
         if not (math.isfinite(rest_speed) and rest_speed >= 0):
@@ -118,7 +120,11 @@ class EncoderEstimator:
         prev = state.position
         vx, vy, vz = state.velocity
         if prev is not None and dt > 0:
-            a = 1.0 - math.exp(-dt / self.tau_v)
+            if dt == self._dt_a[0]:
+                a = self._dt_a[1]
+            else:
+                a = 1.0 - math.exp(-dt / self.tau_v)
+                self._dt_a = (dt, a)
             vx += a * ((R[0] - prev[0]) / dt - vx)
             vy += a * ((R[1] - prev[1]) / dt - vy)
             vz += a * ((R[2] - prev[2]) / dt - vz)
@@ -136,7 +142,12 @@ class EncoderEstimator:
             speed = along
         tx, ty, tz = self._tare
         fs = sample.force_L2
-        force = force_B_from_L2(theta, (fs[0] - tx, fs[1] - ty, fs[2] - tz))
+        fx, fy, fz = fs[0] - tx, fs[1] - ty, fs[2] - tz
+        force = (
+            force_B_from_L2(theta, (fx, fy, fz))
+            if fx != 0.0 or fy != 0.0 or fz != 0.0
+            else (0.0, 0.0, 0.0)
+        )
         est = Estimate(sample.t, theta, R, phi, tangent, speed, moving, force, m.sigma, -m.det)
         return EstimatorState(R, (vx, vy, vz), tangent), est
 

@@ -60,6 +60,7 @@ class SimRobotIO:
         self.power_on_counts = power_on_counts
         p = plant.params
         self._lo, self._hi = p.steering_limits
+        self._limited = self._lo > -math.inf or self._hi < math.inf
         self._rmax = p.steering_rate_max
         self._x: Any = None
         self._cycles = 0
@@ -119,6 +120,14 @@ class SimRobotIO:
         """The plant state (for tests and viewers)."""
         return self._x
 
+    def _fast_ok(self, cmd: SteeringCommand) -> bool:
+        """No safe state, no steering limits, every value finite: applied as it is."""
+        if self._safe or self._limited:
+            return False
+        (a1, a2, a3), (r1, r2, r3) = cmd
+        # a NaN or an infinity makes the sum non-finite (inf - inf is NaN)
+        return math.isfinite(a1 + a2 + a3 + r1 + r2 + r3)
+
     def _applied(self, cmd: SteeringCommand) -> SteeringCommand:
         safe = self._safe
         if safe != SafeState.NONE:
@@ -143,7 +152,7 @@ class SimRobotIO:
 
     def write(self, command: SteeringCommand) -> SteeringCommand:
         """Apply ``command`` (limited, module docstring) and advance one period."""
-        applied = self._applied(command)
+        applied = command if self._fast_ok(command) else self._applied(command)
         self._last = applied
         x = self._x
         t = self._cycles * self.timing.control_period

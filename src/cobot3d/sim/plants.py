@@ -111,6 +111,8 @@ class _PlantBase:
         joints = counts_from_angles(x.theta, jc, jd, joint_offsets)
         steer = counts_from_angles(x.motors.angle, sc, sd, so)
         fx, fy, fz = x.force
+        if fx == 0.0 and fy == 0.0 and fz == 0.0:
+            return RawSample(t, seq, joints, steer, tare, 0)
         (a, b, c), (d, e, f), (g, hh, i) = R_BL2(x.theta)
         F_L2 = (  # R_BL2ᵀ F_B
             a * fx + d * fy + g * fz + tare[0],
