@@ -102,8 +102,9 @@ class RunLog:
 
     def rows(self) -> F64:
         """The log as one ``(n, total width)`` array, columns in ``spec`` order."""
-        parts = [self.columns[name].reshape(len(self), -1) for name, _ in self.spec]
-        return np.hstack(parts) if parts else np.empty((0, 0))
+        n = len(self)
+        parts = [self.columns[name].reshape(n, width) for name, width in self.spec]
+        return np.hstack(parts) if parts else np.empty((n, 0))
 
 
 class MemoryRecorder:
