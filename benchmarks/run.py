@@ -249,6 +249,9 @@ def main() -> None:
     )
     console.print(imp)
     simulation_benchmarks(console)
+    import realtime
+
+    realtime.main()
 
 
 def simulation_benchmarks(console: Console) -> None:
@@ -277,7 +280,7 @@ def simulation_benchmarks(console: Console) -> None:
             f"{ours_best:.0f}×",
             f"{ref:.1f}×",
             f"{ours_med / ref:.0f}×",
-            "≥ 50×",
+            "≥ 50× real time",
         )
     console.print(table)
     with tempfile.TemporaryDirectory() as tmp:

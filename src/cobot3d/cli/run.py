@@ -44,6 +44,7 @@ class RunOutcome:
     reason: str
     stats: Any
     cycles: int
+    link: Any = None  #: the robot link's statistics (UDP: round trips, faults)
 
 
 class StatusHook:
@@ -199,8 +200,8 @@ def run_robot(
     watchdog = Watchdog(
         WatchdogConfig(
             period_s=period,
-            joint_counts_per_rev=min(se.joint_counts_per_rev),
-            steering_counts_per_rev=min(se.steering_counts_per_rev),
+            joint_counts_per_rev=max(se.joint_counts_per_rev),
+            steering_counts_per_rev=max(se.steering_counts_per_rev),
         )
     )
     path = sim.path
@@ -306,7 +307,8 @@ def run_robot(
             slot.unlink()
         if not quiet:
             sys.stderr.write("\n")
-    return RunOutcome(code, reason, stats, 0 if cycle is None else cycle.rows)
+    link = io.stats() if hasattr(io, "stats") else None
+    return RunOutcome(code, reason, stats, 0 if cycle is None else cycle.rows, link)
 
 
 def serve_plant(listen: str, command_timeout_s: float = 0.05) -> None:
