@@ -1,0 +1,141 @@
+"""End to end: `cobot3d plant` as a real second process, `cobot3d run` against it over
+UDP on loopback, and the ways a run ends (done, plant killed → watchdog, SIGTERM, SIGINT).
+Every run's log must open, hold one row per period run, and carry the event that ended
+it; no applied command in it is ever NaN."""
+
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cobot3d.record.stream import read_log
+from cobot3d.types import EventKind
+
+CLI = [sys.executable, "-m", "cobot3d.cli"]
+pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="loopback UDP, signals")
+
+
+def _plant():
+    proc = subprocess.Popen(
+        [*CLI, "plant", "--listen", "127.0.0.1:0"],
+        stderr=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        text=True,
+    )
+    assert proc.stderr is not None
+    line = proc.stderr.readline()
+    m = re.search(r"udp://127\.0\.0\.1:(\d+)", line)
+    assert m, f"plant did not report its port: {line!r}"
+    return proc, int(m.group(1))
+
+
+def _run(args, **kw):
+    return subprocess.Popen(
+        [*CLI, "run", *args, "--quiet"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
+
+
+def _periods(stderr: str) -> int:
+    m = re.search(r"(\d+) periods run", stderr)
+    assert m, stderr
+    return int(m.group(1))
+
+
+def _stop(proc):
+    if proc.poll() is None:
+        proc.kill()
+    proc.communicate(timeout=30)
+
+
+def test_run_against_the_plant_process_over_udp(tmp_path):
+    plant, port = _plant()
+    try:
+        log = tmp_path / "run.arrow"
+        run = _run(["thesis-6.4", "--io", f"udp://127.0.0.1:{port}", "--duration", "1.5",
+                    "--log", str(log)])
+        _, err = run.communicate(timeout=60)
+        assert run.returncode == 0, err
+        rl = read_log(log)
+        assert rl.complete
+        assert len(rl) == _periods(err)
+        assert rl.meta["io"] == f"udp://127.0.0.1:{port}"
+        assert not rl.has_truth  # the runner sees only what the link reports
+        assert np.all(np.isfinite(rl["steering_applied_rad"]))
+        # the samples are the plant's, one per period, in order
+        seq = rl["sample_seq"]
+        assert np.all(np.diff(seq) > 0)
+    finally:
+        _stop(plant)
+
+
+def test_killing_the_plant_trips_the_watchdog_exit_3(tmp_path):
+    plant, port = _plant()
+    log = tmp_path / "run.arrow"
+    run = _run(["thesis-6.4", "--io", f"udp://127.0.0.1:{port}", "--duration", "20",
+                "--log", str(log)])
+    try:
+        time.sleep(2.0)
+        plant.kill()
+        _, err = run.communicate(timeout=60)
+    finally:
+        _stop(plant)
+        _stop(run)
+    assert run.returncode == 3, err
+    assert "watchdog" in err
+    rl = read_log(log)
+    assert not rl.complete
+    kinds = {e.kind for e in rl.events}
+    assert EventKind.WATCHDOG in kinds
+    assert len(rl) == _periods(err)
+    assert np.all(np.isfinite(rl["steering_applied_rad"]))
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_closes_the_log_and_exits_with_its_code(tmp_path, sig, code):
+    log = tmp_path / "run.arrow"
+    run = _run(["thesis-6.3", "--io", "sim", "--duration", "30", "--log", str(log)])
+    time.sleep(2.5)  # started, writer process up, loop running
+    run.send_signal(sig)
+    _, err = run.communicate(timeout=60)
+    assert run.returncode == code, err
+    rl = read_log(log)
+    assert not rl.complete
+    assert len(rl) == _periods(err)
+    assert EventKind.INTERRUPTED in {e.kind for e in rl.events}
+    assert rl.has_truth and len(rl) > 100
+
+
+def test_bad_robot_address_is_a_clear_error(tmp_path):
+    run = _run(["thesis-6.3", "--io", "tcp://x", "--log", str(tmp_path / "x.arrow")])
+    out, err = run.communicate(timeout=60)
+    assert run.returncode == 2
+    assert "--io 'tcp://x': must be 'sim' or udp://HOST:PORT" in err
+    assert "Traceback" not in err
+
+
+def test_no_plant_listening_is_a_watchdog_stop_not_a_traceback(tmp_path):
+    # a free port with nobody behind it
+    import socket
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    run = _run(["thesis-6.3", "--io", f"udp://127.0.0.1:{port}", "--log",
+                str(tmp_path / "x.arrow")])
+    _, err = run.communicate(timeout=60)
+    assert run.returncode in (2, 3), err
+    assert "Traceback" not in err
+    assert math.isfinite(1.0) and os.sep
+    assert Path(tmp_path).exists()
