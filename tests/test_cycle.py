@@ -6,14 +6,14 @@ import math
 import numpy as np
 import pytest
 
+from cobot3d.estimation import EncoderEstimator
 from cobot3d.hw.base import lock_setting
 from cobot3d.runlog import MemoryRecorder
 from cobot3d.scenario import load_scenario
 from cobot3d.sim import simulate
 from cobot3d.sim.runner import build_law, build_robot_io
-from cobot3d.estimation import EncoderEstimator
-from cobot3d.step import ControlCycle, columns
 from cobot3d.steering import consistency, sigma_min
+from cobot3d.step import ControlCycle, columns
 from cobot3d.types import EventKind, Mode, SafeState, SteeringCommand, Timing
 
 SC = load_scenario("thesis-6.3", {"run.duration_s": 1.0})
@@ -94,6 +94,7 @@ class _TripOnce:
     """A watchdog stand-in that trips at period 100."""
 
     state = 0
+    reason = None
 
     def __init__(self):
         self.k = 0
@@ -101,7 +102,7 @@ class _TripOnce:
     def check(self, sample, applied, steering, streak):
         self.k += 1
         if self.k == 100:
-            self.state = 1
+            self.state, self.reason = 1, "test trip"
             return "test trip"
         return None
 
@@ -116,12 +117,19 @@ def test_a_watchdog_trip_puts_the_robot_in_lock_and_logs_it():
     rec.open(columns(True), {})
     est = EncoderEstimator(sim.robot.params, io.home())
     cycle = ControlCycle(
-        build_law(sim), est, io, rec, s_p0=s_p, tangent0=tangent, truth=io.truth,
+        build_law(sim),
+        est,
+        io,
+        rec,
+        s_p0=s_p,
+        tangent0=tangent,
+        truth=io.truth,
         watchdog=_TripOnce(),
+        stop_on_trip=False,  # stay in the safe state (as with telemetry: wait for a re-arm)
     )
     cycle.start()
     for k in range(300):
-        cycle(k, k * 1e-3, 1e-3)
+        assert cycle(k, k * 1e-3, 1e-3)
     rec.close()
     log = rec.log
     assert log is not None and len(log) == 300

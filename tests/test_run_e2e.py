@@ -62,8 +62,17 @@ def test_run_against_the_plant_process_over_udp(tmp_path):
     plant, port = _plant()
     try:
         log = tmp_path / "run.arrow"
-        run = _run(["thesis-6.4", "--io", f"udp://127.0.0.1:{port}", "--duration", "1.5",
-                    "--log", str(log)])
+        run = _run(
+            [
+                "thesis-6.4",
+                "--io",
+                f"udp://127.0.0.1:{port}",
+                "--duration",
+                "1.5",
+                "--log",
+                str(log),
+            ]
+        )
         _, err = run.communicate(timeout=60)
         assert run.returncode == 0, err
         rl = read_log(log)
@@ -82,8 +91,9 @@ def test_run_against_the_plant_process_over_udp(tmp_path):
 def test_killing_the_plant_trips_the_watchdog_exit_3(tmp_path):
     plant, port = _plant()
     log = tmp_path / "run.arrow"
-    run = _run(["thesis-6.4", "--io", f"udp://127.0.0.1:{port}", "--duration", "20",
-                "--log", str(log)])
+    run = _run(
+        ["thesis-6.4", "--io", f"udp://127.0.0.1:{port}", "--duration", "20", "--log", str(log)]
+    )
     try:
         time.sleep(2.0)
         plant.kill()
@@ -118,7 +128,7 @@ def test_a_signal_closes_the_log_and_exits_with_its_code(tmp_path, sig, code):
 
 def test_bad_robot_address_is_a_clear_error(tmp_path):
     run = _run(["thesis-6.3", "--io", "tcp://x", "--log", str(tmp_path / "x.arrow")])
-    out, err = run.communicate(timeout=60)
+    _, err = run.communicate(timeout=60)
     assert run.returncode == 2
     assert "--io 'tcp://x': must be 'sim' or udp://HOST:PORT" in err
     assert "Traceback" not in err
@@ -132,8 +142,9 @@ def test_no_plant_listening_is_a_watchdog_stop_not_a_traceback(tmp_path):
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
     s.close()
-    run = _run(["thesis-6.3", "--io", f"udp://127.0.0.1:{port}", "--log",
-                str(tmp_path / "x.arrow")])
+    run = _run(
+        ["thesis-6.3", "--io", f"udp://127.0.0.1:{port}", "--log", str(tmp_path / "x.arrow")]
+    )
     _, err = run.communicate(timeout=60)
     assert run.returncode in (2, 3), err
     assert "Traceback" not in err

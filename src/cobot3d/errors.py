@@ -8,9 +8,11 @@ Geometric errors carry the signed distance to the limit that was crossed, so a c
 from __future__ import annotations
 
 __all__ = [
+    "LINK_FAULT_KINDS",
     "Cobot3dError",
     "ConfigError",
     "JointLimitError",
+    "LinkFault",
     "LockedError",
     "SingularityError",
     "WorkspaceError",
@@ -83,3 +85,25 @@ class LockedError(Cobot3dError):
         super().__init__(message)
         self.delta = delta
         self.tolerance = tolerance
+
+
+#: The kinds of :class:`LinkFault`.
+LINK_FAULT_KINDS = ("timeout", "stale", "duplicate", "out_of_order", "corrupt", "closed", "version")
+
+
+class LinkFault(Cobot3dError):
+    """The robot link failed to deliver a valid, current answer in time.
+
+    ``kind``: ``"timeout"`` (no answer before the deadline), ``"stale"`` (only answers to
+    older requests arrived), ``"duplicate"`` / ``"out_of_order"`` (a sample whose sequence
+    number does not increase), ``"corrupt"`` (a packet failing its checks), ``"closed"``
+    (link not configured, closed, refused, or the plant has no session) or ``"version"``
+    (the plant speaks another protocol or configuration version). The control cycle
+    catches it: the watchdog trips and the robot is put in the safe state.
+    """
+
+    def __init__(self, kind: str, message: str = "") -> None:
+        if kind not in LINK_FAULT_KINDS:
+            raise ValueError(f"LinkFault kind {kind!r}: must be one of {LINK_FAULT_KINDS}")
+        super().__init__(f"robot link {kind}: {message}" if message else f"robot link {kind}")
+        self.kind = kind

@@ -21,6 +21,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from cobot3d.errors import LinkFault
 from cobot3d.types import (
     LOG_COLUMNS,
     TRUTH_COLUMNS,
@@ -61,14 +62,19 @@ class ControlCycle:
         truth: Callable[[], Truth] | None = None,
         path_end: float | None = None,
         watchdog: Any = None,
+        stop_on_trip: bool = True,
     ) -> None:
         self.law, self.estimator, self.io, self.recorder = law, estimator, io, recorder
         self.truth = truth
         self.path_end = path_end
         self.watchdog = watchdog
+        self.stop_on_trip = stop_on_trip
         self.safe = SafeState.NONE
+        #: why the cycle asked to stop: None (still running), "path_end", or the watchdog's
+        #: reason (a link fault or a tripped check)
+        self.stop_reason: str | None = None
+        self.tripped = False
         self.reached_end = False
-        self.stopped_reason: str | None = None
         self._s_p0, self._tangent0 = s_p0, tangent0
         self._es: Any = None
         self._ls: Any = None
@@ -102,29 +108,50 @@ class ControlCycle:
         if self.safe != SafeState.NONE:
             self.io.rearm()
             self.safe = SafeState.NONE
+            self.tripped = False
             if self.watchdog is not None:
                 self.watchdog.rearm()
             self.recorder.event(t, EventKind.REARM, "re-armed")
 
+    def _link_lost(self, t: float, exc: LinkFault) -> bool:
+        """The robot link failed: trip, try to put the robot in LOCK, stop the run."""
+        why = f"link {exc.kind}: {exc}"
+        if self.watchdog is not None:
+            why = self.watchdog.link_fault(exc.kind) or why
+        self.recorder.event(t, EventKind.WATCHDOG, f"{why} ({exc})")
+        try:
+            self.enter_safe_state(SafeState.LOCK, t, why)
+        except Exception as again:  # the link is gone: the plant's own timeout locks it
+            self.safe = SafeState.LOCK
+            self.recorder.event(
+                t, EventKind.SAFE_STATE, f"lock: left to the robot's own timeout ({again})"
+            )
+        self.tripped = True
+        self.stop_reason = why
+        return False
+
     def __call__(self, k: int, t: float, dt: float, lateness: float = 0.0) -> bool:
         """Run period ``k`` at controller time ``t`` with measured period ``dt``; return
-        False when the run should stop (an open path's end)."""
+        False when the run should stop (an open path's end; a link fault; a watchdog trip
+        when ``stop_on_trip``) — :attr:`stop_reason` says which."""
         c0 = time.perf_counter()
         io = self.io
         if k == 0 and self._first is not None:
             sample, self._first = self._first, None
         else:
-            sample = io.read()
+            try:
+                sample = io.read()
+            except LinkFault as exc:
+                return self._link_lost(t, exc)
         truth = self.truth() if self.truth is not None else None
         self._es, est = self.estimator.step(self._es, sample, dt)
         wd = WatchdogState.ARMED
         if self.watchdog is not None:
-            why = self.watchdog.check(
-                sample, self.last_applied, est.steering, self.overrun_streak
-            )
+            why = self.watchdog.check(sample, self.last_applied, est.steering, self.overrun_streak)
             if why is not None and self.safe == SafeState.NONE:
                 self.recorder.event(t, EventKind.WATCHDOG, why)
                 self.enter_safe_state(SafeState.LOCK, t, why)
+                self.tripped = True
             wd = self.watchdog.state
         ls = self._ls
         if self.safe == SafeState.NONE:
@@ -134,7 +161,10 @@ class ControlCycle:
         else:
             cmd = SteeringCommand(est.steering, ZERO3)  # replaced by the robot's safe command
             mode = Mode.SAFE
-        applied = io.write(cmd)
+        try:
+            applied = io.write(cmd)
+        except LinkFault as exc:
+            return self._link_lost(t, exc)
         self.last_sample, self.last_applied = sample, applied
         p1, p2, p3 = est.steering
         c1, c2, c3 = math.cos(p1), math.cos(p2), math.cos(p3)
@@ -187,9 +217,13 @@ class ControlCycle:
         self._append(row)
         self.cycles = k + 1
         self.rows += 1
+        if self.tripped and self.stop_on_trip:
+            self.stop_reason = str(self.watchdog.reason if self.watchdog else "tripped")
+            return False
         end = self.path_end
         if end is not None and ls.s_p >= end:
             self.reached_end = True
+            self.stop_reason = "path_end"
             self.recorder.event(t, EventKind.PATH_END, "the open path's end was reached")
             return False
         return True

@@ -15,6 +15,7 @@ Exit codes (docs/contracts): 0 done; 3 stopped by the watchdog (the log says why
 
 from __future__ import annotations
 
+import contextlib
 import math
 import signal
 import struct
@@ -26,7 +27,7 @@ from multiprocessing.shared_memory import SharedMemory
 from pathlib import Path
 from typing import Any
 
-__all__ = ["RunOutcome", "StatusHook", "run_robot", "serve_plant"]
+__all__ = ["RunOutcome", "StatusHook", "run_robot", "serve_plant", "watchdog_config"]
 
 _SLOT = struct.Struct("<QQ")  # (command sequence, command code)
 _CODES = {"stop": 1, "rearm": 2, "mode": 3}
@@ -107,6 +108,23 @@ class StatusHook:
                 _SLOT.pack_into(self._slot.buf, 0, self._seq, code)
 
 
+def watchdog_config(sim: Any) -> Any:
+    """The watchdog's bounds for the robot of ``sim``: encoder jumps from the robot's
+    encoders and 1.5 × its steering rate limit (ideal actuators — the thesis's
+    simulations — turn in one period, so their steering-jump bound is lifted)."""
+    from cobot3d.runtime.watchdog import WatchdogConfig
+
+    p = sim.robot.params
+    se = p.sensors
+    ideal = sim.motors.ideal
+    return WatchdogConfig(
+        period_s=sim.dt,
+        joint_counts_per_rev=max(se.joint_counts_per_rev),
+        steering_counts_per_rev=max(se.steering_counts_per_rev),
+        max_steering_speed_rad_s=1e6 if ideal else 1.5 * p.steering_rate_max,
+    )
+
+
 def _start_reference(sim: Any) -> tuple[float, tuple[float, float, float]]:
     path = sim.path
     x0, y0, z0 = sim.start
@@ -126,15 +144,14 @@ def run_robot(
 ) -> RunOutcome:
     """Run ``scenario``'s controller against the robot ``io_url`` (see module doc)."""
     from cobot3d.estimation.state import EncoderEstimator
-    from cobot3d.hw.protocol import LinkFault
     from cobot3d.record.ring import RingRecorder
     from cobot3d.record.stream import ArrowStreamRecorder
     from cobot3d.runtime.clock import MonotonicClock
     from cobot3d.runtime.loop import DeadlineLoop
-    from cobot3d.runtime.watchdog import Watchdog, WatchdogConfig
+    from cobot3d.runtime.watchdog import Watchdog
     from cobot3d.sim.runner import build_law, build_robot_io
     from cobot3d.step import ControlCycle, columns
-    from cobot3d.types import EventKind, SafeState, WatchdogState, log_column_names
+    from cobot3d.types import EventKind, SafeState, log_column_names
 
     sim = scenario.simulation
     period = sim.dt
@@ -196,14 +213,7 @@ def run_robot(
         "start_time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
     law = build_law(sim)
-    se = params.sensors
-    watchdog = Watchdog(
-        WatchdogConfig(
-            period_s=period,
-            joint_counts_per_rev=max(se.joint_counts_per_rev),
-            steering_counts_per_rev=max(se.steering_counts_per_rev),
-        )
-    )
+    watchdog = Watchdog(watchdog_config(sim))
     path = sim.path
     end = None if path.closed else path.length - 1e-9
     rt_messages: list[str] = []
@@ -239,6 +249,7 @@ def run_robot(
             truth=truth,
             path_end=end,
             watchdog=watchdog,
+            stop_on_trip=tel_addr is None,
         )
         cycle.start()
         recorder.event(0.0, EventKind.START, f"run {scenario.name} against {io_url}")
@@ -247,19 +258,13 @@ def run_robot(
         def body(k: int, t: float, dt: float, late: float) -> bool:
             nonlocal seen
             cycle.overrun_streak = loop.streak
-            try:
-                go = cycle(k, t, dt, late)
-            except LinkFault as exc:
-                why = watchdog.link_fault(exc.kind) or f"link: {exc.kind}"
-                recorder.event(t, EventKind.WATCHDOG, f"{why}: {exc}")
-                try:
-                    cycle.enter_safe_state(SafeState.LOCK, t, why)
-                except Exception:  # the link is gone: the plant's own timeout locks it
-                    recorder.event(t, EventKind.SAFE_STATE, "lock: left to the plant's timeout")
-                stop_reason.append((3, f"watchdog: {why} ({exc})"))
-                return False
-            if watchdog.state == WatchdogState.TRIPPED and tel_addr is None:
-                stop_reason.append((3, f"watchdog: {watchdog.reason}"))
+            go = cycle(k, t, dt, late)
+            if not go:
+                why = cycle.stop_reason
+                if why == "path_end":
+                    stop_reason.append((0, "the open path's end was reached"))
+                else:
+                    stop_reason.append((3, f"watchdog: {why}"))
                 return False
             if slot is not None and k % 50 == 0:
                 s, c = _SLOT.unpack_from(slot.buf, 0)
@@ -270,9 +275,7 @@ def run_robot(
                         return False
                     if c == _CODES["rearm"]:
                         cycle.rearm(t)
-            if not go:
-                stop_reason.append((0, "the open path's end was reached"))
-            return go
+            return True
 
         stats = loop.run(body, duration=duration)
         if stop_reason:
@@ -287,20 +290,14 @@ def run_robot(
         t_end = loop.cycles * period
         if code in (130, 143):
             recorder.event(t_end, EventKind.INTERRUPTED, reason)
-            try:
+            with contextlib.suppress(Exception):
                 io.safe_state(SafeState.HOLD)
-            except Exception:
-                pass
         if code == 3:
             recorder.event(t_end, EventKind.STOP, reason)
-        try:
+        with contextlib.suppress(Exception):
             io.deactivate()
-        except Exception:
-            pass
-        try:
+        with contextlib.suppress(Exception):
             io.close()
-        except Exception:
-            pass
         recorder.close(complete=code == 0)
         if slot is not None:
             slot.close()

@@ -38,7 +38,7 @@ from enum import IntEnum
 from math import isfinite
 from typing import NamedTuple
 
-from cobot3d.errors import Cobot3dError
+from cobot3d.errors import LINK_FAULT_KINDS, Cobot3dError, LinkFault
 from cobot3d.types import RawSample, SteeringCommand, Vec3
 
 __all__ = [
@@ -92,7 +92,6 @@ MAX_CONFIG_BYTES = 60_000
 MAX_MESSAGE_BYTES = 1024
 
 PROTOCOL_ERROR_KINDS = ("crc", "magic", "version", "size", "type", "payload")
-LINK_FAULT_KINDS = ("timeout", "stale", "duplicate", "out_of_order", "corrupt", "closed", "version")
 
 
 class ProtocolError(Cobot3dError):
@@ -109,24 +108,6 @@ class ProtocolError(Cobot3dError):
         if kind not in PROTOCOL_ERROR_KINDS:
             raise ValueError(f"ProtocolError kind {kind!r}: must be one of {PROTOCOL_ERROR_KINDS}")
         super().__init__(f"{kind}: {message}" if message else kind)
-        self.kind = kind
-
-
-class LinkFault(Cobot3dError):
-    """The robot link failed to deliver a valid, current answer in time.
-
-    ``kind``: ``"timeout"`` (no answer before the deadline), ``"stale"`` (only answers to
-    older requests arrived), ``"duplicate"`` / ``"out_of_order"`` (a sample whose sequence
-    number does not increase), ``"corrupt"`` (a packet failing its checks), ``"closed"``
-    (link not configured, closed, refused, or the plant has no session) or ``"version"``
-    (the plant speaks another protocol or configuration version). The runtime watchdog
-    catches it and enters the safe state.
-    """
-
-    def __init__(self, kind: str, message: str = "") -> None:
-        if kind not in LINK_FAULT_KINDS:
-            raise ValueError(f"LinkFault kind {kind!r}: must be one of {LINK_FAULT_KINDS}")
-        super().__init__(f"robot link {kind}: {message}" if message else f"robot link {kind}")
         self.kind = kind
 
 
