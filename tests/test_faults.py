@@ -12,12 +12,12 @@ import math
 import numpy as np
 import pytest
 
+from cobot3d.cli.run import watchdog_config
 from cobot3d.errors import LinkFault
 from cobot3d.estimation import EncoderEstimator
 from cobot3d.runlog import MemoryRecorder
 from cobot3d.runtime.clock import FakeClock
 from cobot3d.runtime.loop import DeadlineLoop
-from cobot3d.cli.run import watchdog_config
 from cobot3d.runtime.watchdog import Watchdog
 from cobot3d.scenario import load_scenario
 from cobot3d.sim.runner import build_law, build_robot_io
@@ -109,7 +109,7 @@ FAULTS = [
 
 @pytest.mark.parametrize("fault", FAULTS)
 def test_each_fault_ends_in_the_safe_state_with_the_event_logged(fault):
-    cycle, io, rec, wd = _cycle(fault)
+    cycle, io, rec, _wd = _cycle(fault)
     k = 0
     while k < 3000 and cycle(k, k * 1e-3, 1e-3):
         k += 1
@@ -145,7 +145,7 @@ def test_after_a_trip_the_lock_is_driven_within_the_rate_limit_and_rearm_resumes
 
 
 def test_an_overrun_streak_trips_the_watchdog():
-    cycle, io, rec, wd = _cycle(None)
+    cycle, io, _rec, wd = _cycle(None)
     clock = FakeClock()
     loop = DeadlineLoop(clock, 1e-3)
 

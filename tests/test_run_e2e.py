@@ -150,3 +150,48 @@ def test_no_plant_listening_is_a_watchdog_stop_not_a_traceback(tmp_path):
     assert "Traceback" not in err
     assert math.isfinite(1.0) and os.sep
     assert Path(tmp_path).exists()
+
+
+def test_telemetry_streams_state_and_accepts_a_stop(tmp_path):
+    import socket
+
+    from cobot3d.runtime.telemetry import TelemetryClient
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    log = tmp_path / "run.arrow"
+    run = _run(
+        [
+            "thesis-6.3",
+            "--io",
+            "sim",
+            "--duration",
+            "30",
+            "--log",
+            str(log),
+            "--telemetry",
+            f"udp://127.0.0.1:{port}",
+        ]
+    )
+    states = []
+    try:
+        with TelemetryClient(("127.0.0.1", port)) as client:
+            deadline = time.monotonic() + 20
+            while time.monotonic() < deadline and len(states) < 20:
+                client.subscribe()
+                msg = client.receive(timeout=0.2)
+                if msg is not None and msg.get("type") == "state":
+                    states.append(msg)
+            client.command("stop")
+            _, err = run.communicate(timeout=30)
+    finally:
+        _stop(run)
+    assert len(states) >= 20, err
+    assert {"t_s", "guide_error_m", "watchdog"} <= set(states[-1])
+    seqs = [m["seq"] for m in states]
+    assert seqs == sorted(seqs)
+    assert run.returncode == 0, err
+    rl = read_log(log)
+    assert rl.complete and len(rl) == _periods(err)

@@ -163,16 +163,35 @@ def test_reproduce_writes_figures_metrics_and_report(tmp_path):
             assert f"({run}/{f}.png)" in report
         m = json.loads((tmp_path / run / "metrics.json").read_text())
         for key in (
+            "name",
+            "controller",
+            "simulated_s",
+            "realtime_factor",
+            "error_mm",
             "error_after_convergence_mm",
             "t_reach_s",
+            "t_settle_s",
+            "guide_error_mm",
+            "by_mode",
+            "events",
             "steering_cmd",
+            "steering_meas",
+            "steering_true",
             "wall_time_s",
             "on_path_s",
         ):
             assert key in m
-        assert set(m["t_reach_s"]) == {"20mm", "5mm", "1mm"}
+        assert set(m["t_reach_s"]) == set(m["t_settle_s"]) == {"20mm", "5mm", "1mm"}
+        assert m["wall_time_s"] > 0 and m["events"]["START"] == 1
         log = np.load(tmp_path / run / "log.npz")
         assert log["t_s"].shape[0] == log["position_m"].shape[0] > 1000
+        # the streamed log: the same rows, the scenario in its metadata
+        from cobot3d.record.stream import read_log
+
+        streamed = read_log(tmp_path / run / "log.arrow")
+        assert streamed.complete and streamed.meta["scenario_name"] == run
+        np.testing.assert_array_equal(streamed["position_true_m"], log["position_m"])
+        np.testing.assert_array_equal(streamed["position_m"], log["position_est_m"])
         from scipy.io import loadmat
 
         mat = loadmat(tmp_path / run / "log.mat")
@@ -221,6 +240,12 @@ def test_ctrl_c_during_reproduce_keeps_the_partial_run(tmp_path):
     log = np.load(tmp_path / "thesis-6.3" / "log.npz")
     t = log["t_s"]
     assert t.size > 1000 and np.allclose(np.diff(t), 0.001)  # every step up to Ctrl-C
+    from cobot3d.record.stream import read_log
+
+    streamed = read_log(tmp_path / "thesis-6.3" / "log.arrow")  # closed, marked incomplete
+    assert not streamed.complete and len(streamed) == t.size
+    m = json.loads((tmp_path / "thesis-6.3" / "metrics.json").read_text())
+    assert m["interrupted"] and m["events"]["INTERRUPTED"] == 1
     assert "Interrupted" in (tmp_path / "report.md").read_text()
 
 

@@ -1,14 +1,19 @@
 """``cobot3d reproduce`` / ``cobot3d simulate``: run scenarios, write figures, metrics, report.
 
-For each scenario: ``DIR/<name>/`` gets the figures (PNG), ``metrics.json`` and the full
-log (``log.npz``, and ``log.mat`` for MATLAB); ``DIR/report.md`` collects every figure
-and a table comparing each metric with what the thesis reports. A general-controller
+For each scenario: ``DIR/<name>/`` gets the streamed log (``log.arrow``, written while the
+run goes, readable with ``cobot3d log info|plot|export``), the figures (PNG),
+``metrics.json`` and the log's exports (``log.npz``, and ``log.mat`` for MATLAB);
+``DIR/report.md`` collects every figure and a table comparing each metric with what the
+thesis reports, ``DIR/summary.json`` every run's metrics. Metrics and figures are
+computed from the run's :class:`~cobot3d.runlog.RunLog` (``cobot3d.record.metrics``,
+``cobot3d.viz.figures``), the same analysis a hardware log gets. A general-controller
 scenario is also run with the projection onto δ = 0 switched the other way, for the
 drift figure (cf. Fig. 5.5).
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import logging
@@ -20,8 +25,10 @@ import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-from cobot3d.record.logs import save_log, save_mat
-from cobot3d.record.metrics import consistency_series, run_metrics
+from cobot3d.record.logs import TeeRecorder, save_log, save_mat
+from cobot3d.record.metrics import consistency_series, path_error, run_metrics
+from cobot3d.record.stream import ArrowStreamRecorder
+from cobot3d.runlog import MemoryRecorder, RunLog
 from cobot3d.scenario import Scenario
 from cobot3d.sim.runner import SimResult, simulate
 from cobot3d.viz.figures import drift_figure, run_figures
@@ -29,6 +36,9 @@ from cobot3d.viz.figures import drift_figure, run_figures
 __all__ = ["run_scenarios"]
 
 log = logging.getLogger("cobot3d.reproduce")
+
+#: the streamed log's file name in a run folder
+STREAM_LOG = "log.arrow"
 
 
 def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None = None) -> Path:
@@ -57,9 +67,11 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
                 sc.simulation.duration,
                 sc.simulation.dt * 1e3,
             )
-            result = simulate(sc.simulation, progress=advance)
-            log.info("%s: %d steps in %.2f s", sc.name, result.t.size, result.wall_time)
-            sections.append(_write_run(sc, result, out / sc.name))
+            run_dir = out / sc.name
+            run_dir.mkdir(parents=True, exist_ok=True)
+            result = _simulate_logged(sc, run_dir / STREAM_LOG, advance)
+            log.info("%s: %d steps in %.2f s", sc.name, result.cycles, result.wall_time)
+            sections.append(_write_run(sc, result, run_dir))
             if result.interrupted:  # Ctrl-C: write what we have, then stop
                 break
     total = time.perf_counter() - wall0
@@ -78,28 +90,57 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
     return report
 
 
+def _simulate_logged(sc: Scenario, stream: Path, progress: Any = None) -> SimResult:
+    """Simulate ``sc``, its rows streamed to ``stream`` and kept in memory; the result's
+    log carries the run's wall time in its metadata (``wall_time_s``)."""
+    memory = MemoryRecorder()
+    tee = TeeRecorder(memory, ArrowStreamRecorder(stream, flush_interval_s=0.1))
+    result = simulate(sc.simulation, progress=progress, recorder=tee, meta=sc.meta)
+    return _with_log(result, memory.log)
+
+
+def _with_log(result: SimResult, runlog: RunLog | None) -> SimResult:
+    if runlog is None:
+        raise RuntimeError("the run's log was not closed")
+    runlog = dataclasses.replace(runlog, meta={**runlog.meta, "wall_time_s": result.wall_time})
+    return dataclasses.replace(result, log=runlog)
+
+
+def _flipped_meta(sc: Scenario) -> dict[str, Any]:
+    """``sc.meta`` with the projection switched the other way (the drift comparison's run)."""
+    meta = copy.deepcopy(sc.meta)
+    controller = dict(meta["scenario"].get("controller", {}))
+    controller["projection"] = not sc.simulation.projection
+    meta["scenario"] = {**meta["scenario"], "controller": controller}
+    return meta
+
+
 def _write_run(sc: Scenario, result: SimResult, out: Path) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
-    error = result.error()
-    metrics = run_metrics(result, sc.thesis, error)
-    files = run_figures(result, out, error)
+    runlog = result.log
+    assert runlog is not None
+    path, params = sc.simulation.path, sc.simulation.robot.params
+    error = path_error(runlog, path)
+    metrics = run_metrics(runlog, path, sc.thesis, error, params)
+    files = run_figures(runlog, out, path, error, params)
     if sc.simulation.controller == "general":
         other = dataclasses.replace(sc.simulation, projection=not sc.simulation.projection)
-        other_result = simulate(other)
+        other_log = simulate(other, meta=_flipped_meta(sc)).log
+        assert other_log is not None
         euler, projected = (
-            (result, other_result) if not sc.simulation.projection else (other_result, result)
+            (runlog, other_log) if not sc.simulation.projection else (other_log, runlog)
         )
-        files["drift"] = drift_figure(euler, projected, out)
+        files["drift"] = drift_figure(euler, projected, out, params)
         metrics["drift_comparison"] = {
             "unprojected_delta_abs_max": float(
-                np.max(np.abs(consistency_series(euler, "cmd")["delta"]))
+                np.max(np.abs(consistency_series(euler, "cmd", params)["delta"]))
             ),
             "projected_delta_abs_max": float(
-                np.max(np.abs(consistency_series(projected, "cmd")["delta"]))
+                np.max(np.abs(consistency_series(projected, "cmd", params)["delta"]))
             ),
         }
-    save_log(result, out / "log.npz")
-    save_mat(result, out / "log.mat")
+    save_log(runlog, out / "log.npz")
+    save_mat(runlog, out / "log.mat")
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2), encoding="utf-8")
     return {"scenario": sc, "metrics": metrics, "files": files, "dir": out, "result": result}
 

@@ -98,14 +98,15 @@ class StatusHook:
             assert self.telemetry is not None
             self._pub = TelemetryPublisher(self.telemetry, rate_hz=50.0).open()
             if self.slot_name is not None:
-                self._slot = SharedMemory(self.slot_name, track=False)
+                self._slot = SharedMemory(self.slot_name)  # the runner unlinks it
         state = {k: row[i] for i, k in enumerate(self.names) if not k.startswith("sample")}
         self._pub.publish(state, now)
         for cmd in self._pub.poll_commands():
             code = _CODES.get(cmd.kind, 0)
-            if code and self._slot is not None:
+            buf = None if self._slot is None else self._slot.buf
+            if code and buf is not None:
                 self._seq += 1
-                _SLOT.pack_into(self._slot.buf, 0, self._seq, code)
+                _SLOT.pack_into(buf, 0, self._seq, code)
 
 
 def watchdog_config(sim: Any) -> Any:
@@ -196,6 +197,7 @@ def run_robot(
     with_truth = truth is not None
     cols = columns(with_truth)
     slot = SharedMemory(create=True, size=_SLOT.size) if tel_addr is not None else None
+    slot_buf = None if slot is None else slot.buf
     hook = StatusHook(
         log_column_names(cols), period, tel_addr, None if slot is None else slot.name, quiet
     )
@@ -266,8 +268,8 @@ def run_robot(
                 else:
                     stop_reason.append((3, f"watchdog: {why}"))
                 return False
-            if slot is not None and k % 50 == 0:
-                s, c = _SLOT.unpack_from(slot.buf, 0)
+            if slot_buf is not None and k % 50 == 0:
+                s, c = _SLOT.unpack_from(slot_buf, 0)
                 if s != seen:
                     seen = s
                     if c == _CODES["stop"]:
@@ -277,7 +279,7 @@ def run_robot(
                         cycle.rearm(t)
             return True
 
-        stats = loop.run(body, duration=duration)
+        loop.run(body, duration=duration)
         if stop_reason:
             code, reason = stop_reason[0]
     except KeyboardInterrupt:
@@ -300,6 +302,7 @@ def run_robot(
             io.close()
         recorder.close(complete=code == 0)
         if slot is not None:
+            slot_buf = None
             slot.close()
             slot.unlink()
         if not quiet:

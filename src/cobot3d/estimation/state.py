@@ -53,10 +53,10 @@ class EncoderEstimator:
     __slots__ = (
         "L1",
         "L2",
+        "_dt_a",
         "_jc",
         "_jd",
         "_jo",
-        "_dt_a",
         "_k",
         "_sc",
         "_sd",

@@ -298,8 +298,8 @@ class DeadlineLoop:
         t0 = now()
         end = t0
         try:
-            k = n = 0
-            t_prev = t0
+            k = n = k_prev = 0
+            late_prev = 0.0
             streak = max_streak = 0
             late_max = comp_max = -math.inf
             while n != max_cycles:
@@ -311,8 +311,10 @@ class DeadlineLoop:
                 sleep_until(deadline)
                 t = now()
                 lateness = t - deadline
-                dt_meas = t - t_prev if n else period
-                t_prev = t
+                # = t − t_prev, written as whole periods + the change in lateness so that a
+                # clock on its deadlines (a FakeClock) measures exactly the period
+                dt_meas = (k - k_prev) * period + (lateness - late_prev) if n else period
+                k_prev, late_prev = k, lateness
                 try:
                     result = body(k, t - t0, dt_meas, lateness)
                 finally:

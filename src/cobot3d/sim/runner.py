@@ -8,7 +8,6 @@ against hardware in ``cobot3d run``.
 
 from __future__ import annotations
 
-import gc
 import math
 import time
 from collections.abc import Callable
@@ -25,6 +24,8 @@ from cobot3d.hw.sim import SimRobotIO
 from cobot3d.paths.base import Path
 from cobot3d.robot import Robot
 from cobot3d.runlog import MemoryRecorder, RunLog
+from cobot3d.runtime.clock import FakeClock
+from cobot3d.runtime.loop import DeadlineLoop
 from cobot3d.sim.actuators import SteeringMotors
 from cobot3d.sim.human import PushingOperator
 from cobot3d.sim.operator import ForceOperator, PushWander, SpeedProfile
@@ -259,22 +260,25 @@ def simulate(
     dt = sim.dt
     interrupted = False
     rec.event(0.0, EventKind.START, f"simulate {sim.name}")
+    # the real-time loop's code on a fake clock: deadlines, measured dt, statistics — as
+    # fast as the machine goes (the loop pauses the cyclic GC: nothing in the cycle makes
+    # reference cycles, and the collector's scans of a growing log would cost ~30 %)
+    loop = DeadlineLoop(FakeClock(), dt)
+    if progress is None:
+        body: Callable[[int, float, float, float], bool] = cycle
+    else:
+
+        def body(k: int, t: float, dt_meas: float, lateness: float) -> bool:
+            if k % every == 0:
+                progress(k / n)
+            return cycle(k, t, dt_meas, lateness)
+
     wall0 = time.perf_counter()
-    # no cyclic-GC pauses inside the fixed-step loop (nothing in it makes reference cycles;
-    # the collector's scans of the growing log would cost ~30 % and add jitter)
-    gc_was_enabled = gc.isenabled()
-    gc.disable()
     try:
-        for i in range(n):
-            if not cycle(i, i * dt, dt):
-                break
-            if progress is not None and i % every == 0:
-                progress(i / n)
+        loop.run(body, cycles=n)
     except KeyboardInterrupt:  # Ctrl-C: keep every sample logged so far
         interrupted = True
     finally:
-        if gc_was_enabled:
-            gc.enable()
         wall = time.perf_counter() - wall0
         if interrupted:
             rec.event(cycle.cycles * dt, EventKind.INTERRUPTED, "interrupted (Ctrl-C)")

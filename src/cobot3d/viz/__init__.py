@@ -1,5 +1,5 @@
-"""Figures of runs (matplotlib, imported lazily inside each function)."""
+"""Figures of runs, drawn from their logs (matplotlib, imported lazily inside each function)."""
 
-from cobot3d.viz.figures import drift_figure, run_figures
+from cobot3d.viz.figures import drift_figure, log_figures, run_figures
 
-__all__ = ["drift_figure", "run_figures"]
+__all__ = ["drift_figure", "log_figures", "run_figures"]
