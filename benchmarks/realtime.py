@@ -49,18 +49,23 @@ def _busy() -> subprocess.Popen[bytes]:
     return subprocess.Popen([sys.executable, "-c", code])
 
 
-def _plant() -> tuple[subprocess.Popen[str], int]:
+def _plant() -> tuple[subprocess.Popen[bytes], int]:
+    """A plant process; its stderr goes to a file (a pipe nobody drains would block it)."""
     import re
 
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "cobot3d.cli", "plant", "--listen", "127.0.0.1:0"],
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    assert proc.stderr is not None
-    m = re.search(r":(\d+)", proc.stderr.readline())
-    assert m
-    return proc, int(m.group(1))
+    err = Path(tempfile.mkstemp(suffix=".log")[1])
+    with err.open("wb") as f:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "cobot3d.cli", "plant", "--listen", "127.0.0.1:0"],
+            stderr=f,
+        )
+    for _ in range(200):
+        m = re.search(r"udp://127\.0\.0\.1:(\d+)", err.read_text())
+        if m:
+            return proc, int(m.group(1))
+        time.sleep(0.05)
+    proc.kill()
+    raise RuntimeError(f"the plant did not start: {err.read_text()}")
 
 
 def loop_lateness(console: Console) -> None:

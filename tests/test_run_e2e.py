@@ -22,18 +22,20 @@ CLI = [sys.executable, "-m", "cobot3d.cli"]
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="loopback UDP, signals")
 
 
-def _plant():
-    proc = subprocess.Popen(
-        [*CLI, "plant", "--listen", "127.0.0.1:0"],
-        stderr=subprocess.PIPE,
-        stdout=subprocess.DEVNULL,
-        text=True,
-    )
-    assert proc.stderr is not None
-    line = proc.stderr.readline()
-    m = re.search(r"udp://127\.0\.0\.1:(\d+)", line)
-    assert m, f"plant did not report its port: {line!r}"
-    return proc, int(m.group(1))
+def _plant(tmp_path):
+    """A plant process; its stderr goes to a file (a pipe nobody drains would block it)."""
+    err = tmp_path / "plant.err"
+    with err.open("wb") as f:
+        proc = subprocess.Popen(
+            [*CLI, "plant", "--listen", "127.0.0.1:0"], stderr=f, stdout=subprocess.DEVNULL
+        )
+    for _ in range(400):
+        m = re.search(r"udp://127\.0\.0\.1:(\d+)", err.read_text())
+        if m:
+            return proc, int(m.group(1))
+        time.sleep(0.05)
+    proc.kill()
+    raise AssertionError(f"plant did not report its port: {err.read_text()!r}")
 
 
 def _run(args, **kw):
@@ -59,7 +61,7 @@ def _stop(proc):
 
 
 def test_run_against_the_plant_process_over_udp(tmp_path):
-    plant, port = _plant()
+    plant, port = _plant(tmp_path)
     try:
         log = tmp_path / "run.arrow"
         run = _run(
@@ -89,7 +91,7 @@ def test_run_against_the_plant_process_over_udp(tmp_path):
 
 
 def test_killing_the_plant_trips_the_watchdog_exit_3(tmp_path):
-    plant, port = _plant()
+    plant, port = _plant(tmp_path)
     log = tmp_path / "run.arrow"
     run = _run(
         ["thesis-6.4", "--io", f"udp://127.0.0.1:{port}", "--duration", "20", "--log", str(log)]

@@ -16,6 +16,7 @@ Exit codes (docs/contracts): 0 done; 3 stopped by the watchdog (the log says why
 from __future__ import annotations
 
 import contextlib
+import gc
 import math
 import signal
 import struct
@@ -113,6 +114,7 @@ def watchdog_config(sim: Any) -> Any:
     """The watchdog's bounds for the robot of ``sim``: encoder jumps from the robot's
     encoders and 1.5 × its steering rate limit (ideal actuators — the thesis's
     simulations — turn in one period, so their steering-jump bound is lifted)."""
+    from cobot3d.hw.base import SampleStatus
     from cobot3d.runtime.watchdog import WatchdogConfig
 
     p = sim.robot.params
@@ -123,6 +125,8 @@ def watchdog_config(sim: Any) -> Any:
         joint_counts_per_rev=max(se.joint_counts_per_rev),
         steering_counts_per_rev=max(se.steering_counts_per_rev),
         max_steering_speed_rad_s=1e6 if ideal else 1.5 * p.steering_rate_max,
+        # a robot that enters its own safe state (e.g. after its command timeout) is a trip
+        fault_status_mask=int(SampleStatus.FAULT | SampleStatus.SAFE_STATE),
     )
 
 
@@ -223,8 +227,21 @@ def run_robot(
         from cobot3d.runtime.rt import apply_realtime
 
         rt_messages = apply_realtime(priority=80, lock_memory=True, timer_slack_ns=1000)
-    io.configure()  # may raise ConfigError (bad CONFIGURE) or LinkFault (no plant)
+    # the writer process first (it takes ~0.3 s to start): the robot link's command
+    # timeout starts with CONFIGURE, so nothing slow may come between it and the loop
     recorder.open(cols, meta)
+    # and a full collection now, the survivors frozen, so that the loop's own collection at
+    # its start is quick (a full one here took tens of ms: past the link's timeout)
+    gc.collect()
+    gc.freeze()
+    try:
+        io.configure()  # may raise ConfigError (bad CONFIGURE) or LinkFault (no plant)
+    except BaseException:
+        recorder.close(complete=False)
+        if slot is not None:
+            slot.close()
+            slot.unlink()
+        raise
     for m in rt_messages:
         recorder.event(0.0, EventKind.START, f"realtime: {m}")
     code, reason = 0, "done"
@@ -301,6 +318,7 @@ def run_robot(
         with contextlib.suppress(Exception):
             io.close()
         recorder.close(complete=code == 0)
+        gc.unfreeze()
         if slot is not None:
             slot_buf = None
             slot.close()

@@ -22,6 +22,7 @@ buffers (``recvfrom_into``, ``pack_into``).
 
 from __future__ import annotations
 
+import gc
 import json
 import logging
 import socket
@@ -366,6 +367,11 @@ class PlantServer:
         self._io = io
         self._peer = addr
         self._last_cmd_seq = pkt.seq
+        # the robot is built: collect once and freeze the survivors, so that the session's
+        # own collections scan only what it allocates (a full collection of a process with
+        # numpy and scipy loaded takes ~10 ms: a period's answer would miss its deadline)
+        gc.collect()
+        gc.freeze()
         self._deadline = monotonic() + self.command_timeout_s
         self._watch = True
         self._safe = SafeState.NONE
@@ -539,3 +545,4 @@ class PlantServer:
         self._peer = None
         self._sessions_ended += 1
         self._close_io(io)
+        gc.unfreeze()  # the session's robot may go: a new session freezes its own

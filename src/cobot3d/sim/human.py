@@ -41,6 +41,7 @@ class PushingOperator:
     """Speed profile + wandering push (+ force for the dynamic plant); see module doc."""
 
     __slots__ = ("_a", "_b", "_buf", "_i", "_rng", "_state", "force", "period", "speed", "wander")
+    # _buf: the current chunk of standard normals, flat (x, y, z, x, y, z, …); _i: next
 
     def __init__(
         self,
@@ -57,21 +58,24 @@ class PushingOperator:
     def reset(self) -> None:
         """Restart the seeded stream."""
         self._rng = np.random.default_rng(self.wander.seed)
-        self._buf: list[list[float]] = []
+        self._buf: list[float] = []
         self._i = 0
         self._state = ZERO3
 
     def _lateral(self) -> Vec3:
         if self.wander.sigma == 0:
             return ZERO3
-        if self._i >= len(self._buf):
-            self._buf = self._rng.standard_normal((_CHUNK, 3)).tolist()
-            self._i = 0
-        n = self._buf[self._i]
-        self._i += 1
+        i = self._i
+        if i >= len(self._buf):
+            # a flat list of floats: no container objects, so no garbage-collector passes
+            # (a chunk of 4096 small lists set off a full collection: ~10 ms in a plant)
+            self._buf = self._rng.standard_normal((_CHUNK, 3)).ravel().tolist()
+            i = 0
+        buf = self._buf
+        self._i = i + 3
         a, b = self._a, self._b
         x, y, z = self._state
-        self._state = (a * x + b * n[0], a * y + b * n[1], a * z + b * n[2])
+        self._state = (a * x + b * buf[i], a * y + b * buf[i + 1], a * z + b * buf[i + 2])
         return self._state
 
     def input(self, t: float, speed: float, direction: Vec3) -> HumanInput:
