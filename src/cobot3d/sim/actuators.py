@@ -80,18 +80,28 @@ class SteeringMotors:
         command holds the motors (velocity 0)."""
         if self.ideal:
             return MotorState(command, feedforward)
-        alpha = 1.0 - math.exp(-dt / self.tau) if self.tau > 0 else 1.0
+        tau = self.tau
+        alpha = 1.0 - math.exp(-dt / tau) if tau > 0 else 1.0
         dv_max, vmax, kp = self.accel_max * dt, self.rate_max, self.kp
-        angles, vels = state
-        new_a, new_v = [], []
-        for k in range(3):
-            vc = feedforward[k] + kp * (command[k] - measured[k])
-            if not math.isfinite(vc):
-                vc = 0.0  # never a NaN or an infinite command to a motor
-            vc = vmax if vc > vmax else (-vmax if vc < -vmax else vc)
-            v0 = vels[k]
-            dv = alpha * (vc - v0)
-            dv = dv_max if dv > dv_max else (-dv_max if dv < -dv_max else dv)
-            new_v.append(v0 + dv)
-            new_a.append(angles[k] + (v0 + 0.5 * dv) * dt)
-        return MotorState((new_a[0], new_a[1], new_a[2]), (new_v[0], new_v[1], new_v[2]))
+        (a1, a2, a3), (v1, v2, v3) = state
+        (c1, c2, c3), (f1, f2, f3) = command, feedforward
+        m1, m2, m3 = measured
+        isfinite = math.isfinite
+        # per wheel (unrolled: this runs every period): velocity command, rate limit,
+        # first-order lag, acceleration limit, angle integrated at the mean velocity
+        vc = f1 + kp * (c1 - m1)
+        vc = 0.0 if not isfinite(vc) else (vmax if vc > vmax else (-vmax if vc < -vmax else vc))
+        d = alpha * (vc - v1)
+        d1 = dv_max if d > dv_max else (-dv_max if d < -dv_max else d)
+        vc = f2 + kp * (c2 - m2)
+        vc = 0.0 if not isfinite(vc) else (vmax if vc > vmax else (-vmax if vc < -vmax else vc))
+        d = alpha * (vc - v2)
+        d2 = dv_max if d > dv_max else (-dv_max if d < -dv_max else d)
+        vc = f3 + kp * (c3 - m3)
+        vc = 0.0 if not isfinite(vc) else (vmax if vc > vmax else (-vmax if vc < -vmax else vc))
+        d = alpha * (vc - v3)
+        d3 = dv_max if d > dv_max else (-dv_max if d < -dv_max else d)
+        return MotorState(
+            (a1 + (v1 + 0.5 * d1) * dt, a2 + (v2 + 0.5 * d2) * dt, a3 + (v3 + 0.5 * d3) * dt),
+            (v1 + d1, v2 + d2, v3 + d3),
+        )
