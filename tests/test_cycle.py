@@ -155,3 +155,13 @@ def test_every_row_is_taken_at_one_instant():
     qj = 2 * math.pi / SC.simulation.robot.params.sensors.joint_counts_per_rev[0]
     assert np.max(np.abs(log["theta_rad"] - log["theta_true_rad"])) <= qj / 2 + 1e-12
     assert len(log) == r.cycles == round(SC.simulation.duration / SC.simulation.dt)
+
+
+def test_scenario_physics_substeps_must_be_a_whole_number():
+    from cobot3d.errors import ConfigError
+
+    assert load_scenario("thesis-6.3", {"run.physics_substeps": 4}).simulation.physics_substeps == 4
+    with pytest.raises(ConfigError, match=r"run.physics_substeps = 2.5: Input should be a valid"):
+        load_scenario("thesis-6.3", {"run.physics_substeps": 2.5})
+    with pytest.raises(ConfigError, match=r"run.physics_substeps = 0: Input should be greater"):
+        load_scenario("thesis-6.3", {"run.physics_substeps": 0})

@@ -146,6 +146,9 @@ class _Plant(_Strict):
 class _Run(_Strict):
     duration_s: Pos
     dt_s: Annotated[float, Field(gt=0, le=0.1)] = 0.001
+    # the plant steps dt_s / physics_substeps (an integer: a control period is a whole
+    # number of physics steps)
+    physics_substeps: Annotated[int, Field(ge=1, le=1000)] = 1
 
 
 class _Thesis(_Strict):
@@ -347,6 +350,7 @@ def _build(path: FilePath, text: str, data: dict[str, Any], overridden: frozense
         wander=PushWander(o.wander, o.wander_tau_s, o.seed),
         duration=raw.run.duration_s,
         dt=raw.run.dt_s,
+        physics_substeps=raw.run.physics_substeps,
         projection=c.projection,
         integrator=c.integrator,
         s_p0=None if raw.start.s_mm is None else raw.start.s_mm * 1e-3,

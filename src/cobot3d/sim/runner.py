@@ -83,6 +83,7 @@ class Simulation:
             raise ValueError(f"dt = {self.dt!r}: must be in (0, 0.1] s")
         if not (math.isfinite(self.duration) and self.duration > 0):
             raise ValueError(f"duration = {self.duration!r}: must be > 0 s")
+        Timing(self.dt, self.physics_substeps)  # an integer number of plant steps
 
     @property
     def steps(self) -> int:
