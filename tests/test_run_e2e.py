@@ -186,6 +186,8 @@ def test_telemetry_streams_state_and_accepts_a_stop(tmp_path):
                 msg = client.receive(timeout=0.2)
                 if msg is not None and msg.get("type") == "state":
                     states.append(msg)
+            client.command("estop")
+            time.sleep(0.5)
             client.command("stop")
             _, err = run.communicate(timeout=30)
     finally:
@@ -197,3 +199,6 @@ def test_telemetry_streams_state_and_accepts_a_stop(tmp_path):
     assert run.returncode == 0, err
     rl = read_log(log)
     assert rl.complete and len(rl) == _periods(err)
+    locked = [e for e in rl.events if e.kind == EventKind.SAFE_STATE]
+    assert locked and "emergency stop" in locked[0].message
+    assert rl["safe_state"][-1] == 1  # LOCK until the stop

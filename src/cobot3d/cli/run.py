@@ -31,7 +31,7 @@ from typing import Any
 __all__ = ["RunOutcome", "StatusHook", "run_robot", "serve_plant", "watchdog_config"]
 
 _SLOT = struct.Struct("<QQ")  # (command sequence, command code)
-_CODES = {"stop": 1, "rearm": 2, "mode": 3}
+_CODES = {"stop": 1, "rearm": 2, "mode": 3, "estop": 4}
 
 
 class _Terminated(Exception):
@@ -294,6 +294,8 @@ def run_robot(
                         return False
                     if c == _CODES["rearm"]:
                         cycle.rearm(t)
+                    if c == _CODES["estop"]:
+                        cycle.enter_safe_state(SafeState.LOCK, t, "emergency stop (telemetry)")
             return True
 
         loop.run(body, duration=duration)
@@ -309,6 +311,8 @@ def run_robot(
         t_end = loop.cycles * period
         if code in (130, 143):
             recorder.event(t_end, EventKind.INTERRUPTED, reason)
+        if cycle is not None and cycle.safe == SafeState.NONE:
+            # every run ends with the steering frozen (HOLD) before the drives go off
             with contextlib.suppress(Exception):
                 io.safe_state(SafeState.HOLD)
         if code == 3:

@@ -49,7 +49,8 @@ __all__ = [
 Address = tuple[str, int]
 
 #: The commands a subscriber may send (besides subscribe / unsubscribe).
-COMMANDS: tuple[str, ...] = ("mode", "rearm", "stop")
+#: ``estop``: the safe state LOCK now (the run goes on, locked, until ``rearm`` or ``stop``)
+COMMANDS: tuple[str, ...] = ("mode", "rearm", "stop", "estop")
 
 _MAX_DATAGRAM = 2048  # incoming (commands); states are sent whatever their size
 _MAX_DRAIN = 64  # datagrams read per poll
