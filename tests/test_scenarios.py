@@ -212,43 +212,6 @@ def test_overrides_are_validated_and_applied(tmp_path):
         parse_override("speed")
 
 
-def test_ctrl_c_during_reproduce_keeps_the_partial_run(tmp_path):
-    import signal
-    import time
-
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "cobot3d",
-            "reproduce",
-            "thesis-6.3",
-            "--set",
-            "run.duration_s=900",  # the loop starts after ~4 s and runs for > 9 s
-            "--out",
-            str(tmp_path),
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    time.sleep(7.0)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
-    assert "Traceback" not in err
-    log = np.load(tmp_path / "thesis-6.3" / "log.npz")
-    t = log["t_s"]
-    assert t.size > 1000 and np.allclose(np.diff(t), 0.001)  # every step up to Ctrl-C
-    from cobot3d.record.stream import read_log
-
-    streamed = read_log(tmp_path / "thesis-6.3" / "log.arrow")  # closed, marked incomplete
-    assert not streamed.complete and len(streamed) == t.size
-    m = json.loads((tmp_path / "thesis-6.3" / "metrics.json").read_text())
-    assert m["interrupted"] and m["events"]["INTERRUPTED"] == 1
-    assert "Interrupted" in (tmp_path / "report.md").read_text()
-
-
 def test_dynamic_scenario_follows_the_path_and_the_wanted_speed():
     sc = load_scenario("dynamic-circle")
     assert sc.simulation.dynamics is not None

@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from importlib import resources
 from pathlib import Path as FilePath
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from cobot3d.config import apply_overrides, key_line, read_toml, validate_mapping
 from cobot3d.control.laws import Gains
@@ -159,8 +160,17 @@ class _Thesis(_Strict):
     iac_near_minus_one: str | None = None
 
 
+def _run_name(v: str) -> str:
+    if not re.match(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$", v) or v.endswith(".incomplete"):
+        raise ValueError(
+            "a run name is 1-100 letters, digits, '.', '_' or '-', starting with a letter "
+            "or digit (it names the run's folder: no path separators)"
+        )
+    return v
+
+
 class _ScenarioFile(_Strict):
-    name: str
+    name: Annotated[str, AfterValidator(_run_name)]
     title: str = ""
     robot: str = "prototype"
     path: _AnyPath

@@ -25,6 +25,7 @@ import numpy as np
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
+from cobot3d.cli import outputs
 from cobot3d.record.logs import TeeRecorder, save_log, save_mat
 from cobot3d.record.metrics import consistency_series, path_error, run_metrics
 from cobot3d.record.stream import ArrowStreamRecorder
@@ -41,11 +42,22 @@ log = logging.getLogger("cobot3d.reproduce")
 STREAM_LOG = "log.arrow"
 
 
+class _Terminated(Exception):
+    """SIGTERM arrived (handled like Ctrl-C: partial output kept, marked incomplete)."""
+
+
 def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None = None) -> Path:
-    """Run ``scenarios``; write per-run outputs and ``out/report.md``; return its path."""
+    """Run ``scenarios`` into ``out`` (the run-folder contract of docs/outputs.md): each
+    run is written to ``out/<run>.incomplete/`` and renamed to ``out/<run>/`` once its
+    ``manifest.json`` (written last) is there; ``out/report.md`` and ``summary.json`` are
+    rebuilt from the manifests after each run. ``out`` is locked against a second writer.
+    Returns the report's path; exits 130 / 143 after SIGINT / SIGTERM."""
+    import signal
+
+    import typer
+
     console = console or Console()
-    out.mkdir(parents=True, exist_ok=True)
-    sections: list[dict[str, Any]] = []
+    outputs.prepare_out(out)
     wall0 = time.perf_counter()
     columns = (
         TextColumn("{task.description:<16}"),
@@ -53,40 +65,87 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
         TextColumn("{task.percentage:>5.1f}%"),
         TimeElapsedColumn(),
     )
-    with Progress(*columns, console=console, transient=False) as bar:
-        for sc in scenarios:
-            task = bar.add_task(sc.name, total=1.0)
 
-            def advance(frac: float, task: Any = task) -> None:
-                bar.update(task, completed=frac)
+    def on_term(signum: int, frame: Any) -> None:
+        raise _Terminated
 
-            log.info(
-                "running %s (%s, %.1f s at %g ms)",
-                sc.name,
-                sc.simulation.controller,
-                sc.simulation.duration,
-                sc.simulation.dt * 1e3,
-            )
-            run_dir = out / sc.name
-            run_dir.mkdir(parents=True, exist_ok=True)
-            result = _simulate_logged(sc, run_dir / STREAM_LOG, advance)
-            log.info("%s: %d steps in %.2f s", sc.name, result.cycles, result.wall_time)
-            sections.append(_write_run(sc, result, run_dir))
-            if result.interrupted:  # Ctrl-C: write what we have, then stop
-                break
+    old_term = signal.getsignal(signal.SIGTERM)
+    code = 0
+    done: list[str] = []
+    with outputs.OutLock(out):
+        signal.signal(signal.SIGTERM, on_term)
+        try:
+            with Progress(*columns, console=console, transient=False) as bar:
+                for sc in scenarios:
+                    task = bar.add_task(sc.name, total=1.0)
+
+                    def advance(frac: float, task: Any = task) -> None:
+                        bar.update(task, completed=frac)
+
+                    log.info(
+                        "running %s (%s, %.1f s at %g ms)",
+                        sc.name,
+                        sc.simulation.controller,
+                        sc.simulation.duration,
+                        sc.simulation.dt * 1e3,
+                    )
+                    work = outputs.start_run(out, sc.name)
+                    result = _simulate_logged(sc, work / STREAM_LOG, advance)
+                    log.info("%s: %d steps in %.2f s", sc.name, result.cycles, result.wall_time)
+                    section = _write_run(sc, result, work)
+                    if result.interrupted:  # Ctrl-C in the loop: the partial run stays
+                        code = 130  # in <run>.incomplete/, without a manifest
+                        break
+                    outputs.finish_run(out, sc.name, work, _manifest_extra(sc, section))
+                    done.append(sc.name)
+                    _rebuild_report(out, time.perf_counter() - wall0)
+        except KeyboardInterrupt:
+            code = 130
+        except _Terminated:
+            code = 143
+        finally:
+            signal.signal(signal.SIGTERM, old_term)
+        report = _rebuild_report(out, time.perf_counter() - wall0)
     total = time.perf_counter() - wall0
-    report = out / "report.md"
-    report.write_text(_report(sections, total), encoding="utf-8")
-    (out / "summary.json").write_text(
-        json.dumps({"wall_time_s": total, "runs": [s["metrics"] for s in sections]}, indent=2),
-        encoding="utf-8",
-    )
-    console.print(f"wrote {report} ({len(sections)} runs, {total:.1f} s)")
-    if sections and sections[-1]["result"].interrupted:
-        import typer
+    console.print(f"wrote {report} ({len(done)} of {len(scenarios)} runs, {total:.1f} s)")
+    if code:
+        console.print(
+            f"interrupted: the runs completed are in {out}; the partial run is in "
+            f"{out}/<run>.incomplete/ (no manifest)"
+        )
+        raise typer.Exit(code=code)
+    return report
 
-        console.print(f"interrupted: the partial run and the report are in {out}")
-        raise typer.Exit(code=130)
+
+def _manifest_extra(sc: Scenario, section: dict[str, Any]) -> dict[str, Any]:
+    """What the report needs besides the files: title, thesis, figures, the scenario."""
+    return {
+        "name": sc.name,
+        "title": sc.title,
+        "thesis": sc.thesis,
+        "figures": {k: v.name for k, v in section["files"].items()},
+        "scenario": sc.resolved,
+    }
+
+
+def _rebuild_report(out: Path, total: float) -> Path:
+    """``report.md`` and ``summary.json`` from the complete runs' manifests (atomically)."""
+    from types import SimpleNamespace
+
+    sections = []
+    for run_dir, manifest in outputs.complete_runs(out):
+        metrics = json.loads((run_dir / "metrics.json").read_text(encoding="utf-8"))
+        sc = SimpleNamespace(
+            name=manifest["name"], title=manifest.get("title", ""), thesis=manifest["thesis"]
+        )
+        files = {k: run_dir / v for k, v in manifest.get("figures", {}).items()}
+        sections.append({"scenario": sc, "metrics": metrics, "files": files, "dir": run_dir})
+    report = out / "report.md"
+    outputs.write_atomic(report, _report(sections, total))
+    outputs.write_atomic(
+        out / "summary.json",
+        json.dumps({"wall_time_s": total, "runs": [s["metrics"] for s in sections]}, indent=2),
+    )
     return report
 
 
@@ -116,7 +175,6 @@ def _flipped_meta(sc: Scenario) -> dict[str, Any]:
 
 
 def _write_run(sc: Scenario, result: SimResult, out: Path) -> dict[str, Any]:
-    out.mkdir(parents=True, exist_ok=True)
     runlog = result.log
     assert runlog is not None
     path, params = sc.simulation.path, sc.simulation.robot.params
@@ -141,7 +199,7 @@ def _write_run(sc: Scenario, result: SimResult, out: Path) -> dict[str, Any]:
         }
     save_log(runlog, out / "log.npz")
     save_mat(runlog, out / "log.mat")
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2), encoding="utf-8")
+    outputs.write_atomic(out / "metrics.json", json.dumps(metrics, indent=2))
     return {"scenario": sc, "metrics": metrics, "files": files, "dir": out, "result": result}
 
 
@@ -180,6 +238,8 @@ def _report(sections: list[dict[str, Any]], total: float) -> str:
             f"{m['steering_meas']['iac_near_minus_one_fraction']:.0%} | "
             f"{m['steering_true']['delta_abs_max']:.1e} | {m['realtime_factor']:.0f} |"
         )
+    if not sections:
+        lines.append("| (no complete run yet) |  |  |  |  |  |  |  |  |")
     lines.append("")
     for s in sections:
         sc, m, files = s["scenario"], s["metrics"], s["files"]

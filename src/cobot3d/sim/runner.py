@@ -275,15 +275,18 @@ def simulate(
             return cycle(k, t, dt_meas, lateness)
 
     wall0 = time.perf_counter()
+    finished = False
     try:
         loop.run(body, cycles=n)
+        finished = True
     except KeyboardInterrupt:  # Ctrl-C: keep every sample logged so far
         interrupted = True
     finally:
         wall = time.perf_counter() - wall0
-        if interrupted:
-            rec.event(cycle.cycles * dt, EventKind.INTERRUPTED, "interrupted (Ctrl-C)")
-        rec.close(complete=not interrupted)
+        if not finished:  # Ctrl-C, or anything else that ends the run early (SIGTERM)
+            why = "interrupted (Ctrl-C)" if interrupted else "the run was stopped early"
+            rec.event(cycle.cycles * dt, EventKind.INTERRUPTED, why)
+        rec.close(complete=finished)
         io.deactivate()
         io.close()
     if progress is not None and not interrupted:
