@@ -39,13 +39,16 @@ def test_link2_frame_is_a_rotation_with_y_along_link_2(t1, t2, t3):
     R = np.array(R_BL2((t1, t2, t3)))
     np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
     assert np.linalg.det(R) == pytest.approx(1.0)
-    # y axis (2nd column) along link 2: the handle minus the elbow, normalised
-    elbow = ROBOT.forward_kinematics([t1, t2, t3]) - np.array(
-        ROBOT.forward_kinematics([t1, t2, t3]) - 0
-    )
+    # y axis (2nd column) along link 2, from the elbow to the handle: with link 2's length
+    # scaled to zero the handle sits at the elbow
+    import dataclasses
+
+    short = Robot(dataclasses.replace(P, L2=1e-9))
+    link2 = ROBOT.forward_kinematics([t1, t2, t3]) - short.forward_kinematics([t1, t2, t3])
+    np.testing.assert_allclose(R[:, 1], link2 / np.linalg.norm(link2), atol=1e-6)
     dR = ROBOT.fk_jacobian([t1, t2, t3])[:, 2]  # ∂R/∂θ3 ⊥ link 2, in the arm plane
     assert abs(R[:, 1] @ dR) < 1e-12
-    assert elbow.shape == (3,)
+    np.testing.assert_allclose(R[:, 0] @ dR / np.linalg.norm(dR), np.sign(R[:, 0] @ dR), atol=1e-9)
     F = np.array([1.0, -2.0, 0.5])
     np.testing.assert_allclose(force_B_from_L2((t1, t2, t3), tuple(F)), R @ F, atol=1e-12)
 
@@ -80,10 +83,13 @@ def test_speed_estimate_lag_and_noise_match_the_documented_filter():
     # first-order lag: after k periods V̂ = U (1 − exp(−k dt / τ)), plus encoder noise
     k = np.arange(len(speeds))
     ideal = 0.1 * (1 - np.exp(-k * 1e-3 / est.tau_v))
-    noise = est.speed_noise()
+    noise = est.speed_noise()  # an upper bound: it takes the longest lever arm L1 + L2
     late = k > 10 * est.tau_v / 1e-3
-    assert np.all(np.abs(speeds[late] - ideal[late]) < 6 * noise)
-    assert np.std(speeds[late]) < 2 * noise  # the documented noise gain bounds it
+    assert np.all(np.abs(speeds[late] - ideal[late]) < 5 * noise)
+    assert np.std(speeds[late]) < noise
+    # the lag: one time constant in, 1 − 1/e of the speed
+    k_tau = round(est.tau_v / 1e-3)
+    assert speeds[k_tau] == pytest.approx(0.1 * (1 - math.exp(-1)), abs=5 * noise)
     # the direction is the wheels' allowed one, signed by the motion
     np.testing.assert_allclose(tangents[-1], t, atol=1e-3)  # steering-encoder quantum
 
@@ -123,3 +129,21 @@ def test_homing_offsets_and_direction_are_applied():
     _, e = est.step(est.initial_state((1.0, 0, 0)), RawSample(0.0, 0, counts, sc, (0, 0, 0)), 0)
     np.testing.assert_allclose(e.theta, th, atol=2 * math.pi / n[0])
     np.testing.assert_allclose(e.position, ROBOT.forward_kinematics(e.theta), atol=1e-15)
+
+
+def test_the_estimate_against_the_plants_truth():
+    """A simulated run: the estimated speed against the plant's true speed at constant
+    push (thesis-5.4: 60 mm/s, ideal wheels), the residual within the documented noise."""
+    from cobot3d.scenario import load_scenario
+    from cobot3d.sim import simulate
+
+    sc = load_scenario("thesis-5.4", {"run.duration_s": 4.0})
+    log = simulate(sc.simulation).log
+    noise = EncoderEstimator(P).speed_noise()
+    moving = log["t_s"] > 0.3  # past the start-up transient (60 × τ_v)
+    res = log["speed_est_m_per_s"][moving] - log["handle_speed_m_per_s"][moving]
+    assert abs(res.mean()) < 0.1 * noise  # no bias
+    assert res.std() < noise and np.max(np.abs(res)) < 5 * noise
+    # the direction: the wheels' allowed one, within the steering encoder's resolution
+    cos = np.sum(log["tangent_est"][moving] * log["tangent_true"][moving], axis=1)
+    assert np.min(cos) > math.cos(2 * 2 * math.pi / SE.steering_counts_per_rev[0] * 10)

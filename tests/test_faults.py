@@ -20,6 +20,7 @@ from cobot3d.runtime.clock import FakeClock
 from cobot3d.runtime.loop import DeadlineLoop
 from cobot3d.runtime.watchdog import Watchdog
 from cobot3d.scenario import load_scenario
+from cobot3d.steering import consistency
 from cobot3d.sim.runner import build_law, build_robot_io
 from cobot3d.step import ControlCycle, columns
 from cobot3d.types import EventKind, SafeState
@@ -124,6 +125,56 @@ def test_each_fault_ends_in_the_safe_state_with_the_event_logged(fault):
     assert np.all(np.isfinite(log["steering_applied_rad"]))
     assert np.all(np.isfinite(log["steering_rate_applied_rad_per_s"]))
     assert np.all(np.isfinite(log["steering_cmd_rad"]))
+    if fault not in ("killed", "corrupt"):
+        # the run ends only once the wheels are at the lock setting: the handle is braked
+        delta = float(consistency(np.array(io.state.motors.angle)))
+        assert abs(delta) > 0.95
+
+
+class _NaNLaw:
+    """A law that returns a NaN command from period AT on (a bug, or a singular input)."""
+
+    def __init__(self, law):
+        self.law, self.k = law, 0
+
+    def __getattr__(self, name):
+        return getattr(self.law, name)
+
+    def step(self, state, meas, dt=None):
+        self.k += 1
+        state, cmd = self.law.step(state, meas, dt)
+        if self.k >= AT:
+            cmd = cmd._replace(steering=(math.nan, *cmd.steering[1:]))
+        return state, cmd
+
+
+class _Spy:
+    """Records every command the cycle hands to the robot."""
+
+    def __init__(self, io):
+        self.io, self.sent = io, []
+
+    def __getattr__(self, name):
+        return getattr(self.io, name)
+
+    def write(self, cmd):
+        self.sent.append(cmd)
+        return self.io.write(cmd)
+
+
+def test_a_non_finite_command_is_never_sent_and_locks_the_robot():
+    cycle, io, rec, _ = _cycle(None)
+    cycle.law = _NaNLaw(cycle.law)
+    spy = _Spy(cycle.io)
+    cycle.io = spy
+    k = 0
+    while k < 3000 and cycle(k, k * 1e-3, 1e-3):
+        k += 1
+    assert k < 3000 and cycle.rejected == 1
+    assert all(math.isfinite(v) for c in spy.sent for v in (*c.steering, *c.rates))
+    assert io.safe == SafeState.LOCK
+    rec.close(complete=False)
+    assert any("non_finite" in e.message for e in rec.log.events)
 
 
 def test_after_a_trip_the_lock_is_driven_within_the_rate_limit_and_rearm_resumes():
@@ -137,7 +188,7 @@ def test_after_a_trip_the_lock_is_driven_within_the_rate_limit_and_rearm_resumes
     applied = log["steering_applied_rad"][safe]
     step = np.max(np.abs(np.diff(applied, axis=0)))
     assert step <= io.plant.params.steering_rate_max * 1e-3 + 1e-12
-    # re-arming needs a healthy robot: the NaN force trips it again at once
+    # the fault is cleared, then the operator re-arms: the law runs again
     cycle.io.fault = None
     cycle.rearm(1.5)
     assert io.safe == SafeState.NONE and wd.state == 0

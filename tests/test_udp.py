@@ -706,3 +706,16 @@ def test_plant_in_a_second_process():
     assert proc.returncode == 0, err
     stats = json.loads(out.strip().splitlines()[-1])
     assert stats == {"sessions": 1, "commands": 203, "dropped": {}}
+
+
+def test_a_non_finite_command_is_never_put_on_the_wire():
+    import math as _m
+
+    from cobot3d.hw.udp import UdpRobotIO
+    from cobot3d.types import SteeringCommand
+
+    io = UdpRobotIO(("127.0.0.1", 9), {"scenario": {}})  # nothing is sent: no socket opened
+    with pytest.raises(ValueError, match="refusing to send a non-finite steering command"):
+        io.write(SteeringCommand((_m.nan, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    with pytest.raises(ValueError, match="non-finite"):
+        io.write(SteeringCommand((0.0, 0.0, 0.0), (0.0, _m.inf, 0.0)))

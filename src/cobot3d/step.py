@@ -22,6 +22,7 @@ from collections.abc import Callable
 from typing import Any
 
 from cobot3d.errors import LinkFault
+from cobot3d.safety import lock_setting
 from cobot3d.types import (
     LOG_COLUMNS,
     TRUTH_COLUMNS,
@@ -63,6 +64,7 @@ class ControlCycle:
         path_end: float | None = None,
         watchdog: Any = None,
         stop_on_trip: bool = True,
+        lock_time_s: float = 0.5,
     ) -> None:
         self.law, self.estimator, self.io, self.recorder = law, estimator, io, recorder
         self.truth = truth
@@ -74,7 +76,15 @@ class ControlCycle:
         #: reason (a link fault or a tripped check)
         self.stop_reason: str | None = None
         self.tripped = False
+        self.link_lost = False
         self.reached_end = False
+        #: commands the law produced that were not finite (never sent: the cycle trips)
+        self.rejected = 0
+        self._last_est: Any = None
+        #: after a trip with ``stop_on_trip``: the run ends when the wheels reach the lock
+        #: setting, or at this controller time at the latest
+        self._lock_deadline: float | None = None
+        self._lock_time = lock_time_s
         self._s_p0, self._tangent0 = s_p0, tangent0
         self._es: Any = None
         self._ls: Any = None
@@ -97,38 +107,77 @@ class ControlCycle:
         self._first = sample
 
     def enter_safe_state(self, kind: SafeState, t: float, why: str) -> None:
-        """Put the robot in ``kind`` and log why (the law stops running)."""
+        """Put the robot in ``kind`` and log why (the law stops running). A link fault on
+        the way ends the run (:meth:`_link_lost`) instead of escaping."""
         if self.safe == SafeState.NONE:
-            self.io.safe_state(kind)
-            self.safe = SafeState(kind)
+            self.safe = SafeState(kind)  # first: whatever happens, no law command is sent
             self.recorder.event(t, EventKind.SAFE_STATE, f"{kind.name.lower()}: {why}")
+            try:
+                self.io.safe_state(kind)
+            except LinkFault as exc:
+                self._link_lost(t, exc)
 
     def rearm(self, t: float) -> None:
-        """Leave the safe state (an explicit operator action)."""
-        if self.safe != SafeState.NONE:
+        """Leave the safe state (an explicit operator action). The law starts afresh from
+        where the handle is now (its path parameter from the closest point, the general
+        law's integrator reset), since the handle may have moved while the law was off."""
+        if self.safe == SafeState.NONE or self.link_lost:
+            return
+        try:
             self.io.rearm()
-            self.safe = SafeState.NONE
-            self.tripped = False
-            if self.watchdog is not None:
-                self.watchdog.rearm()
-            self.recorder.event(t, EventKind.REARM, "re-armed")
+        except LinkFault as exc:
+            self._link_lost(t, exc)
+            return
+        self.safe = SafeState.NONE
+        self.tripped = False
+        self._lock_deadline = None
+        if self.watchdog is not None:
+            self.watchdog.rearm()
+        est = self._last_est
+        if est is not None:
+            x, y, z = est.position
+            path = getattr(self.law, "path", None)
+            s_p = self._ls.s_p if path is None else path.closest(x, y, z, self._ls.s_p)
+            self._ls = self.law.initial_state(est, s_p)
+        self.recorder.event(t, EventKind.REARM, "re-armed")
+
+    def trip(self, t: float, why: str) -> None:
+        """Trip from outside the cycle (e.g. the log writer died): event, LOCK; with
+        ``stop_on_trip`` the run ends once the wheels are locked."""
+        if not self.tripped:
+            self.tripped = True
+            self.recorder.event(t, EventKind.WATCHDOG, why)
+            if self.watchdog is not None and hasattr(self.watchdog, "link_fault"):
+                self.watchdog.link_fault("closed")
+            self.enter_safe_state(SafeState.LOCK, t, why)
 
     def _link_lost(self, t: float, exc: LinkFault) -> bool:
-        """The robot link failed: trip, try to put the robot in LOCK, stop the run."""
+        """The robot link failed: trip, try once to put the robot in LOCK, stop the run
+        (the robot's own command timeout locks it if the request does not arrive)."""
+        if self.link_lost:
+            return False
+        self.link_lost = True
         why = f"link {exc.kind}: {exc}"
         if self.watchdog is not None:
             why = self.watchdog.link_fault(exc.kind) or why
         self.recorder.event(t, EventKind.WATCHDOG, f"{why} ({exc})")
-        try:
-            self.enter_safe_state(SafeState.LOCK, t, why)
-        except Exception as again:  # the link is gone: the plant's own timeout locks it
+        if self.safe == SafeState.NONE:
             self.safe = SafeState.LOCK
-            self.recorder.event(
-                t, EventKind.SAFE_STATE, f"lock: left to the robot's own timeout ({again})"
-            )
+            try:
+                self.io.safe_state(SafeState.LOCK)
+                self.recorder.event(t, EventKind.SAFE_STATE, f"lock: {why}")
+            except Exception as again:
+                self.recorder.event(
+                    t, EventKind.SAFE_STATE, f"lock: left to the robot's own timeout ({again})"
+                )
         self.tripped = True
         self.stop_reason = why
         return False
+
+    def _lock_reached(self, steering: Vec3) -> bool:
+        """The wheels are at the lock setting (within 0.05 rad each)."""
+        target = lock_setting(steering)
+        return max(abs(a - b) for a, b in zip(target, steering, strict=True)) < 0.05
 
     def __call__(self, k: int, t: float, dt: float, lateness: float = 0.0) -> bool:
         """Run period ``k`` at controller time ``t`` with measured period ``dt``; return
@@ -153,11 +202,25 @@ class ControlCycle:
                 self.enter_safe_state(SafeState.LOCK, t, why)
                 self.tripped = True
             wd = self.watchdog.state
+        self._last_est = est
         ls = self._ls
         if self.safe == SafeState.NONE:
             ls, cmd = self.law.step(ls, est, dt)
-            self._ls = ls
-            mode = Mode.PATH
+            (a1, a2, a3), (r1, r2, r3) = cmd
+            if math.isfinite(a1 + a2 + a3 + r1 + r2 + r3):
+                self._ls = ls
+                mode = Mode.PATH
+            else:  # never sent: the robot locks instead
+                self.rejected += 1
+                why = f"non_finite: the law's command {cmd.steering}, rates {cmd.rates}"
+                self.recorder.event(t, EventKind.WATCHDOG, why)
+                if self.watchdog is not None:
+                    self.watchdog.link_fault("corrupt")  # latch the watchdog too
+                self.tripped = True
+                self.enter_safe_state(SafeState.LOCK, t, why)
+                ls = self._ls
+                cmd = SteeringCommand(est.steering, ZERO3)
+                mode = Mode.SAFE
         else:
             cmd = SteeringCommand(est.steering, ZERO3)  # replaced by the robot's safe command
             mode = Mode.SAFE
@@ -217,9 +280,16 @@ class ControlCycle:
         self._append(row)
         self.cycles = k + 1
         self.rows += 1
-        if self.tripped and self.stop_on_trip:
-            self.stop_reason = str(self.watchdog.reason if self.watchdog else "tripped")
+        if self.link_lost:
             return False
+        if self.tripped and self.stop_on_trip:
+            # stay in LOCK until the wheels are there (the handle braked), then stop
+            if self._lock_deadline is None:
+                self._lock_deadline = t + self._lock_time
+            if self._lock_reached(est.steering) or t >= self._lock_deadline:
+                reason = self.watchdog.reason if self.watchdog is not None else None
+                self.stop_reason = str(reason or "tripped")
+                return False
         end = self.path_end
         if end is not None and ls.s_p >= end:
             self.reached_end = True

@@ -204,6 +204,9 @@ def run(
         bool, typer.Option("--realtime", help="SCHED_FIFO, mlockall, timer slack if allowed.")
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="No status line.")] = False,
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="Replace an existing --log file.")
+    ] = False,
     set_: SetOpt = None,
 ) -> None:
     """Run the controller at 1 kHz against a robot (exit 3: the watchdog stopped it)."""
@@ -211,7 +214,7 @@ def run(
     from cobot3d.scenario import load_scenario
 
     sc = load_scenario(scenario, _overrides(set_))
-    out = run_robot(sc, io, log_file, duration, telemetry, quiet, realtime)
+    out = run_robot(sc, io, log_file, duration, telemetry, quiet, realtime, overwrite)
     st = out.stats
     if st is not None:
         typer.echo(

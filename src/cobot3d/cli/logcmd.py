@@ -45,8 +45,18 @@ FileArg = Annotated[Path, typer.Argument(help="Log file (.arrow, .npz, .parquet,
 
 def _load(path: Path) -> RunLog:
     from cobot3d.record.exports import load_log
+    from cobot3d.record.stream import LogFileError
 
-    return load_log(path)
+    if not path.exists():
+        raise LogFileError(path, "no such file")
+    if not path.is_file():
+        raise LogFileError(path, "not a file")
+    try:
+        return load_log(path)
+    except Cobot3dError:
+        raise
+    except Exception as exc:  # a malformed file of a known format: one clear line
+        raise LogFileError(path, f"not a readable log ({type(exc).__name__}: {exc})") from None
 
 
 def _name(value: Any) -> str | None:
@@ -120,10 +130,23 @@ def export(
     from cobot3d.record.exports import export_log
 
     target = out if out is not None else file.with_suffix(f".{to.value}")
-    if target.exists() and target.is_dir():
-        raise typer.BadParameter(f"{target}: is a folder; give a file name", param_hint="--out")
+    if target.exists() and not target.is_file():
+        raise typer.BadParameter(
+            f"{target}: exists and is not a regular file (a folder or a device)", param_hint="--out"
+        )
+    if target.suffix != f".{to.value}":
+        raise typer.BadParameter(
+            f"{target}: a {to.value} export must end in .{to.value}", param_hint="--out"
+        )
+    if file.exists() and target.exists() and target.resolve() == file.resolve():
+        raise typer.BadParameter(f"{target}: is the log being exported", param_hint="--out")
+    if not target.parent.is_dir():
+        raise typer.BadParameter(f"{target}: the folder {target.parent} does not exist")
     log = _load(file)
-    written = export_log(log, to.value, target)
+    try:
+        written = export_log(log, to.value, target)
+    except OSError as exc:
+        raise typer.BadParameter(f"{target}: cannot write ({exc.strerror})") from None
     typer.echo(f"wrote {written} ({len(log)} rows)")
 
 
@@ -138,7 +161,10 @@ def plot(
         from cobot3d.viz.figures import log_figures  # type: ignore[attr-defined,unused-ignore]
     except ImportError as exc:
         raise Cobot3dError(f"plotting logs is not available in this cobot3d ({exc})") from None
-    out.mkdir(parents=True, exist_ok=True)
-    written = log_figures(log, out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        written = log_figures(log, out)
+    except OSError as exc:
+        raise typer.BadParameter(f"{out}: cannot write figures there ({exc})") from None
     for name, path in written.items():
         typer.echo(f"{name}: {path}")

@@ -18,10 +18,12 @@ from __future__ import annotations
 import contextlib
 import gc
 import math
+import os
 import signal
 import struct
 import sys
 import time
+from collections import deque
 from dataclasses import dataclass
 from functools import partial
 from multiprocessing.shared_memory import SharedMemory
@@ -30,8 +32,46 @@ from typing import Any
 
 __all__ = ["RunOutcome", "StatusHook", "run_robot", "serve_plant", "watchdog_config"]
 
-_SLOT = struct.Struct("<QQ")  # (command sequence, command code)
+#: the command slot shared with the writer process: (estop count, command seq, command
+#: code). The writer writes the code before the seq; the loop reads seq, code, seq and
+#: takes the command only when both seq reads agree (no torn read). An estop only ever
+#: increments its own word, so no later command can hide it.
+_SLOT = struct.Struct("<QQQ")
 _CODES = {"stop": 1, "rearm": 2, "mode": 3, "estop": 4}
+_MODES = ("PATH", "SAFE")
+_WATCHDOG = ("ARMED", "TRIPPED", "DISARMED")
+
+#: lateness of the rows the writer process saw last (filled by :class:`_TappedRecorder` in
+#: that process, read by :class:`StatusHook` there): a rolling p99 for the status line
+_LATENESS: deque[float] = deque(maxlen=2000)
+
+
+class _TappedRecorder:
+    """The writer process's recorder: the Arrow stream, plus each row's lateness kept for
+    the status line's rolling p99."""
+
+    def __init__(self, path: Path, lateness_index: int) -> None:
+        from cobot3d.record.stream import ArrowStreamRecorder
+
+        self._rec = ArrowStreamRecorder(path)
+        self._i = lateness_index
+
+    def open(self, columns: Any, meta: dict[str, Any]) -> None:
+        """Open the stream."""
+        self._rec.open(columns, meta)
+
+    def append(self, row: tuple[float, ...]) -> None:
+        """Write a row; keep its lateness."""
+        self._rec.append(row)
+        _LATENESS.append(row[self._i])
+
+    def event(self, t: float, kind: int, message: str) -> None:
+        """Write an event."""
+        self._rec.event(t, kind, message)
+
+    def close(self, complete: bool = True) -> None:
+        """Close the stream."""
+        self._rec.close(complete)
 
 
 class _Terminated(Exception):
@@ -49,9 +89,15 @@ class RunOutcome:
     link: Any = None  #: the robot link's statistics (UDP: round trips, faults)
 
 
+def _p99(values: Any) -> float:
+    v = sorted(values)
+    return v[min(len(v) - 1, int(0.99 * len(v)))] if v else math.nan
+
+
 class StatusHook:
-    """Runs in the log-writer process (picklable): a status line at ~5 Hz on stderr and
-    the telemetry feed (publish decimated states; forward commands to the loop)."""
+    """Runs in the log-writer process (picklable): a status line at ~5 Hz on stderr (rate,
+    rolling p99 lateness, mode, error, watchdog) and the telemetry feed (decimated
+    states out, commands forwarded to the loop through the shared slot)."""
 
     def __init__(
         self,
@@ -68,27 +114,28 @@ class StatusHook:
         self._t_status = 0.0
         self._last_n = 0
         self._last_wall = time.monotonic()
+        self._rate = 0.0
         self._seq = 0
-
-    def _index(self, name: str) -> int:
-        return self.names.index(name)
+        self._estops = 0
 
     def __call__(self, row: tuple[float, ...], n: int) -> None:
         """Called by the writer process with the latest row and the row count."""
         ix = {k: self.names.index(k) for k in ("t_s", "guide_error_m", "mode", "watchdog")}
-        late_i = self.names.index("lateness_s")
         now = time.monotonic()
+        if now - self._last_wall >= 0.2:
+            self._rate = (n - self._last_n) / (now - self._last_wall)
+            self._last_n, self._last_wall = n, now
         if self.telemetry is not None:
             self._telemetry(row, ix, now)
         if self.quiet or now - self._t_status < 0.2:
             return
-        rate = (n - self._last_n) / max(now - self._last_wall, 1e-9)
-        self._t_status, self._last_n, self._last_wall = now, n, now
-        wd = ("armed", "TRIPPED", "disarmed")[int(row[ix["watchdog"]]) % 3]
-        mode = ("path", "SAFE")[int(row[ix["mode"]]) % 2]
+        self._t_status = now
+        wd = _WATCHDOG[int(row[ix["watchdog"]]) % 3].lower()
+        mode = _MODES[int(row[ix["mode"]]) % 2].lower()
         sys.stderr.write(
-            f"\rt {row[ix['t_s']]:7.2f} s  rate {rate:6.0f} Hz  late {row[late_i] * 1e6:6.0f} µs"
-            f"  mode {mode:4s}  error {row[ix['guide_error_m']] * 1e3:7.2f} mm  watchdog {wd}  "
+            f"\rt {row[ix['t_s']]:7.2f} s  rate {self._rate:6.0f} Hz  "
+            f"p99 late {_p99(_LATENESS) * 1e6:6.0f} µs  mode {mode:4s}  "
+            f"error {row[ix['guide_error_m']] * 1e3:7.2f} mm  watchdog {wd}  "
         )
         sys.stderr.flush()
 
@@ -100,14 +147,26 @@ class StatusHook:
             self._pub = TelemetryPublisher(self.telemetry, rate_hz=50.0).open()
             if self.slot_name is not None:
                 self._slot = SharedMemory(self.slot_name)  # the runner unlinks it
-        state = {k: row[i] for i, k in enumerate(self.names) if not k.startswith("sample")}
+        state: dict[str, Any] = {
+            k: row[i] for i, k in enumerate(self.names) if not k.startswith("sample")
+        }
+        state["mode_name"] = _MODES[int(row[ix["mode"]]) % 2]
+        state["watchdog_name"] = _WATCHDOG[int(row[ix["watchdog"]]) % 3]
+        state["rate_hz"] = self._rate
+        state["lateness_p99_s"] = _p99(_LATENESS)
         self._pub.publish(state, now)
+        buf = None if self._slot is None else self._slot.buf
         for cmd in self._pub.poll_commands():
             code = _CODES.get(cmd.kind, 0)
-            buf = None if self._slot is None else self._slot.buf
-            if code and buf is not None:
+            if not code or buf is None:
+                continue
+            if cmd.kind == "estop":
+                self._estops += 1
+                struct.pack_into("<Q", buf, 0, self._estops)
+            else:
                 self._seq += 1
-                _SLOT.pack_into(buf, 0, self._seq, code)
+                struct.pack_into("<Q", buf, 16, code)  # the code first, then its seq
+                struct.pack_into("<Q", buf, 8, self._seq)
 
 
 def watchdog_config(sim: Any) -> Any:
@@ -138,6 +197,40 @@ def _start_reference(sim: Any) -> tuple[float, tuple[float, float, float]]:
     return s_p, (ev[3], ev[4], ev[5])
 
 
+def _check_telemetry(telemetry: str) -> tuple[str, int]:
+    """Parse and try to bind the telemetry address now (a clear error, not a run that
+    nothing can stop)."""
+    import socket
+
+    from cobot3d.errors import ConfigError
+    from cobot3d.runtime.telemetry import parse_udp_address as tel_parse
+
+    addr = tel_parse(telemetry)
+    try:
+        fam = socket.AF_INET6 if ":" in addr[0] else socket.AF_INET
+        with socket.socket(fam, socket.SOCK_DGRAM) as sock:
+            sock.bind(addr)
+    except OSError as exc:
+        raise ConfigError(f"--telemetry {telemetry!r}: cannot listen there ({exc})") from None
+    return addr
+
+
+def _check_log(log_path: Path, overwrite: bool) -> Path:
+    from cobot3d.errors import ConfigError
+
+    if log_path.is_dir():
+        raise ConfigError(f"--log {log_path}: is a directory; give a file path (.arrow)")
+    if log_path.suffix != ".arrow":
+        raise ConfigError(f"--log {log_path}: the log is an Arrow stream: name it *.arrow")
+    if not log_path.parent.is_dir():
+        raise ConfigError(f"--log {log_path}: the folder {log_path.parent} does not exist")
+    if not os.access(log_path.parent, os.W_OK):
+        raise ConfigError(f"--log {log_path}: the folder {log_path.parent} is not writable")
+    if log_path.exists() and not overwrite:
+        raise ConfigError(f"--log {log_path}: exists (give --overwrite to replace it)")
+    return log_path
+
+
 def run_robot(
     scenario: Any,
     io_url: str,
@@ -146,67 +239,106 @@ def run_robot(
     telemetry: str | None = None,
     quiet: bool = False,
     realtime: bool = False,
+    overwrite: bool = False,
 ) -> RunOutcome:
-    """Run ``scenario``'s controller against the robot ``io_url`` (see module doc)."""
+    """Run ``scenario``'s controller against the robot ``io_url`` (see module doc).
+
+    Order: every input checked (nothing written for a bad one); the log writer process
+    started; CONFIGURE; real-time settings (after the writer is started, so it does not
+    inherit them); activate, home, the loop. SIGINT / SIGTERM set a flag the loop checks
+    each period (they never interrupt a period half-way). A watchdog trip keeps the
+    cycle running in LOCK until the wheels are at the lock setting, then stops (exit 3);
+    with ``telemetry`` the run stays locked, waiting for ``rearm`` or ``stop`` (exit 3 if
+    it ends locked)."""
+    from cobot3d.errors import ConfigError
+    from cobot3d.sim.runner import build_robot_io
+
+    signals: list[int] = []
+
+    def on_signal(signum: int, frame: Any) -> None:
+        signals.append(signum)
+
+    old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        sim = scenario.simulation
+        if duration is None:
+            duration = sim.duration
+        if not (math.isfinite(duration) and duration > 0):
+            raise ConfigError(f"--duration {duration!r}: must be a finite number of seconds > 0")
+        log_path = _check_log(Path(log_path), overwrite)
+        tel_addr = None if telemetry is None else _check_telemetry(telemetry)
+        truth = None
+        io: Any
+        if io_url == "sim":
+            io, s_p0, tangent0 = build_robot_io(sim)
+            truth = io.truth
+        elif io_url.startswith("udp://"):
+            from cobot3d.hw.udp import UdpRobotIO, parse_udp_address
+
+            io = UdpRobotIO(
+                parse_udp_address(io_url),
+                {"scenario": scenario.resolved, "robot_toml": scenario.robot_toml},
+            )
+            s_p0, tangent0 = _start_reference(sim)
+        else:
+            raise ConfigError(f"--io {io_url!r}: must be 'sim' or udp://HOST:PORT")
+        if signals:
+            raise KeyboardInterrupt
+        return _run(
+            scenario,
+            io,
+            io_url,
+            truth,
+            s_p0,
+            tangent0,
+            log_path,
+            duration,
+            tel_addr,
+            quiet,
+            realtime,
+            signals,
+        )
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
+
+def _run(
+    scenario: Any,
+    io: Any,
+    io_url: str,
+    truth: Any,
+    s_p0: float,
+    tangent0: Any,
+    log_path: Path,
+    duration: float,
+    tel_addr: tuple[str, int] | None,
+    quiet: bool,
+    realtime: bool,
+    signals: list[int],
+) -> RunOutcome:
+    from cobot3d.errors import Cobot3dError, ConfigError, LinkFault
     from cobot3d.estimation.state import EncoderEstimator
     from cobot3d.record.ring import RingRecorder
-    from cobot3d.record.stream import ArrowStreamRecorder
     from cobot3d.runtime.clock import MonotonicClock
     from cobot3d.runtime.loop import DeadlineLoop
     from cobot3d.runtime.watchdog import Watchdog
-    from cobot3d.sim.runner import build_law, build_robot_io
+    from cobot3d.sim.runner import build_law
     from cobot3d.step import ControlCycle, columns
     from cobot3d.types import EventKind, SafeState, log_column_names
 
     sim = scenario.simulation
     period = sim.dt
     params = sim.robot.params
-    truth = None
-    if io_url == "sim":
-        io: Any
-        io, s_p0, tangent0 = build_robot_io(sim)
-        truth = io.truth
-    elif io_url.startswith("udp://"):
-        from cobot3d.hw.udp import UdpRobotIO, parse_udp_address
-
-        io = UdpRobotIO(
-            parse_udp_address(io_url),
-            {"scenario": scenario.resolved, "robot_toml": scenario.robot_toml},
-        )
-        s_p0, tangent0 = _start_reference(sim)
-    else:
-        from cobot3d.errors import ConfigError
-
-        raise ConfigError(f"--io {io_url!r}: must be 'sim' or udp://HOST:PORT")
-    tel_addr = None
-    if telemetry is not None:
-        from cobot3d.runtime.telemetry import parse_udp_address as tel_parse
-
-        tel_addr = tel_parse(telemetry)
-    if duration is None:
-        duration = sim.duration
-    if not (math.isfinite(duration) and duration > 0):
-        from cobot3d.errors import ConfigError
-
-        raise ConfigError(f"--duration {duration!r}: must be a finite number of seconds > 0")
-    log_path = Path(log_path)
-    if log_path.exists() and log_path.is_dir():
-        from cobot3d.errors import ConfigError
-
-        raise ConfigError(f"--log {log_path}: is a directory; give a file path (.arrow)")
-    if not log_path.parent.exists():
-        from cobot3d.errors import ConfigError
-
-        raise ConfigError(f"--log {log_path}: the folder {log_path.parent} does not exist")
-    with_truth = truth is not None
-    cols = columns(with_truth)
+    cols = columns(truth is not None)
+    names = log_column_names(cols)
     slot = SharedMemory(create=True, size=_SLOT.size) if tel_addr is not None else None
-    slot_buf = None if slot is None else slot.buf
-    hook = StatusHook(
-        log_column_names(cols), period, tel_addr, None if slot is None else slot.name, quiet
-    )
+    slot_buf: Any = None if slot is None else slot.buf
+    hook = StatusHook(names, period, tel_addr, None if slot is None else slot.name, quiet)
     recorder = RingRecorder(
-        partial(ArrowStreamRecorder, log_path), on_rows=hook, status_period_s=0.02
+        partial(_TappedRecorder, log_path, names.index("lateness_s")),
+        on_rows=hook,
+        status_period_s=0.02,
     )
     meta = {
         **scenario.meta,
@@ -222,38 +354,53 @@ def run_robot(
     watchdog = Watchdog(watchdog_config(sim))
     path = sim.path
     end = None if path.closed else path.length - 1e-9
-    rt_messages: list[str] = []
-    if realtime:
-        from cobot3d.runtime.rt import apply_realtime
 
-        rt_messages = apply_realtime(priority=80, lock_memory=True, timer_slack_ns=1000)
+    def cleanup_slot() -> None:
+        nonlocal slot_buf
+        if slot is not None:
+            slot_buf = None
+            slot.close()
+            slot.unlink()
+
     # the writer process first (it takes ~0.3 s to start): the robot link's command
     # timeout starts with CONFIGURE, so nothing slow may come between it and the loop
-    recorder.open(cols, meta)
-    # and a full collection now, the survivors frozen, so that the loop's own collection at
+    try:
+        recorder.open(cols, meta)
+    except BaseException:
+        cleanup_slot()
+        raise
+    # a full collection now, the survivors frozen, so that the loop's own collection at
     # its start is quick (a full one here took tens of ms: past the link's timeout)
     gc.collect()
     gc.freeze()
     try:
-        io.configure()  # may raise ConfigError (bad CONFIGURE) or LinkFault (no plant)
-    except BaseException:
+        io.configure()  # ConfigError (the plant refused the configuration) or LinkFault
+    except ConfigError:
         recorder.close(complete=False)
-        if slot is not None:
-            slot.close()
-            slot.unlink()
+        log_path.unlink(missing_ok=True)  # bad input: nothing written
+        cleanup_slot()
+        gc.unfreeze()
         raise
-    for m in rt_messages:
-        recorder.event(0.0, EventKind.START, f"realtime: {m}")
+    except LinkFault as exc:
+        recorder.event(0.0, EventKind.WATCHDOG, f"no robot at {io_url}: {exc}")
+        recorder.close(complete=False)
+        cleanup_slot()
+        gc.unfreeze()
+        return RunOutcome(3, f"watchdog: no answer from the robot at {io_url} ({exc})", None, 0)
+    rt: Any = None
+    if realtime:
+        from cobot3d.runtime.rt import apply_realtime
+
+        rt = apply_realtime(priority=80, lock_memory=True, timer_slack_ns=1000)
+        for m in rt:
+            recorder.event(0.0, EventKind.START, f"realtime: {m}")
     code, reason = 0, "done"
     cycle: Any = None
     loop = DeadlineLoop(MonotonicClock(), period)
-    old_term = signal.getsignal(signal.SIGTERM)
-
-    def on_term(signum: int, frame: Any) -> None:
-        raise _Terminated
-
-    signal.signal(signal.SIGTERM, on_term)
-    seen = 0
+    seen_estop = seen_cmd = 0
+    last_t = 0.0
+    stop: list[tuple[int, str]] = []
+    crash: BaseException | None = None
     try:
         io.activate()
         offsets = io.home()
@@ -269,66 +416,87 @@ def run_robot(
             path_end=end,
             watchdog=watchdog,
             stop_on_trip=tel_addr is None,
+            lock_time_s=0.5 * math.pi / params.steering_rate_max + 0.3,
         )
         cycle.start()
         recorder.event(0.0, EventKind.START, f"run {scenario.name} against {io_url}")
-        stop_reason: list[tuple[int, str]] = []
+        writer = recorder.writer
+        missed_seen = 0
 
         def body(k: int, t: float, dt: float, late: float) -> bool:
-            nonlocal seen
-            cycle.overrun_streak = loop.streak
-            go = cycle(k, t, dt, late)
-            if not go:
+            nonlocal seen_estop, seen_cmd, last_t, missed_seen
+            last_t = t
+            # one overrun that skips many periods counts like a streak of them
+            missed = loop.missed
+            cycle.overrun_streak = max(loop.streak, missed - missed_seen)
+            missed_seen = missed
+            if not cycle(k, t, dt, late):
                 why = cycle.stop_reason
                 if why == "path_end":
-                    stop_reason.append((0, "the open path's end was reached"))
+                    stop.append((0, "the open path's end was reached"))
                 else:
-                    stop_reason.append((3, f"watchdog: {why}"))
+                    stop.append((3, f"watchdog: {why}"))
                 return False
-            if slot_buf is not None and k % 50 == 0:
-                s, c = _SLOT.unpack_from(slot_buf, 0)
-                if s != seen:
-                    seen = s
-                    if c == _CODES["stop"]:
-                        stop_reason.append((0, "stopped over telemetry"))
-                        return False
-                    if c == _CODES["rearm"]:
-                        cycle.rearm(t)
-                    if c == _CODES["estop"]:
+            if k % 50 == 0:
+                if writer is not None and not writer.is_alive():
+                    cycle.trip(t, "log_writer: the log writer process died")
+                if slot_buf is not None:
+                    e, s1, c = _SLOT.unpack_from(slot_buf, 0)
+                    s2 = struct.unpack_from("<Q", slot_buf, 8)[0]
+                    if e != seen_estop:
+                        seen_estop = e
                         cycle.enter_safe_state(SafeState.LOCK, t, "emergency stop (telemetry)")
+                    if s1 == s2 and s1 != seen_cmd:
+                        seen_cmd = s1
+                        if c == _CODES["stop"]:
+                            stop.append((0, "stopped over telemetry"))
+                            return False
+                        if c == _CODES["rearm"]:
+                            cycle.rearm(t)
             return True
 
-        loop.run(body, duration=duration)
-        if stop_reason:
-            code, reason = stop_reason[0]
-    except KeyboardInterrupt:
-        code, reason = 130, "interrupted (SIGINT)"
-    except _Terminated:
-        code, reason = 143, "interrupted (SIGTERM)"
+        loop.run(body, duration=duration, should_stop=lambda: bool(signals))
+        if signals:
+            code = 143 if signals[0] == signal.SIGTERM else 130
+            reason = f"interrupted ({'SIGTERM' if code == 143 else 'SIGINT'})"
+        elif stop:
+            code, reason = stop[0]
+        elif cycle.tripped:  # telemetry mode: ended locked, never re-armed
+            code, reason = 3, f"watchdog: {watchdog.reason or cycle.stop_reason} (not re-armed)"
+    except BaseException as exc:  # a bug or a device error: lock, log it, re-raise
+        crash = exc
+        code, reason = 1, f"internal error: {type(exc).__name__}: {exc}"
+        if cycle is not None:
+            with contextlib.suppress(Exception):
+                cycle.enter_safe_state(SafeState.LOCK, last_t, reason)
     finally:
-        signal.signal(signal.SIGTERM, old_term)
         stats = loop.stats
-        t_end = loop.cycles * period
         if code in (130, 143):
-            recorder.event(t_end, EventKind.INTERRUPTED, reason)
+            recorder.event(last_t, EventKind.INTERRUPTED, reason)
+        if code in (1, 3):
+            recorder.event(last_t, EventKind.STOP, reason)
         if cycle is not None and cycle.safe == SafeState.NONE:
             # every run ends with the steering frozen (HOLD) before the drives go off
             with contextlib.suppress(Exception):
                 io.safe_state(SafeState.HOLD)
-        if code == 3:
-            recorder.event(t_end, EventKind.STOP, reason)
         with contextlib.suppress(Exception):
             io.deactivate()
         with contextlib.suppress(Exception):
             io.close()
-        recorder.close(complete=code == 0)
-        gc.unfreeze()
-        if slot is not None:
-            slot_buf = None
-            slot.close()
-            slot.unlink()
-        if not quiet:
-            sys.stderr.write("\n")
+        if rt is not None:
+            rt.restore()
+        try:
+            recorder.close(complete=code == 0)
+        except Cobot3dError as exc:  # the writer died: the rows after it are lost
+            if crash is None:
+                code, reason = 3, f"log: {exc}"
+        finally:
+            gc.unfreeze()
+            cleanup_slot()
+            if not quiet:
+                sys.stderr.write("\n")
+    if crash is not None:
+        raise crash
     link = io.stats() if hasattr(io, "stats") else None
     return RunOutcome(code, reason, stats, 0 if cycle is None else cycle.rows, link)
 
@@ -343,8 +511,13 @@ def serve_plant(listen: str, command_timeout_s: float = 0.05) -> None:
     host, sep, port = listen.rpartition(":")
     if not sep or not host or not port.isdigit() or not 0 <= int(port) < 65536:
         raise ConfigError(f"--listen {listen!r}: must be HOST:PORT with PORT in 0..65535")
+    if not (math.isfinite(command_timeout_s) and 0 < command_timeout_s <= 10):
+        raise ConfigError(f"--command-timeout-s {command_timeout_s!r}: must be in (0, 10] s")
     server = PlantServer((host, int(port)), sim_robot_from_config, command_timeout_s)
-    bound = server.open()
+    try:
+        bound = server.open()
+    except OSError as exc:
+        raise ConfigError(f"--listen {listen!r}: cannot listen there ({exc})") from None
     sys.stderr.write(f"cobot3d plant listening on udp://{bound[0]}:{bound[1]}\n")
     sys.stderr.flush()
     old_term = signal.getsignal(signal.SIGTERM)

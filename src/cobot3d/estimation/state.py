@@ -8,9 +8,9 @@ the force sensor (→ F in {B}, tare removed) and the clock. Per period:
 2. **Velocity.** V̂ ← V̂ + a (ΔR / Δt − V̂), a = 1 − exp(−Δt / τ_v): a first-order
    low-pass of the encoder-differenced handle velocity (Δt the measured period).
    Lag τ_v (default 5 ms). Noise gain: a joint quantum q_j = 2π / counts makes a
-   position quantum q_R ≈ (L1 + L2) q_j, white with σ_q = q_R / √12 per sample; the raw
-   difference has σ = √2 σ_q / Δt and the filter passes √(a / (2 − a)) of it — about
-   0.5 mm/s for 2²⁰ counts per revolution at 1 kHz with τ_v = 5 ms
+   position quantum q_R ≈ (L1 + L2) q_j (an upper bound), white with σ_q = q_R / √12
+   per sample; differenced and low-passed, σ(V̂) = (σ_q / Δt) · a √(2 / (2 − a)) — about
+   0.2 mm/s for 2²⁰ counts per revolution at 1 kHz with τ_v = 5 ms
    (:meth:`EncoderEstimator.speed_noise`).
 3. **Direction.** The wheels allow one direction (cobot3d.steering.motion): the unit
    tangent T̂ is that direction for the *measured* steering, signed to agree with V̂. It
@@ -44,6 +44,7 @@ class EstimatorState(NamedTuple):
     position: Vec3 | None  # R of the previous period (None before the first sample)
     velocity: Vec3  # low-passed handle velocity V̂ (m/s)
     tangent: Vec3  # last valid unit tangent
+    t: float = math.nan  # the previous sample's timestamp (s)
 
 
 class EncoderEstimator:
@@ -101,7 +102,9 @@ class EncoderEstimator:
         """Standard deviation (m/s) of V̂ per component from joint quantisation alone."""
         q_R = (self.L1 + self.L2) * 2 * math.pi / min(self._jc)
         a = 1.0 - math.exp(-period / self.tau_v)
-        return math.sqrt(2.0) * q_R / math.sqrt(12.0) / period * math.sqrt(a / (2.0 - a))
+        # white quantisation noise σ_q = q_R/√12, differenced (1 − z⁻¹) and low-passed
+        # a/(1 − (1−a) z⁻¹): Σh² = 2a²/(2 − a)
+        return q_R / math.sqrt(12.0) / period * a * math.sqrt(2.0 / (2.0 - a))
 
     def initial_state(self, tangent: Vec3) -> EstimatorState:
         """At rest, with ``tangent`` as the last valid direction (e.g. the path's)."""
@@ -110,7 +113,10 @@ class EncoderEstimator:
     def step(
         self, state: EstimatorState, sample: RawSample, dt: float
     ) -> tuple[EstimatorState, Estimate]:
-        """One period: the estimate from ``sample`` with the measured period ``dt``."""
+        """One period: the estimate from ``sample``. Positions are differenced over the
+        time between the robot's own sample timestamps (the robot's clock, which a plant
+        stepped per command also keeps); ``dt`` (the measured period) only when the
+        samples carry no usable time."""
         theta = angles_from_counts(sample.joint_counts, self._jc, self._jd, self._jo)
         phi = angles_from_counts(sample.steering_counts, self._sc, self._sd, self._so)
         t1, t2, t3 = theta
@@ -119,8 +125,11 @@ class EncoderEstimator:
         R = (L2 * math.cos(t2 + t3) - L1 * math.sin(t2), math.sin(t1) * w, math.cos(t1) * w)
         prev = state.position
         vx, vy, vz = state.velocity
+        dts = sample.t - state.t
+        if dts > 0:  # NaN (no previous sample) compares False
+            dt = dts
         if prev is not None and dt > 0:
-            if dt == self._dt_a[0]:
+            if abs(dt - self._dt_a[0]) < 1e-12:
                 a = self._dt_a[1]
             else:
                 a = 1.0 - math.exp(-dt / self.tau_v)
@@ -149,7 +158,7 @@ class EncoderEstimator:
             else (0.0, 0.0, 0.0)
         )
         est = Estimate(sample.t, theta, R, phi, tangent, speed, moving, force, m.sigma, -m.det)
-        return EstimatorState(R, (vx, vy, vz), tangent), est
+        return EstimatorState(R, (vx, vy, vz), tangent, sample.t), est
 
 
 class TruthEstimator:

@@ -15,11 +15,11 @@ passive in both: nothing here can drive the handle.
 
 from __future__ import annotations
 
-import math
 from enum import IntFlag
 from typing import Protocol
 
-from cobot3d.types import RawSample, SafeState, SteeringCommand, Vec3
+from cobot3d.safety import lock_setting
+from cobot3d.types import RawSample, SafeState, SteeringCommand
 
 __all__ = [
     "RobotIO",
@@ -69,22 +69,3 @@ class RobotIO(Protocol):
 
     def close(self) -> None:
         """Release devices/sockets. Idempotent."""
-
-
-def lock_setting(current: Vec3) -> Vec3:
-    """The maximally inconsistent wheel setting nearest ``current``.
-
-    |δ| = |c1c2c3 + s1s2s3| reaches its maximum 1 (σ_min(N) = 1 for the thesis's
-    orthonormal CVT axes) exactly when every φ_i ≡ 0 (mod π) or every φ_i ≡ π/2
-    (mod π); of the two families, the one needing the smaller largest turn is chosen,
-    each wheel to its nearest representative (φ and φ + π are the same setting).
-    """
-    best: Vec3 | None = None
-    best_turn = math.inf
-    for base in (0.0, 0.5 * math.pi):
-        target = tuple(base + math.pi * math.floor((p - base) / math.pi + 0.5) for p in current)
-        turn = max(abs(a - b) for a, b in zip(target, current, strict=True))
-        if turn < best_turn:
-            best, best_turn = (target[0], target[1], target[2]), turn
-    assert best is not None
-    return best

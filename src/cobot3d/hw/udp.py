@@ -245,7 +245,11 @@ class UdpRobotIO:
 
     def write(self, command: SteeringCommand) -> SteeringCommand:
         """One NORMAL exchange: send ``command``, return the command the plant applied
-        (its next :meth:`read` returns the sample of this exchange)."""
+        (its next :meth:`read` returns the sample of this exchange). A non-finite
+        command is never put on the wire: ``ValueError``."""
+        (a1, a2, a3), (r1, r2, r3) = command
+        if not math.isfinite(a1 + a2 + a3 + r1 + r2 + r3):
+            raise ValueError(f"refusing to send a non-finite steering command {command!r}")
         return self._exchange(_NORMAL, command).applied
 
     def safe_state(self, kind: SafeState) -> None:
