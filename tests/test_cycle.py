@@ -43,28 +43,35 @@ def test_lock_setting_is_maximally_inconsistent_and_near(current):
 
 
 def test_lock_brakes_the_handle_within_the_rate_limit():
-    io, _, _ = _io()
-    rmax, dt = io.plant.params.steering_rate_max, io.timing.control_period
-    io.safe_state(SafeState.LOCK)
-    prev = io.state.motors.angle
-    cmd = SteeringCommand(prev, (0.0, 0.0, 0.0))
-    applied = []
-    for _ in range(400):
-        a = io.write(cmd)
-        applied.append(a.steering)
-    steps = np.abs(np.diff(np.array([prev, *applied]), axis=0))
-    assert np.max(steps) <= rmax * dt + 1e-12  # the target moves within the rate limit
+    # thesis-5.4 with servos: the person pushes at 60 mm/s from the start
+    sc = load_scenario("thesis-5.4", {"run.duration_s": 2.0, "actuators.ideal": False})
+    free, _, _ = _io(sc)
+    locked, _, _ = _io(sc)
+    rmax, dt = locked.plant.params.steering_rate_max, locked.timing.control_period
+    for io in (free, locked):  # both moving for 0.5 s, wheels held where they are
+        for _ in range(500):
+            io.write(SteeringCommand(io.state.motors.angle, (0.0, 0.0, 0.0)))
+    locked.safe_state(SafeState.LOCK)
+    prev = locked.state.motors.angle
     target = lock_setting(prev)
+    applied = []
+    x_free0, x_lock0 = free.truth().position, locked.truth().position
+    for _ in range(600):
+        free.write(SteeringCommand(free.state.motors.angle, (0.0, 0.0, 0.0)))
+        applied.append(locked.write(SteeringCommand(prev, (0.0, 0.0, 0.0))).steering)
+    steps = np.abs(np.diff(np.array(applied), axis=0))
+    assert np.max(steps) <= rmax * dt + 1e-12  # the target moves within the rate limit
     np.testing.assert_allclose(applied[-1], target, atol=1e-12)
-    # the wheels follow and the handle, pushed at the person's speed, barely moves
-    assert io.truth().sigma > 0.5
-    x0 = io.truth().position
-    for _ in range(200):
-        io.write(cmd)
-    moved = np.linalg.norm(np.subtract(io.truth().position, x0))
-    assert moved < 1e-3 * 0.2 * 0.1  # < 0.1 % of what a free push would move in 0.2 s
-    io.rearm()
-    assert io.write(SteeringCommand((0.1, 0.2, 0.3), (0.0, 0.0, 0.0))).steering == (0.1, 0.2, 0.3)
+    assert locked.truth().sigma > 0.5  # the wheels got there
+    moved_free = np.linalg.norm(np.subtract(free.truth().position, x_free0))
+    moved_locked = np.linalg.norm(np.subtract(locked.truth().position, x_lock0))
+    assert moved_free == pytest.approx(0.06 * 0.6, rel=0.05)  # pushed at 60 mm/s
+    # locked: only while the wheels turn (≤ π/2 at the rate limit plus the servo's lag)
+    t_turn = (0.5 * math.pi) / rmax + 0.1
+    assert moved_locked < 0.06 * t_turn
+    locked.rearm()
+    cmd = SteeringCommand((0.1, 0.2, 0.3), (0.0, 0.0, 0.0))
+    assert locked.write(cmd).steering == (0.1, 0.2, 0.3)
 
 
 def test_hold_freezes_the_steering_and_nan_is_never_applied():
@@ -74,10 +81,12 @@ def test_hold_freezes_the_steering_and_nan_is_never_applied():
     a = io.write(bad)
     assert all(math.isfinite(v) for v in a.steering + a.rates) and io.rejected == 1
     io.safe_state(SafeState.HOLD)
+    held = io.state.motors.angle
     a = io.write(SteeringCommand((1.0, 1.0, 1.0), (5.0, 5.0, 5.0)))
-    np.testing.assert_allclose(a.steering, io.state.motors.angle, atol=0.05)
-    assert a.rates == (0.0, 0.0, 0.0)
-    assert len(before) == 3
+    assert a.steering == held and a.rates == (0.0, 0.0, 0.0)  # frozen where they were
+    # the rejected command held the last one: the wheels stay within an encoder count
+    q = 2 * math.pi / SC.simulation.robot.params.sensors.steering_counts_per_rev[0]
+    assert max(abs(x - y) for x, y in zip(before, held, strict=True)) < q
 
 
 def test_substeps_converge_to_the_single_step_run():

@@ -20,8 +20,8 @@ from cobot3d.runtime.clock import FakeClock
 from cobot3d.runtime.loop import DeadlineLoop
 from cobot3d.runtime.watchdog import Watchdog
 from cobot3d.scenario import load_scenario
-from cobot3d.steering import consistency
 from cobot3d.sim.runner import build_law, build_robot_io
+from cobot3d.steering import consistency
 from cobot3d.step import ControlCycle, columns
 from cobot3d.types import EventKind, SafeState
 

@@ -3,14 +3,11 @@ UDP on loopback, and the ways a run ends (done, plant killed → watchdog, SIGTE
 Every run's log must open, hold one row per period run, and carry the event that ended
 it; no applied command in it is ever NaN."""
 
-import math
-import os
 import re
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -148,10 +145,10 @@ def test_no_plant_listening_is_a_watchdog_stop_not_a_traceback(tmp_path):
         ["thesis-6.3", "--io", f"udp://127.0.0.1:{port}", "--log", str(tmp_path / "x.arrow")]
     )
     _, err = run.communicate(timeout=60)
-    assert run.returncode in (2, 3), err
-    assert "Traceback" not in err
-    assert math.isfinite(1.0) and os.sep
-    assert Path(tmp_path).exists()
+    assert run.returncode == 3, err
+    assert "no answer from the robot" in err and "Traceback" not in err
+    log = read_log(tmp_path / "x.arrow")  # the log says why
+    assert not log.complete and EventKind.WATCHDOG in {e.kind for e in log.events}
 
 
 def test_telemetry_streams_state_and_accepts_a_stop(tmp_path):

@@ -69,6 +69,10 @@ class _TappedRecorder:
         """Write an event."""
         self._rec.event(t, kind, message)
 
+    def flush(self) -> None:
+        """Write what is buffered."""
+        self._rec.flush()
+
     def close(self, complete: bool = True) -> None:
         """Close the stream."""
         self._rec.close(complete)

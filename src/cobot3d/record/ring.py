@@ -464,9 +464,15 @@ def _writer_main(
         drain = _Drain(ring, rec)
         seen_dropped = 0
         next_status = time.monotonic() + status_period_s
+        # a time-based flush too: if the loop stalls, what it sent is on disk within 0.1 s
+        flush = getattr(rec, "flush", None)
+        next_flush = time.monotonic() + 0.1
         complete: bool | None = None
         while complete is None:
             drain.run()
+            if flush is not None and time.monotonic() >= next_flush:
+                flush()
+                next_flush = time.monotonic() + 0.1
             while True:  # events and the stop command
                 try:
                     if not commands.poll():
