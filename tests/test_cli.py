@@ -56,7 +56,7 @@ def test_check_robot_ok():
 def test_kinematics_report(tmp_path):
     out = run("kinematics", "--out", str(tmp_path))
     assert out.returncode == 0, out.stderr
-    report = (tmp_path / "report.md").read_text()
+    report = (tmp_path / "kinematics.md").read_text()
     assert "Home configuration" in report and "XY circle" in report
 
 

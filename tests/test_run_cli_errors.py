@@ -35,6 +35,8 @@ CASES = [
         "cannot listen there",
     ),
     (["run", "no-such-scenario", "--log", "{tmp}/a.arrow"], "no scenario named"),
+    (["run", "thesis-6.3", "--duration", "1e12", "--log", "{tmp}/a.arrow"], "GB of log on disk"),
+    (["reproduce", "line", "--set", "run.duration_s=1e9", "--out", "{tmp}"], "rows need about"),
     (["plant", "--listen", "999.1.1.1:5000"], "cannot listen there"),
     (["plant", "--listen", "localhost"], "must be HOST:PORT"),
     (["plant", "--command-timeout-s", "-1"], "must be in (0, 10] s"),

@@ -2,7 +2,8 @@
 
 Until the chapter 5–6 reproduction exists, this is the main job: it walks the thesis's
 XY circle (SPEC §6) with the tangent-only steering and the full chain and prints and
-writes (``report.md``) what every space does along it.
+writes (``kinematics.md``, beside — never over — the report of ``reproduce``) what every
+space does along it.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ __all__ = ["run_demo"]
 
 
 def run_demo(robot: Robot, out: Path, speed: float = 0.075, samples: int = 13) -> Path:
-    """Print the kinematics at home and along the thesis's XY circle; write report.md."""
+    """Print the kinematics at home and along the thesis's XY circle; write kinematics.md."""
     console = Console(width=150)
     lines: list[str] = [f"# cobot3d demo — {robot.params.name}", ""]
 
@@ -76,7 +77,7 @@ def run_demo(robot: Robot, out: Path, speed: float = 0.075, samples: int = 13) -
         "",
     ]
     out.mkdir(parents=True, exist_ok=True)
-    report = out / "report.md"
+    report = out / "kinematics.md"
     report.write_text("\n".join(lines), encoding="utf-8")
     console.print(f"wrote {report}")
     return report

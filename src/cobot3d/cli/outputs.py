@@ -29,6 +29,7 @@ from cobot3d.errors import ConfigError
 __all__ = [
     "MANIFEST",
     "OutLock",
+    "check_budget",
     "complete_runs",
     "finish_run",
     "prepare_out",
@@ -179,3 +180,37 @@ def complete_runs(out: Path) -> list[tuple[Path, dict[str, Any]]]:
             if m is not None:
                 runs.append((d, m))
     return sorted(runs, key=lambda r: (not r[0].name.startswith("thesis-"), r[0].name))
+
+
+#: memory a simulated row costs while the run's log is kept for the analysis (measured
+#: ≈ 0.6 KB with the 70 values of a simulated row; taken as 1 KB)
+ROW_MEMORY_BYTES = 1024
+#: disk a row costs in the Arrow stream (70 float64 values)
+ROW_DISK_BYTES = 70 * 8
+
+
+def check_budget(
+    rows: int, folder: Path, what: str, in_memory: bool = True, hint: str = "run.duration_s"
+) -> None:
+    """Refuse up front a run whose log would not fit: ``rows`` × :data:`ROW_MEMORY_BYTES`
+    against 80 % of the memory available now (when the log is kept in memory), and
+    ``rows`` × :data:`ROW_DISK_BYTES` against the free space of ``folder``."""
+    need_disk = rows * ROW_DISK_BYTES
+    free = shutil.disk_usage(folder).free
+    if need_disk > free:
+        raise ConfigError(
+            f"{what}: {rows:,} rows need about {need_disk / 1e9:.1f} GB of log on disk; "
+            f"{folder} has {free / 1e9:.1f} GB free (shorten {hint})"
+        )
+    if in_memory:
+        need = rows * ROW_MEMORY_BYTES
+        try:
+            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError):
+            return
+        if need > 0.8 * avail:
+            raise ConfigError(
+                f"{what}: {rows:,} rows need about {need / 1e9:.1f} GB of memory for the "
+                f"analysis; {avail / 1e9:.1f} GB are available (shorten {hint}, or "
+                "stream it with `cobot3d run SCENARIO --io sim --log FILE`)"
+            )

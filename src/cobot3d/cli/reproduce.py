@@ -58,6 +58,11 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
 
     console = console or Console()
     outputs.prepare_out(out)
+    for sc in scenarios:  # before anything runs: a run that cannot fit is refused
+        extra = 2 if sc.simulation.controller == "general" else 1  # the drift run
+        outputs.check_budget(
+            sc.simulation.steps * extra, out, f"scenario {sc.name} (run.duration_s)"
+        )
     wall0 = time.perf_counter()
     columns = (
         TextColumn("{task.description:<16}"),

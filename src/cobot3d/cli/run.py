@@ -270,6 +270,9 @@ def run_robot(
         if not (math.isfinite(duration) and duration > 0):
             raise ConfigError(f"--duration {duration!r}: must be a finite number of seconds > 0")
         log_path = _check_log(Path(log_path), overwrite)
+        from cobot3d.cli.outputs import check_budget
+
+        check_budget(math.ceil(duration / sim.dt), log_path.parent, "--duration", in_memory=False)
         tel_addr = None if telemetry is None else _check_telemetry(telemetry)
         truth = None
         io: Any
