@@ -45,7 +45,7 @@ CASES = [
     (["log", "export", "{log}", "--to", "npz", "--out", "/dev/null"], "not a regular file"),
     (["log", "export", "{log}", "--to", "npz", "--out", "{log}"], "must end in .npz"),
     (["log", "export", "{log}", "--to", "xyz"], "xyz"),
-    (["log", "export", "{log}", "--to", "csv", "--out", "{tmp}/no/x.csv"], "does not exist"),
+    (["log", "export", "{log}", "--to", "csv", "--out", "{log}/x.csv"], "is not a folder"),
 ]
 
 

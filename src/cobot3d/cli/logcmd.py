@@ -140,8 +140,8 @@ def export(
         )
     if file.exists() and target.exists() and target.resolve() == file.resolve():
         raise typer.BadParameter(f"{target}: is the log being exported", param_hint="--out")
-    if not target.parent.is_dir():
-        raise typer.BadParameter(f"{target}: the folder {target.parent} does not exist")
+    if target.parent.exists() and not target.parent.is_dir():
+        raise typer.BadParameter(f"{target}: {target.parent} is not a folder", param_hint="--out")
     log = _load(file)
     try:
         written = export_log(log, to.value, target)
