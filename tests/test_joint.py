@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from cobot3d import SingularityError, WorkspaceError
@@ -40,8 +40,7 @@ def test_home_is_thesis_home(robot):
 @settings(max_examples=1000)
 @given(thetas())
 def test_ik_of_fk_returns_theta_on_its_branch(theta):
-    if w_of(theta) <= 0:  # the IK takes a = +√(y² + z²): the θ1 + π family is ignored
-        return
+    assume(w_of(theta) > 0)  # the IK takes a = +√(y² + z²): the θ1 + π family is ignored
     R = jt.forward_kinematics(L1, L2, theta)
     back = jt.inverse_kinematics(L1, L2, R, _branch(theta))
     np.testing.assert_allclose(_wrap(back - theta), 0, atol=1e-7)
@@ -51,8 +50,7 @@ def test_ik_of_fk_returns_theta_on_its_branch(theta):
 @given(thetas())
 def test_fk_of_ik_is_identity_on_both_branches(theta):
     R = jt.forward_kinematics(L1, L2, theta)
-    if math.hypot(R[1], R[2]) < 1e-9:
-        return
+    assume(math.hypot(R[1], R[2]) >= 1e-9)
     for branch in ("home", "other"):
         th = jt.inverse_kinematics(L1, L2, R, branch)
         np.testing.assert_allclose(jt.forward_kinematics(L1, L2, th), R, atol=1e-12)
@@ -175,8 +173,7 @@ def test_ik_jacobian_and_hessians_match_finite_differences(theta):
     J = jt.ik_jacobian(L1, L2, theta)
     np.testing.assert_allclose(J @ jt.fk_jacobian(L1, L2, theta), np.eye(3), atol=1e-7)
     h = _ik_step(R)
-    if h < 1e-9:  # within 50 nm of the boundary: FD cannot stay inside the workspace
-        return
+    assume(h >= 1e-9)  # within 50 nm of the boundary: FD cannot stay inside the workspace
     # θ(R) on theta's own branch and θ1 family, by Newton on the FK (independent of the IK)
     fd_J = central_jacobian(lambda r: solve_theta(r, theta), R, h)
     assert_close(J, fd_J, 1e-6, "J_J vs FD of θ(R)")
@@ -195,8 +192,7 @@ def test_ik_jacobian_and_hessians_match_finite_differences(theta):
 @settings(max_examples=1000)
 @given(thetas())
 def test_appendix_b_forms_match_branch_independent_forms_on_home_branch(theta):
-    if math.cos(theta[2]) <= 0 or w_of(theta) <= 0:
-        return
+    assume(math.cos(theta[2]) > 0 and w_of(theta) > 0)
     R = jt.forward_kinematics(L1, L2, theta)
     scale = min(1.0, 10 * singular_distance(theta))
     tol = 1e-9 / scale**3

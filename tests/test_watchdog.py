@@ -260,3 +260,28 @@ def test_every_reason_has_a_known_code():
     wd = at_rest()
     reasons.append(wd.link_fault("x"))
     assert all(r is not None and trip_code(r) in TRIP_CODES for r in reasons)
+
+
+def test_tracking_is_modulo_pi():
+    """φ and φ + π are one steering setting: a command a half-turn from the wheel is on
+    target; a quarter-turn off for longer than tracking_time_s is a fault."""
+    import math
+
+    from cobot3d.runtime.watchdog import Watchdog, WatchdogConfig
+    from cobot3d.types import RawSample, SteeringCommand
+
+    wd = Watchdog(WatchdogConfig(period_s=1e-3))
+    meas = (0.1, 0.2, 0.3)
+    for k in range(500):
+        s = RawSample(k * 1e-3, k, (0, 0, 0), (0, 0, 0), (0.0, 0.0, 0.0))
+        cmd = SteeringCommand((0.1 + math.pi, 0.2 - 3 * math.pi, 0.3), (0.0, 0.0, 0.0))
+        assert wd.check(s, cmd, meas, 0) is None
+    off = SteeringCommand((0.1 + math.pi / 4, 0.2, 0.3), (0.0, 0.0, 0.0))
+    tripped = None
+    for k in range(500, 1000):
+        s = RawSample(k * 1e-3, k, (0, 0, 0), (0, 0, 0), (0.0, 0.0, 0.0))
+        tripped = wd.check(s, off, meas, 0)
+        if tripped:
+            break
+    assert tripped is not None and tripped.startswith("tracking")
+    assert 0.2 <= (k - 500) * 1e-3 <= 0.2 + 2e-3

@@ -22,7 +22,8 @@ A reason is ``"<code>: <detail>"``; the codes (:data:`TRIP_CODES`), in the order
                    ``max_sample_age_s`` (plus one period per allowed missing sample)
 ``joint_jump``     a joint encoder moved more than its physical bound in one period
 ``steering_jump``  a steering encoder moved more than its physical bound in one period
-``tracking``       |commanded − measured| steering above ``tracking_error_rad`` on
+``tracking``       |commanded − measured| steering (modulo π: φ and φ + π are one
+                   setting) above ``tracking_error_rad`` on
                    some wheel for ``tracking_time_s`` (a wheel stuck, a drive off)
 ``link``           a transport fault reported by the robot link (:meth:`link_fault`)
 =================  ==================================================================
@@ -69,6 +70,12 @@ _INT32_MIN = -(2**31)
 _INT32_MAX = 2**31 - 1
 _TWO_PI = 2.0 * math.pi
 _EPS_S = 1e-9
+
+
+def _round_half(x: float) -> float:
+    """Nearest integer as a float; NaN and infinities pass through (they trip as
+    non-finite)."""
+    return math.floor(x + 0.5) if math.isfinite(x) else x
 
 
 def trip_code(reason: str) -> str:
@@ -368,7 +375,14 @@ class Watchdog:
             self._trk_since = math.nan
             return None
         c = cmd.steering
-        e0, e1, e2 = abs(c[0] - meas[0]), abs(c[1] - meas[1]), abs(c[2] - meas[2])
+        # modulo π: φ and φ + π are one steering setting (the wheel rolls the other way)
+        pi, rnd = math.pi, _round_half
+        d0, d1, d2 = c[0] - meas[0], c[1] - meas[1], c[2] - meas[2]
+        e0, e1, e2 = (
+            abs(d0 - pi * rnd(d0 / pi)),
+            abs(d1 - pi * rnd(d1 / pi)),
+            abs(d2 - pi * rnd(d2 / pi)),
+        )
         lim = self._trk_err
         if e0 <= lim and e1 <= lim and e2 <= lim:
             self._trk_since = math.nan
