@@ -1,13 +1,18 @@
 """The thesis's figures for a run, as PNG files, drawn from its :class:`~cobot3d.runlog.RunLog`.
 
-Per run: handle path vs reference in 3-D and in the path's plane, position error vs
-time, commanded and measured steering angles, i_ac vs time, δ and σ_min(N) vs time and,
-when a force was logged, the handle force and speed. For the general controller,
-:func:`drift_figure` compares the integrated steering's consistency with and without the
-projection onto δ = 0 (the thesis's Fig. 5.5 drift). The figures read the log's columns
-and metadata only, so a hardware log gets the same figures as a simulated one
-(:func:`log_figures`, behind ``cobot3d log plot``, rebuilds the reference path from the
-scenario in the log's metadata). The handle is the true position in a simulated log
+Per run: handle path vs reference in 3-D (equal scale on the three axes) and in the
+path's plane (its axes labelled with their directions in {B}), position error vs time
+(with the thesis's error band and the on-path threshold, when the thesis reports them),
+commanded and measured steering angles, i_ac vs time, δ and σ_min(N) vs time (on a log
+scale: the largest |δ| per short window, floored at 1e-17, so that the rounding level
+reads as ~1e-16) and, when a force was logged, the handle force and speed, with the
+periods when the wheels are inconsistent (σ above the plant's creep σ) shaded. Reference
+lines are drawn behind the traces, dashed, and named in the legends. For the general
+controller, :func:`drift_figure` compares the integrated steering's consistency with and
+without the projection onto δ = 0 (the thesis's Fig. 5.5 drift). The figures read the
+log's columns and metadata only, so a hardware log gets the same figures as a simulated
+one (:func:`log_figures`, behind ``cobot3d log plot``, rebuilds the reference path from
+the scenario in the log's metadata). The handle is the true position in a simulated log
 (``position_true_m``) and the estimated one otherwise. matplotlib is imported inside the
 functions (STYLE.md rule 6).
 """
@@ -15,8 +20,9 @@ functions (STYLE.md rule 6).
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -25,7 +31,12 @@ from numpy.typing import NDArray
 
 from cobot3d.params import RobotParams
 from cobot3d.paths.base import Path as RefPath
-from cobot3d.record.metrics import consistency_series, error_series
+from cobot3d.record.metrics import (
+    DELTA_CONSISTENT,
+    IAC_BAND,
+    consistency_series,
+    error_series,
+)
 from cobot3d.runlog import RunLog
 
 __all__ = ["drift_figure", "log_figures", "run_figures"]
@@ -33,6 +44,19 @@ __all__ = ["drift_figure", "log_figures", "run_figures"]
 F64 = NDArray[np.float64]
 
 _logger = logging.getLogger("cobot3d.viz")
+
+#: |δ| and σ_min(N) below this are drawn at it (exact zeros have no logarithm)
+_FLOOR = 1e-17
+#: samples per figure width for the log-scale envelopes (largest value per window)
+_ENVELOPE_POINTS = 800
+#: the on-path threshold where the thesis reports no error band (as the metrics)
+_ON_PATH_MM = 5.0
+#: the plants' creep σ when the log does not say (the scenario's default)
+_CREEP_SIGMA = 0.01
+_NICE = tuple(m * 10**e for e in range(7) for m in (1, 2, 5))
+_EPS = float(np.finfo(np.float64).eps)
+#: reference lines: behind the traces, thin, dashed
+_REF = {"color": "0.35", "ls": "--", "lw": 0.8, "zorder": 1}
 
 
 def _plt() -> Any:
@@ -52,10 +76,43 @@ def _plt() -> Any:
 
 
 def _plane_basis(points: F64) -> tuple[F64, F64, F64]:
-    """Centroid and the two principal directions of the path (its plane, if planar)."""
+    """Centroid and two orthonormal directions u, v spanning the path's best-fit plane
+    (its plane, if planar), as near the axes of {B} as the plane allows: u is the
+    projection onto the plane of the axis of {B} lying most in it, v = n × u, signed so
+    that its largest component is positive (the view is then read from the labels)."""
     c = points.mean(axis=0)
     _, _, vt = np.linalg.svd(points - c)
-    return c, vt[0], vt[1]
+    n = vt[2] if vt.shape[0] == 3 else np.cross(vt[0], vt[1])
+    n = n / np.linalg.norm(n)
+    inplane = np.eye(3) - np.outer(n, n)  # row k: axis k projected onto the plane
+    k = int(np.argmax(np.linalg.norm(inplane, axis=1) - 1e-9 * np.arange(3)))
+    u = inplane[k] / np.linalg.norm(inplane[k])
+    v = np.cross(n, u)
+    if v[int(np.argmax(np.abs(v)))] < 0:
+        v = -v
+    return c, u, v
+
+
+def _vec(w: F64) -> str:
+    return "(" + ", ".join(f"{x + 0.0:.2f}" for x in w) + ")"  # + 0.0: no "-0.00"
+
+
+def _envelope(t: F64, y: F64, floor: float = _FLOOR) -> tuple[F64, F64, float]:
+    """The largest |y| in consecutive windows of the run (about ``_ENVELOPE_POINTS`` of
+    them; NaNs ignored), at each window's first time, floored at ``floor``; and the
+    window's length (s). On a log scale this reads as the level a quantity stays at —
+    per-sample rounding noise, drawn as is, fills a band down to the floor."""
+    a = np.abs(np.asarray(y, dtype=np.float64))
+    k = math.ceil(a.size / _ENVELOPE_POINTS)
+    k = min((m for m in _NICE if m >= k), default=k)  # a window of a round length
+    idx = np.arange(0, a.size, k)
+    top = np.fmax.reduceat(a, idx) if a.size else a
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    return t[idx], np.maximum(top, floor), k * dt
+
+
+def _window(span_s: float) -> str:
+    return f"max per {span_s * 1e3:.3g} ms" if span_s > 0 else "per sample"
 
 
 @dataclass(frozen=True)
@@ -66,10 +123,20 @@ class _Run:
     name: str
     operator_start_s: float
     integrator: str
+    thesis: Mapping[str, Any] = field(default_factory=dict)
+    creep_sigma: float = _CREEP_SIGMA
 
 
 def _mapping(x: Any) -> Mapping[str, Any]:
     return x if isinstance(x, Mapping) else {}
+
+
+def _positive(x: Any, default: float) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return default
+    return v if math.isfinite(v) and v > 0 else default
 
 
 def _run(obj: RunLog | Any, path: RefPath | None, params: RobotParams | None) -> _Run:
@@ -86,6 +153,8 @@ def _run(obj: RunLog | Any, path: RefPath | None, params: RobotParams | None) ->
             str(sim.name),
             float(sim.speed.start),
             str(sim.integrator),
+            _mapping(obj.log.meta.get("thesis")),
+            _positive(getattr(sim, "creep_sigma", None), _CREEP_SIGMA),
         )
     if not isinstance(obj, RunLog):
         raise TypeError(f"expected a RunLog, got {type(obj).__name__}")
@@ -99,6 +168,8 @@ def _run(obj: RunLog | Any, path: RefPath | None, params: RobotParams | None) ->
         str(meta.get("scenario_name") or sc.get("name") or "run"),
         float(op.get("start_s", 0.0)),
         str(ctl.get("integrator", "ab2")),
+        _mapping(meta.get("thesis")),
+        _positive(_mapping(sc.get("plant")).get("creep_sigma"), _CREEP_SIGMA),
     )
 
 
@@ -117,6 +188,13 @@ def _force(lg: RunLog) -> tuple[F64, F64, F64 | None] | None:
         return None
     speed = lg["speed_est_m_per_s"] if "speed_est_m_per_s" in lg else np.zeros(len(lg))
     return lg["handle_force_n"], speed, None
+
+
+def _band(thesis: Mapping[str, Any]) -> tuple[float, float] | None:
+    band = thesis.get("error_band_mm")
+    if band is None or len(band) != 2:
+        return None
+    return float(band[0]), float(band[1])
 
 
 _ERROR_LABEL = {
@@ -141,14 +219,17 @@ def run_figures(
     error is the logged guide error and no reference is drawn); ``error_m``: the error
     series (m) if already computed; ``params``: the robot for σ_min(N) (default: the
     log's, :func:`cobot3d.record.metrics.params_from_meta`). A simulation result may be
-    passed instead of a log (its path and robot are then the defaults)."""
+    passed instead of a log (its path and robot are then the defaults). The thesis's
+    error band (``error_band_mm``) is read from the log's ``meta["thesis"]``, the plant's
+    creep σ from the scenario in its metadata (default 0.01)."""
     plt = _plt()
     run = _run(log, path, params)
     lg, path, params = run.log, run.path, run.params
     if len(lg) == 0:
         raise ValueError("the log has no rows: nothing to plot")
     out.mkdir(parents=True, exist_ok=True)
-    t = lg["t_s"][::stride]
+    t_all = np.asarray(lg["t_s"], dtype=np.float64)
+    t = t_all[::stride]
     R = _handle(lg)[::stride] * 1e3
     ref = path.positions(600) * 1e3 if path is not None else None
     e_m, source = error_series(lg, path, error_m)
@@ -157,40 +238,83 @@ def run_figures(
     title = run.name
     who = "handle" if lg.has_truth else "handle (estimated)"
 
-    fig = plt.figure(figsize=(6.4, 5.2))
+    fig = plt.figure(figsize=(6.4, 5.6))
     ax = fig.add_subplot(projection="3d")
     if ref is not None:
-        ax.plot(*ref.T, "k--", lw=1, label="reference path")
-    ax.plot(*R.T, "C0", lw=1.5, label=who)
-    ax.scatter(*R[0], color="C3", s=20, label="start")
+        ax.plot(*ref.T, color="k", ls="--", lw=0.8, zorder=1, label="reference path")
+    ax.plot(*R.T, "C0", lw=1.5, zorder=2, label=who)
+    ax.scatter(*R[0], color="C3", s=20, zorder=3, label="start")
+    pts = R if ref is None else np.vstack([R, ref])
+    lo, hi = np.nanmin(pts, axis=0), np.nanmax(pts, axis=0)
+    mid, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 1.0) * 1.02
+    for setter, m in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), mid, strict=True):
+        setter(m - half, m + half)
+    ax.set_box_aspect((1.0, 1.0, 1.0))  # equal data ranges in an equal box: equal scale
     ax.set_xlabel("X (mm)")
     ax.set_ylabel("Y (mm)")
     ax.set_zlabel("Z (mm)")
-    ax.set_title(f"{title}: handle path (3-D)")
+    ax.set_title(f"{title}: handle path (3-D, equal scale)")
     ax.legend(loc="upper left", fontsize=8)
     files["path3d"] = _save(fig, out / "path3d.png", plt)
 
     c, u, v = _plane_basis(ref if ref is not None else R)
-    fig, ax = plt.subplots(figsize=(5.6, 5.2))
+    n = np.cross(u, v)
+    fig, ax = plt.subplots(figsize=(5.6, 5.6))
     if ref is not None:
-        ax.plot((ref - c) @ u, (ref - c) @ v, "k--", lw=1, label="reference path")
-    ax.plot((R - c) @ u, (R - c) @ v, "C0", lw=1.5, label=who)
-    ax.plot(*[((R[0] - c) @ w) for w in (u, v)], "o", color="C3", label="start")
+        ax.plot((ref - c) @ u, (ref - c) @ v, color="k", ls="--", lw=0.8, zorder=1)
+        ax.lines[-1].set_label("reference path")
+    ax.plot((R - c) @ u, (R - c) @ v, "C0", lw=1.5, zorder=2, label=who)
+    ax.plot(*[((R[0] - c) @ w) for w in (u, v)], "o", color="C3", zorder=3, label="start")
     ax.set_aspect("equal")
-    ax.set_xlabel("in-plane axis 1 (mm)")
-    ax.set_ylabel("in-plane axis 2 (mm)")
-    ax.set_title(f"{title}: in the path's plane" if ref is not None else f"{title}: in plane")
-    ax.legend(fontsize=8)
+    ax.set_xlabel(f"u = {_vec(u)} in {{B}} (mm)")
+    ax.set_ylabel(f"v = {_vec(v)} in {{B}} (mm)")
+    where = "the path's plane" if ref is not None else "the handle path's plane"
+    ax.set_title(f"{title}: in {where}")
+    ax.text(
+        0.5,
+        1.0 - 0.01,
+        f"seen from n = u × v = {_vec(n)}; origin at the centroid",
+        transform=ax.transAxes,
+        ha="center",
+        va="top",
+        fontsize=8,
+        color="0.3",
+    )
+    ax.legend(fontsize=8, loc="best")
+    ax.grid(alpha=0.3)
     files["plane"] = _save(fig, out / "plane.png", plt)
 
-    fig, ax = plt.subplots(figsize=(6.4, 3.6))
-    ax.plot(t, err, "C0")
+    band = _band(run.thesis)
+    threshold = band[1] if band is not None else _ON_PATH_MM
+    fig, ax = plt.subplots(figsize=(6.4, 3.8))
+    if band is not None:
+        ax.axhspan(
+            *band,
+            color="C2",
+            alpha=0.15,
+            lw=0,
+            zorder=0,
+            label=f"thesis's error band, {band[0]:g}–{band[1]:g} mm",
+        )
+    why = "the band's upper end" if band is not None else "no band reported"
+    ax.axhline(
+        threshold, **{**_REF, "color": "C3"}, label=f"on-path threshold {threshold:g} mm ({why})"
+    )
     if run.operator_start_s > 0:
-        ax.axvline(run.operator_start_s, color="0.6", ls=":", label="operator starts")
-        ax.legend(fontsize=8)
+        ax.axvline(
+            run.operator_start_s,
+            color="0.4",
+            ls=":",
+            lw=1,
+            zorder=1,
+            label=f"operator starts ({run.operator_start_s:g} s)",
+        )
+    ax.plot(t, err, "C0", lw=1.5, zorder=3, label="error")
+    ax.set_ylim(bottom=0)
     ax.set_xlabel("time (s)")
     ax.set_ylabel(_ERROR_LABEL[source])
     ax.set_title(f"{title}: distance to the path")
+    ax.legend(fontsize=8, loc="best")
     ax.grid(alpha=0.3)
     files["error"] = _save(fig, out / "error.png", plt)
 
@@ -208,53 +332,137 @@ def run_figures(
 
     cmd = consistency_series(lg, "cmd", params)
     meas = consistency_series(lg, "meas", params)
-    fig, ax = plt.subplots(figsize=(6.4, 3.6))
-    ax.plot(t, np.clip(cmd["iac"][::stride], -4, 2), "C1", lw=1, label="commanded")
-    ax.plot(t, np.clip(meas["iac"][::stride], -4, 2), "C0", lw=0.8, alpha=0.7, label="measured")
-    ax.axhline(-1, color="k", ls=":", lw=1)
+    fig, ax = plt.subplots(figsize=(8.6, 3.8))
+    _iac_references(ax)
+    ax.plot(t, np.clip(cmd["iac"][::stride], -4, 2), "C1", lw=2.0, zorder=2, label="commanded")
+    ax.plot(
+        t,
+        np.clip(meas["iac"][::stride], -4, 2),
+        "C0",
+        lw=0.8,
+        alpha=0.8,
+        zorder=3,
+        label="measured",
+    )
     ax.set_ylim(-4.2, 2.2)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("i_ac = tan φ1 tan φ2 tan φ3 (clipped)")
     ax.set_title(f"{title}: axis-check index (5.13)")
-    ax.legend(fontsize=8)
+    _legend_right(ax)
     ax.grid(alpha=0.3)
     files["iac"] = _save(fig, out / "iac.png", plt)
 
     # the wheels: their true angles in a simulated log, the encoders' reading otherwise
     wheels = consistency_series(lg, "true", params) if lg.has_truth else meas
     wlabel = "wheels" if lg.has_truth else "wheels (measured)"
-    fig, axes = plt.subplots(2, 1, figsize=(6.4, 5.0), sharex=True)
-    floor = 1e-18
-    axes[0].semilogy(t, np.abs(cmd["delta"][::stride]) + floor, "C1", lw=1, label="commanded")
-    axes[0].semilogy(t, np.abs(wheels["delta"][::stride]) + floor, "C0", lw=1, label=wlabel)
-    axes[0].set_ylabel("|δ| = |c1c2c3 + s1s2s3|")
-    axes[0].legend(fontsize=8)
+    fig, axes = plt.subplots(2, 1, figsize=(8.6, 5.6), sharex=True)
+    span = 0.0
+    for key, ax in zip(("delta", "sigma_min"), axes, strict=True):
+        for series, colour, label in ((cmd, "C1", "commanded"), (wheels, "C0", wlabel)):
+            te, ye, span = _envelope(t_all, series[key])
+            ax.semilogy(te, ye, colour, lw=1.2, zorder=2 if colour == "C1" else 3, label=label)
+        _rounding_line(ax)
+        ax.set_ylim(_FLOOR / 3, None)
+        ax.grid(alpha=0.3)
+    axes[0].axhline(
+        DELTA_CONSISTENT,
+        **{**_REF, "color": "C2"},
+        label=f"|δ| = {DELTA_CONSISTENT:g}: “consistent”\nin the metrics",
+    )
+    axes[1].axhline(
+        run.creep_sigma,
+        **{**_REF, "color": "C3"},
+        label=f"σ_c = {run.creep_sigma:g}: the plant's\ncreep σ (wheels lock above)",
+    )
+    axes[0].set_ylabel(f"|δ| = |c1c2c3 + s1s2s3|\n({_window(span)})")
+    axes[1].set_ylabel(f"σ_min(N)\n({_window(span)})")
     axes[0].set_title(f"{title}: wheel consistency")
-    axes[1].semilogy(t, cmd["sigma_min"][::stride] + floor, "C1", lw=1, label="commanded")
-    axes[1].semilogy(t, wheels["sigma_min"][::stride] + floor, "C0", lw=1, label=wlabel)
-    axes[1].set_ylabel("σ_min(N)")
     axes[1].set_xlabel("time (s)")
     for ax in axes:
-        ax.grid(alpha=0.3)
+        _legend_right(ax)
     files["consistency"] = _save(fig, out / "consistency.png", plt)
 
     force = _force(lg)
     if force is not None:  # what the person did (the dynamic plant, or a force sensor)
         f, speed, push = force
-        fig, axes = plt.subplots(2, 1, figsize=(6.4, 5.0), sharex=True)
-        axes[0].plot(t, np.linalg.norm(f[::stride], axis=1), "C3")
-        axes[0].set_ylabel("|F| handle force (N)")
-        axes[0].set_title(f"{title}: the operator's force and the handle speed")
-        if push is not None:
-            axes[1].plot(t, push[::stride] * 1e3, "k--", lw=1, label="wanted U(t)")
-        axes[1].plot(t, speed[::stride] * 1e3, "C0", label="handle speed")
-        axes[1].set_ylabel("speed (mm/s)")
-        axes[1].set_xlabel("time (s)")
-        axes[1].legend(fontsize=8)
-        for ax in axes:
+        # the wheels' inconsistency: the plant's σ in a simulated log, else σ_min(N) of the
+        # encoders' reading; above the creep σ the wheels lock the handle (a lock-up)
+        if "sigma_min_estimate" in lg:
+            sigma, what = np.asarray(lg["sigma_min_estimate"], dtype=np.float64), "σ"
+        else:
+            sigma, what = np.asarray(wheels["sigma_min"], dtype=np.float64), "σ_min(N)"
+        locked = np.nan_to_num(sigma, nan=np.inf) > run.creep_sigma
+        lock_label = f"wheels inconsistent\n({what} > σ_c = {run.creep_sigma:g}):\nlocked"
+        fig, axes = plt.subplots(3, 1, figsize=(8.6, 6.8), sharex=True)
+        for i, ax in enumerate(axes):
+            if locked.any():
+                ax.fill_between(
+                    t_all,
+                    0,
+                    1,
+                    where=locked,
+                    transform=ax.get_xaxis_transform(),
+                    color="C1",
+                    alpha=0.3,
+                    lw=0,
+                    zorder=0,
+                    step="post",
+                    label=lock_label if i != 1 else None,
+                )
             ax.grid(alpha=0.3)
+        axes[0].plot(t, np.linalg.norm(f[::stride], axis=1), "C3", zorder=2, label="|F|")
+        axes[0].set_ylabel("|F| handle force (N)")
+        axes[0].set_title(f"{title}: the operator's force, the handle speed, the wheels")
+        if push is not None:
+            axes[1].plot(t, push[::stride] * 1e3, **{**_REF, "color": "k"}, label="wanted U(t)")
+        axes[1].plot(t, speed[::stride] * 1e3, "C0", zorder=2, label="handle speed")
+        axes[1].set_ylabel("speed (mm/s)")
+        te, ye, span = _envelope(t_all, sigma, 1e-6)
+        axes[2].semilogy(
+            te,
+            ye,
+            "C0",
+            lw=1.2,
+            zorder=2,
+            label=f"{what} of the wheels" + (" (plant)" if what == "σ" else ""),
+        )
+        axes[2].axhline(
+            run.creep_sigma, **{**_REF, "color": "C3"}, label=f"σ_c = {run.creep_sigma:g}"
+        )
+        axes[2].set_ylim(1e-6 / 3, None)
+        axes[2].set_ylabel(f"{what} ({_window(span)},\nbelow 1e-6 drawn at 1e-6)")
+        axes[2].set_xlabel("time (s)")
+        for ax in axes:
+            _legend_right(ax)
         files["force"] = _save(fig, out / "force.png", plt)
     return files
+
+
+def _iac_references(ax: Any) -> None:
+    """i_ac = −1 (consistent wheels) and the metrics' ±IAC_BAND about it, behind."""
+    ax.axhspan(
+        -1 - IAC_BAND,
+        -1 + IAC_BAND,
+        color="C2",
+        alpha=0.2,
+        lw=0,
+        zorder=0,
+        label=f"|i_ac + 1| ≤ {IAC_BAND:g}:\n“≈ −1” in the metrics",
+    )
+    ax.axhline(-1, **_REF, label="i_ac = −1: consistent wheels")
+
+
+def _legend_right(ax: Any) -> None:
+    """The legend outside the axes, at their right: it hides no trace."""
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+
+
+def _rounding_line(ax: Any) -> None:
+    ax.axhline(
+        _EPS,
+        **{**_REF, "color": "0.5", "ls": ":"},
+        label=f"rounding level, ε = {_EPS:.1e}\n(below {_FLOOR:g}: drawn at {_FLOOR:g})",
+    )
 
 
 def log_figures(log: RunLog, out: Path) -> dict[str, Path]:
@@ -297,29 +505,27 @@ def drift_figure(
     ra, rb = _run(euler, None, params), _run(projected, None, params)
     a = consistency_series(ra.log, "cmd", ra.params)
     b = consistency_series(rb.log, "cmd", rb.params)
-    ta, tb = ra.log["t_s"][::stride], rb.log["t_s"][::stride]
-    fig, axes = plt.subplots(2, 1, figsize=(6.4, 5.2), sharex=True)
-    floor = 1e-18
-    axes[0].semilogy(
-        ta,
-        np.abs(a["delta"][::stride]) + floor,
-        "C3",
-        label=f"{_integ(ra.integrator)} integration of φ̇, no projection",
-    )
-    axes[0].semilogy(
-        tb,
-        np.abs(b["delta"][::stride]) + floor,
-        "C2",
-        label=f"{_integ(rb.integrator)} + projection onto δ = 0",
-    )
-    axes[0].set_ylabel("|δ| of the command")
-    axes[0].legend(fontsize=8)
+    ta_all = np.asarray(ra.log["t_s"], dtype=np.float64)
+    tb_all = np.asarray(rb.log["t_s"], dtype=np.float64)
+    ta, tb = ta_all[::stride], tb_all[::stride]
+    fig, axes = plt.subplots(2, 1, figsize=(8.6, 5.6), sharex=True)
+    label_a = f"{_integ(ra.integrator)} integration\nof φ̇, no projection"
+    label_b = f"{_integ(rb.integrator)}\n+ projection onto δ = 0"
+    te, ye, span = _envelope(ta_all, a["delta"])
+    axes[0].semilogy(te, ye, "C3", lw=1.2, zorder=2, label=label_a)
+    te, ye, _ = _envelope(tb_all, b["delta"])
+    axes[0].semilogy(te, ye, "C2", lw=1.2, zorder=3, label=label_b)
+    _rounding_line(axes[0])
+    axes[0].set_ylim(_FLOOR / 3, None)
+    axes[0].set_ylabel(f"|δ| of the command\n({_window(span)})")
+    _legend_right(axes[0])
     axes[0].set_title(f"{ra.name}: drift out of consistency (cf. Fig. 5.5)")
-    axes[1].plot(ta, np.clip(a["iac"][::stride], -4, 2), "C3", lw=1)
-    axes[1].plot(tb, np.clip(b["iac"][::stride], -4, 2), "C2", lw=1)
-    axes[1].axhline(-1, color="k", ls=":", lw=1)
+    _iac_references(axes[1])
+    axes[1].plot(ta, np.clip(a["iac"][::stride], -4, 2), "C3", lw=1, zorder=2, label=label_a)
+    axes[1].plot(tb, np.clip(b["iac"][::stride], -4, 2), "C2", lw=1, zorder=3, label=label_b)
     axes[1].set_ylabel("i_ac (clipped)")
     axes[1].set_xlabel("time (s)")
+    _legend_right(axes[1])
     for ax in axes:
         ax.grid(alpha=0.3)
     out.mkdir(parents=True, exist_ok=True)
