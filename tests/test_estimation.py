@@ -43,7 +43,7 @@ def test_link2_frame_is_a_rotation_with_y_along_link_2(t1, t2, t3):
     # scaled to zero the handle sits at the elbow
     import dataclasses
 
-    short = Robot(dataclasses.replace(P, L2=1e-9))
+    short = Robot(dataclasses.replace(P, L2=1e-9, mass=None))
     link2 = ROBOT.forward_kinematics([t1, t2, t3]) - short.forward_kinematics([t1, t2, t3])
     np.testing.assert_allclose(R[:, 1], link2 / np.linalg.norm(link2), atol=1e-6)
     dR = ROBOT.fk_jacobian([t1, t2, t3])[:, 2]  # ∂R/∂θ3 ⊥ link 2, in the arm plane

@@ -24,7 +24,9 @@ def _plant(tmp_path):
     err = tmp_path / "plant.err"
     with err.open("wb") as f:
         proc = subprocess.Popen(
-            [*CLI, "plant", "--listen", "127.0.0.1:0"], stderr=f, stdout=subprocess.DEVNULL
+            [*CLI, "plant", "--listen", "127.0.0.1:0", "--command-timeout-s", "1.0"],
+            stderr=f,
+            stdout=subprocess.DEVNULL,
         )
     for _ in range(400):
         m = re.search(r"udp://127\.0\.0\.1:(\d+)", err.read_text())
@@ -35,14 +37,32 @@ def _plant(tmp_path):
     raise AssertionError(f"plant did not report its port: {err.read_text()!r}")
 
 
-def _run(args, **kw):
+#: this VM stalls for ~100 ms at times (hypervisor steal): runs that test something other
+#: than the watchdog get timeouts a stall cannot reach (the fault tests keep the defaults)
+RELAXED = ["--link-timeout-s", "1.0", "--overrun-streak", "100000"]
+
+
+def _run(args, relaxed=True, **kw):
     return subprocess.Popen(
-        [*CLI, "run", *args, "--quiet"],
+        [*CLI, "run", *args, "--quiet", *(RELAXED if relaxed else [])],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
         **kw,
     )
+
+
+def _wait_rows(path, n=500, timeout=60.0):
+    """Until the streamed log at ``path`` holds ``n`` rows (the loop is running)."""
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        try:
+            if len(read_log(path)) >= n:
+                return
+        except Exception:
+            pass
+        time.sleep(0.1)
+    raise AssertionError(f"fewer than {n} rows in {path} after {timeout} s")
 
 
 def _periods(stderr: str) -> int:
@@ -94,7 +114,7 @@ def test_killing_the_plant_trips_the_watchdog_exit_3(tmp_path):
         ["thesis-6.4", "--io", f"udp://127.0.0.1:{port}", "--duration", "20", "--log", str(log)]
     )
     try:
-        time.sleep(2.0)
+        _wait_rows(log)
         plant.kill()
         _, err = run.communicate(timeout=60)
     finally:
@@ -114,7 +134,7 @@ def test_killing_the_plant_trips_the_watchdog_exit_3(tmp_path):
 def test_a_signal_closes_the_log_and_exits_with_its_code(tmp_path, sig, code):
     log = tmp_path / "run.arrow"
     run = _run(["thesis-6.3", "--io", "sim", "--duration", "30", "--log", str(log)])
-    time.sleep(2.5)  # started, writer process up, loop running
+    _wait_rows(log)  # started, writer process up, loop running
     run.send_signal(sig)
     _, err = run.communicate(timeout=60)
     assert run.returncode == code, err

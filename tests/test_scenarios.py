@@ -101,7 +101,10 @@ def test_unknown_key_names_key_and_line(tmp_path):
 
 def test_missing_field(tmp_path):
     p = _write(tmp_path, "thesis-5.4", "radius_mm = 100.0\n", "")
-    with pytest.raises(ConfigError, match=r"path\.circle\.radius_mm: required key is missing"):
+    with pytest.raises(
+        ConfigError,
+        match=r"path\.radius_mm: required key is missing \(in \[path\] of type 'circle'\)",
+    ):
         load_scenario(p)
 
 

@@ -12,12 +12,13 @@ import math
 import re
 import tomllib
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from types import UnionType
+from typing import Annotated, Any, TypeVar, Union, get_args, get_origin
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from cobot3d.errors import ConfigError
-from cobot3d.params import MassProperties, RobotParams, SensorParams
+from cobot3d.params import ORTHONORMAL_TOL, MassProperties, RobotParams, SensorParams
 
 __all__ = [
     "apply_overrides",
@@ -124,6 +125,20 @@ _PARAM_KEYS = {
     "steering_accel_max": "limits.steering_accel_max_rad_per_s2",
     "joint_direction": "sensors.joint_direction",
     "steering_direction": "sensors.steering_direction",
+    "joint_counts_per_rev": "sensors.joint_counts_per_rev",
+    "steering_counts_per_rev": "sensors.steering_counts_per_rev",
+    "joint_offset_counts": "sensors.joint_offset_counts",
+    "steering_offset_counts": "sensors.steering_offset_counts",
+    "force_tare_n": "sensors.force_tare_n",
+    "mass.mass_link1": "mass.link1_kg",
+    "mass.mass_link2": "mass.link2_kg",
+    "mass.com_link1": "mass.link1_com_m",
+    "mass.com_link2": "mass.link2_com_m",
+    "mass.inertia_link1": "mass.link1_inertia_kg_m2",
+    "mass.inertia_link2": "mass.link2_inertia_kg_m2",
+    "mass.mass_ball": "mass.ball_kg",
+    "mass.inertia_ball": "mass.ball_inertia_kg_m2",
+    "mass.inertia_ball_z": "mass.ball_shaft_inertia_kg_m2",
 }
 
 
@@ -133,8 +148,9 @@ _HEADER = re.compile(r"^\s*\[\[?\s*[A-Za-z_\"'][^=]*\]\]?\s*(#.*)?$")
 def key_line(text: str, dotted_key: str) -> int | None:
     """1-based line where ``dotted_key`` (``table.sub.key``) is written in TOML ``text``.
 
-    Finds the ``[table]`` header (or ``[[table]]``), then the first ``key =`` below it.
-    Returns the header's line for a missing key, None if neither is found.
+    Finds the ``[table]`` header (or ``[[table]]``), then the first ``key =`` below it;
+    a key that is a table itself is found by its own header. Returns the table's header
+    line for a missing key, None if neither is found.
     """
     parts = [p for p in dotted_key.split(".") if not p.isdigit()]
     if not parts:
@@ -155,6 +171,10 @@ def key_line(text: str, dotted_key: str) -> int | None:
         if _HEADER.match(lines[n]):  # the next table starts: the key is not in this one
             break
         if key_pat.match(lines[n]):
+            return n + 1
+    own = re.compile(r"^\s*\[\[?\s*" + re.escape(".".join(parts)) + r"\s*\]\]?\s*(#.*)?$")
+    for n, line in enumerate(lines):  # the key is a table: its own header
+        if own.match(line):
             return n + 1
     return header_line
 
@@ -221,6 +241,18 @@ def load_toml_model(path: str | Path, model: type[M]) -> tuple[M, str]:
     return validate_mapping(path, text, data, model), text
 
 
+def where_key(path: Path, text: str, key: str, overridden: frozenset[str] = frozenset()) -> str:
+    """Where ``key`` (dotted, e.g. ``path.axis``) was given: ``FILE (--set KEY)`` when a
+    ``--set`` override set it (or the table holding it, or a key inside it), else
+    ``FILE:LINE`` (``FILE`` alone when the key is not written in the file)."""
+    plain = re.sub(r"\[\d+\]", "", key)
+    if any(
+        plain == o or plain.startswith(o + ".") or o.startswith(plain + ".") for o in overridden
+    ):
+        return f"{path} (--set {plain})"
+    return _where(path, text, plain)
+
+
 def validate_mapping(
     path: Path,
     text: str,
@@ -229,46 +261,160 @@ def validate_mapping(
     overridden: frozenset[str] = frozenset(),
 ) -> M:
     """Validate already-parsed TOML ``data`` against ``model`` (errors name key and line;
-    keys in ``overridden`` are named as ``--set`` instead of a line)."""
+    keys in ``overridden`` are named as ``--set`` instead of a line).
 
-    def _where_key(key: str) -> str:
-        if any(key == o or key.startswith(o + ".") or o.startswith(key + ".") for o in overridden):
-            return f"{path} (--set {key})"
-        return _where(path, text, key)
-
+    One line per violation, ``WHERE: KEY = VALUE: RULE``; a key inside a path (a table
+    chosen by its ``type``) is named as written (``path.axis``, not pydantic's
+    ``path.helix.axis``); a non-finite number is reported as such whatever the bounds."""
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        messages = []
+        messages: list[str] = []
+        first_key = None
         for err in exc.errors():
-            key = ".".join(str(p) for p in err["loc"])
-            kind = err["type"]
-            if kind == "extra_forbidden":
-                table = ".".join(str(p) for p in err["loc"][:-1])
-                allowed = _allowed_keys(model, err["loc"][:-1])
-                rule = f"unknown key (allowed in [{table or 'top level'}]: {allowed})"
-                messages.append(f"{_where_key(key)}: {key}: {rule}")
-            elif kind == "missing":
-                messages.append(f"{_where_key(key)}: {key}: required key is missing")
-            else:
-                value = err.get("input")
-                messages.append(f"{_where_key(key)}: {key} = {value!r}: {err['msg']}")
-        raise ConfigError("\n".join(messages), ".".join(map(str, exc.errors()[0]["loc"]))) from None
+            loc = _walk(model, tuple(err["loc"]))
+            key, message = _error_message(loc, err)
+            if loc.tag is not None and f"{loc.table}.type" in overridden:
+                message += f" (the type {loc.tag!r} was given by --set {loc.table}.type)"
+            line = f"{where_key(path, text, key, overridden)}: {message}"
+            if line not in messages:
+                messages.append(line)
+            first_key = first_key or re.sub(r"\[\d+\]", "", key)
+        raise ConfigError("\n".join(messages), first_key) from None
 
 
-def _allowed_keys(model: type[BaseModel], loc: tuple[int | str, ...]) -> str:
+#: pydantic error types of numeric bounds (a NaN or an infinity fails them all)
+_BOUNDS = frozenset(
+    {"finite_number", "greater_than", "greater_than_equal", "less_than", "less_than_equal"}
+)
+#: pydantic error types of "this should have been a table"
+_NOT_A_TABLE = frozenset({"model_type", "model_attributes_type", "dict_type"})
+
+
+def _error_message(loc: _Loc, err: Any) -> tuple[str, str]:
+    """(key as written in the file, ``KEY = VALUE: RULE``) for one pydantic error at
+    ``loc`` (its location resolved by :func:`_walk`)."""
+    key, kind, value = loc.key, err["type"], err.get("input")
+    of_type = f" of type {loc.tag!r}" if loc.tag is not None else ""
+    if kind == "extra_forbidden":
+        table = f"[{loc.table}]" if loc.table else "the top level"
+        allowed = ", ".join(loc.allowed) if loc.allowed else "none"
+        return key, f"{key}: unknown key (allowed in {table}{of_type}: {allowed})"
+    if kind == "missing":
+        return key, f"{key}: required key is missing" + (
+            f" (in [{loc.table}]{of_type})" if of_type else ""
+        )
+    ctx = err.get("ctx") or {}
+    disc = str(ctx.get("discriminator", "type")).strip("'")
+    if kind == "union_tag_invalid":
+        tag = value.get(disc) if isinstance(value, dict) else value
+        return f"{key}.{disc}", (
+            f"{key}.{disc} = {tag!r}: must be one of {ctx.get('expected_tags')}"
+        )
+    if kind == "union_tag_not_found":
+        return f"{key}.{disc}", f"{key}.{disc}: required key is missing ({_tags_of(loc)})"
+    if kind in _NOT_A_TABLE:
+        return key, f"{key} = {value!r}: must be a table (section) [{key}], not a value"
+    if kind in _BOUNDS and isinstance(value, float) and not math.isfinite(value):
+        return key, f"{key} = {value!r}: must be a finite number"
+    return key, f"{key} = {value!r}: {err['msg']}"
+
+
+class _Loc:
+    """A pydantic error location resolved against the model: the key as written in the
+    file (``path.axis[2]``), its table, the keys allowed there, the path type chosen."""
+
+    def __init__(self) -> None:
+        self.parts: list[str] = []
+        self.table = ""
+        self.allowed: list[str] = []
+        self.tag: str | None = None
+        self.union: dict[str, type[BaseModel]] = {}
+
+    @property
+    def key(self) -> str:
+        return ".".join(self.parts)
+
+
+def _walk(model: type[BaseModel], loc: tuple[int | str, ...]) -> _Loc:
+    out = _Loc()
     current: Any = model
+    union: dict[str, type[BaseModel]] | None = None
+    tag: str | None = None  # the type tag of the table ``current`` (a path's "helix")
     for part in loc:
-        if isinstance(part, int):
+        if union is not None:  # a discriminated union: this part is the tag
+            tag, current, union = str(part), union.get(str(part)), None
             continue
-        field = current.model_fields.get(part) if hasattr(current, "model_fields") else None
+        if isinstance(part, int):
+            if out.parts:
+                out.parts[-1] += f"[{part}]"
+            current = _item_of(current)
+            continue
+        fields = _fields(current)
+        out.table = out.key
+        out.allowed = list(fields)
+        out.tag, tag = tag, None
+        out.parts.append(str(part))
+        field = fields.get(str(part))
         if field is None:
-            return "?"
-        ann = field.annotation
-        current = next((a for a in getattr(ann, "__args__", (ann,)) if isinstance(a, type)), ann)
-    if hasattr(current, "model_fields"):
-        return ", ".join(current.model_fields)
-    return "?"
+            current = None
+        elif field.discriminator is not None:
+            union = _members(field.annotation, str(field.discriminator))
+            out.union = union
+            current = None
+        else:
+            current = _unwrap(field.annotation)
+    if union is not None:  # the error is about the union itself (its tag)
+        out.union = union
+    return out
+
+
+def _fields(current: Any) -> dict[str, Any]:
+    if isinstance(current, type) and issubclass(current, BaseModel):
+        return dict(current.model_fields)
+    return {}
+
+
+def _unwrap(ann: Any) -> Any:
+    """The model or list type inside ``Annotated[...]`` and ``X | None``."""
+    while True:
+        origin = get_origin(ann)
+        if origin is Annotated:
+            ann = get_args(ann)[0]
+        elif origin in (Union, UnionType):
+            args = [a for a in get_args(ann) if a is not type(None)]
+            if len(args) != 1:
+                return ann
+            ann = args[0]
+        else:
+            return ann
+
+
+def _item_of(ann: Any) -> Any:
+    if get_origin(ann) is list and get_args(ann):
+        return _unwrap(get_args(ann)[0])
+    return None
+
+
+def _members(ann: Any, discriminator: str) -> dict[str, type[BaseModel]]:
+    """tag -> model of a discriminated union (``path``: ``{"circle": _CirclePath, …}``)."""
+    out: dict[str, type[BaseModel]] = {}
+    for member in get_args(_unwrap_annotated(ann)):
+        field = _fields(member).get(discriminator)
+        if field is not None:
+            for tag in get_args(field.annotation):
+                out[str(tag)] = member
+    return out
+
+
+def _unwrap_annotated(ann: Any) -> Any:
+    while get_origin(ann) is Annotated:
+        ann = get_args(ann)[0]
+    return ann
+
+
+def _tags_of(loc: _Loc) -> str:
+    return "one of " + ", ".join(repr(t) for t in loc.union) if loc.union else "a type"
 
 
 def _rot(m: list[list[float]]) -> tuple[tuple[float, float, float], ...]:
@@ -298,6 +444,8 @@ def load_robot_params(path: str | Path) -> RobotParams:
         )
     steer = lim.steering_deg
     se = raw.sensors
+    _check_limits_deg(path, text, lim)
+    _check_contacts(path, text, raw.cvt)
 
     def t3(v: list[Any]) -> Any:
         return (v[0], v[1], v[2])
@@ -336,3 +484,77 @@ def load_robot_params(path: str | Path) -> RobotParams:
     except ConfigError as exc:
         key = _PARAM_KEYS.get(exc.key or "", exc.key or "")
         raise ConfigError(f"{_where(path, text, key)}: {key}: {exc}", key) from None
+
+
+def _check_limits_deg(path: Path, text: str, lim: _Limits) -> None:
+    """Joint and steering limits in the file's unit (degrees), before they become rad."""
+    for i, v in enumerate((lim.theta1_deg, lim.theta2_deg, lim.theta3_deg), start=1):
+        if not (math.isfinite(v[0]) and math.isfinite(v[1]) and v[0] < v[1]):
+            key = f"limits.theta{i}_deg"
+            raise ConfigError(
+                f"{_where(path, text, key)}: {key}: joint_limits theta{i} = {v!r} deg: "
+                "must be finite with lo < hi",
+                key,
+            )
+    s = lim.steering_deg
+    if s is not None and not s[0] < s[1]:
+        key = "limits.steering_deg"
+        raise ConfigError(
+            f"{_where(path, text, key)}: {key} = {s!r} deg: must have lo < hi "
+            "(leave the key out, or give [-inf, inf], for continuous steering)",
+            key,
+        )
+
+
+def _is_rotation(m: list[list[float]]) -> bool:
+    """Orthonormal rows (within ORTHONORMAL_TOL) and det = +1: what RobotParams checks
+    first, matrix by matrix, naming the matrix."""
+    for i in range(3):
+        for j in range(3):
+            dot = sum(m[i][k] * m[j][k] for k in range(3))
+            if not abs(dot - (1.0 if i == j else 0.0)) <= ORTHONORMAL_TOL:
+                return False
+    (a, b, c), (d, e, f), (g, h, k) = m
+    return a * (e * k - f * h) - b * (d * k - f * g) + c * (d * h - e * g) > 0
+
+
+def _check_contacts(path: Path, text: str, cvt: _Cvt) -> None:
+    """The three contact directions (third rows) must be mutually perpendicular. A pair
+    that is not does not say which matrix is wrong: the matrix that fails with both others
+    is named, else both matrices of the pair. (Rotation errors are left to RobotParams,
+    which names the matrix.)"""
+    mats = (cvt.R1, cvt.R2, cvt.R3)
+    if not all(_is_rotation(m) for m in mats):
+        return
+    bad: dict[tuple[int, int], float] = {}
+    for i in range(3):
+        for j in range(i + 1, 3):
+            zi, zj = mats[i][2], mats[j][2]
+            dot = zi[0] * zj[0] + zi[1] * zj[1] + zi[2] * zj[2]
+            if abs(dot) > ORTHONORMAL_TOL:
+                bad[(i + 1, j + 1)] = dot
+    if not bad:
+        return
+    rule = (
+        "the three contact directions must be mutually perpendicular "
+        f"(|z_i·z_j| <= {ORTHONORMAL_TOL:g})"
+    )
+    if len(bad) == 2:  # one matrix fails with both others: that one is wrong
+        (a, b), (c, d) = bad
+        n = ({a, b} & {c, d}).pop()
+        others = [f"z_{m} (dot product {bad[p]:.3g})" for p in bad for m in p if m != n]
+        key = f"cvt.R{n}"
+        raise ConfigError(
+            f"{_where(path, text, key)}: {key}: cvt: contact direction z_{n} (third row of "
+            f"R{n}) is perpendicular to neither {' nor '.join(others)}: {rule}",
+            key,
+        )
+    names = sorted({m for p in bad for m in p})
+    keys = [f"cvt.R{m}" for m in names]
+    where = " and ".join(f"{_where(path, text, k)}: {k}" for k in keys)
+    pairs = "; ".join(
+        f"z_{i} and z_{j} (third rows) have dot product {dot:.3g}" for (i, j), dot in bad.items()
+    )
+    which = ", ".join(f"R{m}" for m in names)
+    hint = f"one of {which} is turned" if len(names) == 2 else f"at least two of {which} are turned"
+    raise ConfigError(f"{where}: cvt: contact directions {pairs}: {rule} ({hint})", keys[0])

@@ -12,13 +12,14 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+from collections.abc import Callable
 from importlib import resources
 from pathlib import Path as FilePath
 from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
-from cobot3d.config import apply_overrides, key_line, read_toml, validate_mapping
+from cobot3d.config import apply_overrides, read_toml, validate_mapping, where_key
 from cobot3d.control.laws import Gains
 from cobot3d.errors import Cobot3dError, ConfigError
 from cobot3d.paths import Circle, Helix, Line, Path, PathError, Polyline, Spline
@@ -62,7 +63,7 @@ class _ArcPath(_Strict):
     radius_mm: Pos
     start: Vec
     toward: Vec
-    angle_deg: Annotated[float, Field(gt=0, le=360)]
+    angle_deg: Annotated[float, Field(gt=0, le=360, allow_inf_nan=False)]
 
 
 class _LinePath(_Strict):
@@ -116,7 +117,7 @@ class _Operator(_Strict):
     speed_mm_per_s: Pos
     start_s: NonNeg = 0.0
     ramp_s: NonNeg = 0.5
-    variation: Annotated[float, Field(ge=0, lt=1)] = 0.0
+    variation: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 0.0
     period_s: Pos = 3.0
     wander: NonNeg = 0.0
     wander_tau_s: Pos = 1.0
@@ -138,7 +139,7 @@ class _Actuators(_Strict):
 class _Plant(_Strict):
     model: Literal["kinematic", "dynamic"] = "kinematic"
     creep_sigma: Pos = 0.01
-    slip: Annotated[float, Field(ge=0, lt=1)] = 0.0  # kinematic model
+    slip: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 0.0  # kinematic model
     damping_n_s_per_m: NonNeg = 2.0  # dynamic model
     lock_damping_n_s_per_m: NonNeg = 20.0
     slip_m_per_s_per_n: NonNeg = 0.0
@@ -146,7 +147,7 @@ class _Plant(_Strict):
 
 class _Run(_Strict):
     duration_s: Pos
-    dt_s: Annotated[float, Field(gt=0, le=0.1)] = 0.001
+    dt_s: Annotated[float, Field(gt=0, le=0.1, allow_inf_nan=False)] = 0.001
     # the plant steps dt_s / physics_substeps (an integer: a control period is a whole
     # number of physics steps)
     physics_substeps: Annotated[int, Field(ge=1, le=1000)] = 1
@@ -255,12 +256,20 @@ def builtin_scenarios() -> list[str]:
     return sorted(names, key=lambda n: (not n.startswith("thesis-"), n))
 
 
-def load_scenario(source: str | FilePath, overrides: dict[str, Any] | None = None) -> Scenario:
+def load_scenario(
+    source: str | FilePath,
+    overrides: dict[str, Any] | None = None,
+    *,
+    require_push: bool = False,
+) -> Scenario:
     """Load a scenario by file path or by the name of a shipped one (``thesis-6.3``).
 
     ``overrides`` sets dotted keys before validation, e.g.
     ``{"operator.speed_mm_per_s": 80.0, "controller.G_R_per_mm2": 0.05}`` (the CLI's
-    ``--set``); they are validated like the file's own keys."""
+    ``--set``); they are validated like the file's own keys. ``require_push`` refuses a
+    run that ends before the operator starts pushing (``operator.start_s >=
+    run.duration_s``): the CLI's runs do; a short run of the still phase (a test of the
+    control cycle) may not."""
     path = FilePath(source)
     if not path.exists():
         candidate = scenario_dir() / f"{source}.toml"
@@ -274,7 +283,7 @@ def load_scenario(source: str | FilePath, overrides: dict[str, Any] | None = Non
     overrides = overrides or {}
     if overrides:
         data = apply_overrides(data, overrides)
-    return _build(path, text, data, frozenset(overrides))
+    return _build(path, text, data, frozenset(overrides), require_push)
 
 
 def scenario_from_dict(
@@ -297,12 +306,17 @@ def scenario_from_dict(
     return _build(FilePath(where), "", data, frozenset())
 
 
-def _build(path: FilePath, text: str, data: dict[str, Any], overridden: frozenset[str]) -> Scenario:
+def _build(
+    path: FilePath,
+    text: str,
+    data: dict[str, Any],
+    overridden: frozenset[str],
+    require_push: bool = False,
+) -> Scenario:
     raw = validate_mapping(path, text, data, _ScenarioFile, overridden)
 
     def where(key: str) -> str:
-        line = key_line(text, key)
-        return f"{path}:{line}" if line else str(path)
+        return where_key(path, text, key, overridden)
 
     resolved = dict(data)
     robot_toml: str | None = None
@@ -312,13 +326,20 @@ def _build(path: FilePath, text: str, data: dict[str, Any], overridden: frozense
         robot_path = FilePath(raw.robot)
         if not robot_path.is_absolute():
             robot_path = path.parent / robot_path
+        if not robot_path.is_file():
+            raise ConfigError(
+                f"{where('robot')}: robot = {raw.robot!r}: no robot file {robot_path} (give "
+                '"prototype" or a robot TOML file, relative to the scenario\'s folder)',
+                "robot",
+            )
         robot = Robot.from_toml(robot_path)
         resolved["robot"] = str(robot_path.resolve())
         robot_toml = robot_path.read_text(encoding="utf-8")
     try:
         curve = _build_path(raw.path)
     except PathError as exc:
-        raise ConfigError(f"{where('path.type')}: path: {exc}", "path") from None
+        key, message = _path_error(raw.path, str(exc))
+        raise ConfigError(f"{where(key)}: {message}", key) from None
     try:
         check_in_workspace(curve, robot.params)
     except PathError as exc:
@@ -330,6 +351,9 @@ def _build(path: FilePath, text: str, data: dict[str, Any], overridden: frozense
         raise ConfigError(
             f"{where('start.position_mm')}: start.position_mm: {exc}", "start.position_mm"
         ) from None
+    _check_start(raw, curve, where)
+    if require_push:
+        _check_operator_starts(raw, where)
     a, c = raw.actuators, raw.controller
     # one source of truth per limit: the run's steering limits and encoder live in the
     # robot's parameters (the scenario's [actuators] values override the robot file's)
@@ -345,41 +369,132 @@ def _build(path: FilePath, text: str, data: dict[str, Any], overridden: frozense
             sensors=sensors,
         )
     )
-    motors = SteeringMotors.from_params(robot.params, ideal=a.ideal, tau=a.tau_s, kp=a.kp_per_s)
     o = raw.operator
-    sim = Simulation(
-        robot=robot,
-        path=curve,
-        controller=c.type,
-        gains=Gains.from_thesis(c.G_R_per_mm2, c.G_T_per_mm),
-        start=start,
-        speed=SpeedProfile(o.speed_mm_per_s * 1e-3, o.start_s, o.ramp_s, o.variation, o.period_s),
-        motors=motors,
-        creep_sigma=raw.plant.creep_sigma,
-        slip=raw.plant.slip,
-        wander=PushWander(o.wander, o.wander_tau_s, o.seed),
-        duration=raw.run.duration_s,
-        dt=raw.run.dt_s,
-        physics_substeps=raw.run.physics_substeps,
-        projection=c.projection,
-        integrator=c.integrator,
-        s_p0=None if raw.start.s_mm is None else raw.start.s_mm * 1e-3,
-        name=raw.name,
-        dynamics=None
-        if raw.plant.model == "kinematic"
-        else DynamicConfig(
-            damping=raw.plant.damping_n_s_per_m,
-            lock_damping=raw.plant.lock_damping_n_s_per_m,
-            slip_compliance=raw.plant.slip_m_per_s_per_n,
-            operator=ForceOperator(
-                o.force_gain_n_s_per_m, o.force_feedforward_n_s_per_m, o.force_max_n
+    try:  # the rules are checked above; the objects check them again
+        motors = SteeringMotors.from_params(robot.params, ideal=a.ideal, tau=a.tau_s, kp=a.kp_per_s)
+        sim = Simulation(
+            robot=robot,
+            path=curve,
+            controller=c.type,
+            gains=Gains.from_thesis(c.G_R_per_mm2, c.G_T_per_mm),
+            start=start,
+            speed=SpeedProfile(
+                o.speed_mm_per_s * 1e-3, o.start_s, o.ramp_s, o.variation, o.period_s
             ),
-        ),
-    )
+            motors=motors,
+            creep_sigma=raw.plant.creep_sigma,
+            slip=raw.plant.slip,
+            wander=PushWander(o.wander, o.wander_tau_s, o.seed),
+            duration=raw.run.duration_s,
+            dt=raw.run.dt_s,
+            physics_substeps=raw.run.physics_substeps,
+            projection=c.projection,
+            integrator=c.integrator,
+            s_p0=None if raw.start.s_mm is None else raw.start.s_mm * 1e-3,
+            name=raw.name,
+            dynamics=None
+            if raw.plant.model == "kinematic"
+            else DynamicConfig(
+                damping=raw.plant.damping_n_s_per_m,
+                lock_damping=raw.plant.lock_damping_n_s_per_m,
+                slip_compliance=raw.plant.slip_m_per_s_per_n,
+                operator=ForceOperator(
+                    o.force_gain_n_s_per_m, o.force_feedforward_n_s_per_m, o.force_max_n
+                ),
+            ),
+        )
+    except ValueError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
     sc = Scenario(raw.name, raw.title, sim, raw.thesis.model_dump(), path)
     sc.resolved = resolved
     sc.robot_toml = robot_toml
     return sc
+
+
+#: PathError's leading name → the scenario key, per path type (the shapes name their
+#: arguments; a helix's axis is its base circle's normal)
+_PATH_KEYS: dict[str, dict[str, str]] = {
+    "circle": {"normal": "normal", "start": "start", "centre": "centre_mm", "radius": "radius_mm"},
+    "helix": {
+        "normal": "axis",
+        "start": "start",
+        "centre": "centre_mm",
+        "radius": "radius_mm",
+        "pitch": "pitch_mm",
+        "turns": "turns",
+    },
+    "arc": {
+        "start direction": "start",
+        "second direction": "toward",
+        "centre": "centre_mm",
+        "radius": "radius_mm",
+        "angle": "angle_deg",
+    },
+    "line": {"start": "start_mm", "end": "end_mm"},
+    "polyline": {"corner_radius": "corner_radius_mm"},
+    "spline": {},
+}
+
+
+def _path_error(p: Any, message: str) -> tuple[str, str]:
+    """(key, ``KEY = VALUE: RULE``) for a :class:`PathError` raised building path ``p``,
+    naming the scenario's key (``path.axis`` for a helix's axis, not ``normal``)."""
+    keys = _PATH_KEYS[p.type]
+    direction = "axis" if p.type == "helix" else "normal"
+    if message.startswith("start (⊥ normal)"):  # start ∥ normal: nothing left after projecting
+        return "path.start", (
+            f"path.start = {p.start!r}: must not be parallel to path.{direction} (s = 0 is "
+            f"where start points, projected onto the plane ⊥ path.{direction})"
+        )
+    if message.startswith("second direction (⊥ start direction)"):
+        return "path.toward", (
+            f"path.toward = {p.toward!r}: must not be parallel to path.start (the arc turns "
+            "from start toward it)"
+        )
+    name, sep, rest = message.partition(" = ")
+    if sep and name in keys:  # "name = value: rule": the file's value (mm, degrees)
+        key = keys[name]
+        rule = rest.partition(": ")[2] or rest
+        return f"path.{key}", f"path.{key} = {getattr(p, key)!r}: {rule}"
+    if p.type == "line":  # start and end coincide
+        return "path.end_mm", (
+            f"path.end_mm = {p.end_mm!r}: must differ from path.start_mm = {p.start_mm!r} "
+            "(a line needs a length > 0)"
+        )
+    if p.type == "polyline" and name == "corner_radius":  # too large for a segment
+        return "path.corner_radius_mm", f"path.corner_radius_mm = {p.corner_radius_mm!r}: {message}"
+    if p.type in ("polyline", "spline"):  # the waypoints
+        return "path.points_mm", f"path.points_mm: {message}"
+    return "path", f"path: {message}"
+
+
+def _check_start(raw: Any, curve: Path, where: Callable[[str], str]) -> None:
+    """``start.s_mm`` on the path: [0, length] for an open path, [0, length) for a closed
+    one (refused, not clamped or wrapped: a value off the path is a mistake)."""
+    s_mm = raw.start.s_mm
+    if s_mm is not None:
+        length = curve.length * 1e3
+        inside = 0.0 <= s_mm < length if curve.closed else 0.0 <= s_mm <= length
+        if not inside:
+            rule = (
+                f"must be in [0, {length:.6g}) mm: the closed path's length is "
+                f"{length:.6g} mm and s_mm = {length:.6g} is s_mm = 0 again"
+                if curve.closed
+                else f"must be in [0, {length:.6g}] mm, the arc length along the (open) path"
+            )
+            raise ConfigError(f"{where('start.s_mm')}: start.s_mm = {s_mm!r}: {rule}", "start.s_mm")
+
+
+def _check_operator_starts(raw: Any, where: Callable[[str], str]) -> None:
+    """The operator starts pushing before the run ends."""
+    o, run = raw.operator, raw.run
+    if o.start_s >= run.duration_s:
+        raise ConfigError(
+            f"{where('operator.start_s')}: operator.start_s = {o.start_s!r}: the operator "
+            f"must start before the run ends (run.duration_s = {run.duration_s!r}, "
+            f"{where('run.duration_s')}): no one would push the handle",
+            "operator.start_s",
+        )
 
 
 def sim_robot_from_config(config: dict[str, Any]) -> Any:

@@ -67,39 +67,61 @@ def _robot(path: Path | None):  # type: ignore[no-untyped-def]
     return Robot.prototype() if path is None else Robot.from_toml(path)
 
 
-@app.command()
+#: "-1" is a number, not an option (contracts.md): click passes a token it does not know
+#: as an option on as an argument; :func:`_numbers` reads it (and names a mistyped option)
+NUMBERS = {"ignore_unknown_options": True}
+
+
+@app.command(context_settings=NUMBERS)
 def fk(
-    theta: Annotated[list[float], typer.Argument(help="θ1 θ2 θ3 (rad, or degrees with --deg)")],
+    theta: Annotated[
+        list[str], typer.Argument(help="θ1 θ2 θ3 (rad, or degrees with --deg)", metavar="θ1 θ2 θ3")
+    ],
     deg: Annotated[bool, typer.Option("--deg", help="Angles in degrees.")] = False,
     robot: RobotOpt = None,
 ) -> None:
     """Forward kinematics: handle position for joint angles."""
-    th = _three(theta, "theta")
+    th = _three(_numbers(theta, "θ1 θ2 θ3", ("--deg", "--robot")), "θ1 θ2 θ3")
     if deg:
         th = [math.radians(t) for t in th]
     p = _robot(robot).forward_kinematics(th)
     typer.echo(f"R = ({p[0] * 1e3:.3f}, {p[1] * 1e3:.3f}, {p[2] * 1e3:.3f}) mm")
 
 
-@app.command()
+@app.command(context_settings=NUMBERS)
 def ik(
-    position: Annotated[list[float], typer.Argument(help="x y z (m, or mm with --mm)")],
+    position: Annotated[
+        list[str], typer.Argument(help="x y z (m, or mm with --mm)", metavar="X Y Z")
+    ],
     mm: Annotated[bool, typer.Option("--mm", help="Position in millimetres.")] = False,
     branch: Annotated[str, typer.Option(help="Elbow branch: home, other or all.")] = "home",
     robot: RobotOpt = None,
 ) -> None:
     """Inverse kinematics: joint angles for a handle position."""
-    p = _three(position, "position")
-    if mm:
-        p = [v * 1e-3 for v in p]
+    from cobot3d.errors import WorkspaceError
+
+    given = _three(_numbers(position, "X Y Z", ("--mm", "--branch", "--robot")), "X Y Z")
+    p = [v * 1e-3 for v in given] if mm else given
     if branch not in ("home", "other", "all"):
         raise typer.BadParameter(f"{branch!r}: allowed: home, other, all", param_hint="--branch")
     r = _robot(robot)
     branches = ("home", "other") if branch == "all" else (branch,)
     for b in branches:
-        th = r.inverse_kinematics(p, branch=b)
+        try:
+            th = r.inverse_kinematics(p, branch=b)
+        except WorkspaceError as exc:
+            if not mm and max(abs(v) for v in given) > MM_HINT:
+                raise Cobot3dError(
+                    f"{exc}; did you mean --mm? (the position is read in metres)"
+                ) from None
+            raise
         degs = ", ".join(f"{math.degrees(t):.4f}" for t in th)
         typer.echo(f"{b:5s}: θ = ({', '.join(f'{t:.6f}' for t in th)}) rad = ({degs})°")
+
+
+#: ``ik`` without ``--mm``: an unreachable point with a coordinate beyond this (m) was
+#: probably meant in millimetres (``ik 250 0 400``)
+MM_HINT = 10.0
 
 
 @app.command("check-robot")
@@ -152,7 +174,7 @@ def reproduce(
         )
     chosen = builtin_scenarios() if all_ else list(names or [])
     over = _overrides(set_)
-    run_scenarios([load_scenario(n, over) for n in chosen], out)
+    run_scenarios([load_scenario(n, over, require_push=True) for n in chosen], out)
 
 
 @app.command()
@@ -175,7 +197,7 @@ def simulate(
     from cobot3d.cli.reproduce import run_scenarios
     from cobot3d.scenario import load_scenario
 
-    run_scenarios([load_scenario(scenario, _overrides(set_))], out)
+    run_scenarios([load_scenario(scenario, _overrides(set_), require_push=True)], out)
 
 
 @app.command()
@@ -207,14 +229,31 @@ def run(
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="Replace an existing --log file.")
     ] = False,
+    link_timeout_s: Annotated[
+        float, typer.Option(help="UDP: a sample later than this after its command trips.")
+    ] = 0.02,
+    overrun_streak: Annotated[
+        int, typer.Option(help="Trip after this many overrun periods in a row.")
+    ] = 10,
     set_: SetOpt = None,
 ) -> None:
     """Run the controller at 1 kHz against a robot (exit 3: the watchdog stopped it)."""
     from cobot3d.cli.run import run_robot
     from cobot3d.scenario import load_scenario
 
-    sc = load_scenario(scenario, _overrides(set_))
-    out = run_robot(sc, io, log_file, duration, telemetry, quiet, realtime, overwrite)
+    sc = load_scenario(scenario, _overrides(set_), require_push=True)
+    out = run_robot(
+        sc,
+        io,
+        log_file,
+        duration,
+        telemetry,
+        quiet,
+        realtime,
+        overwrite,
+        link_timeout_s=link_timeout_s,
+        overrun_streak=overrun_streak,
+    )
     st = out.stats
     if st is not None:
         typer.echo(
@@ -254,6 +293,29 @@ def _three(values: list[float], name: str) -> list[float]:
     if len(values) != 3:
         raise typer.BadParameter(f"expected 3 numbers, got {len(values)}", param_hint=name)
     return values
+
+
+def _numbers(values: list[str], name: str, options: tuple[str, ...]) -> list[float]:
+    """The arguments as finite numbers (negative ones included); a token that is not a
+    number but looks like an option is named as an unknown option."""
+    out = []
+    for v in values:
+        try:
+            x = float(v)
+        except ValueError:
+            if v.startswith("-"):
+                from difflib import get_close_matches
+
+                close = get_close_matches(v.split("=")[0], options, n=1)
+                hint = f" (did you mean {close[0]}?)" if close else ""
+                raise typer.BadParameter(
+                    f"no such option: {v}{hint}; options: {', '.join(options)}", param_hint=name
+                ) from None
+            raise typer.BadParameter(f"{v!r} is not a number", param_hint=name) from None
+        if not math.isfinite(x):
+            raise typer.BadParameter(f"{v!r}: must be a finite number", param_hint=name)
+        out.append(x)
+    return out
 
 
 def main() -> None:

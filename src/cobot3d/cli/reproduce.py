@@ -23,7 +23,8 @@ from typing import Any
 
 import numpy as np
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import BarColumn, Progress, ProgressColumn, Task, TextColumn
+from rich.text import Text
 
 from cobot3d.cli import outputs
 from cobot3d.record.logs import TeeRecorder, save_log, save_mat
@@ -68,7 +69,7 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
         TextColumn("{task.description:<16}"),
         BarColumn(),
         TextColumn("{task.percentage:>5.1f}%"),
-        TimeElapsedColumn(),
+        _Elapsed(),
     )
 
     def on_term(signum: int, frame: Any) -> None:
@@ -112,7 +113,8 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
             signal.signal(signal.SIGTERM, old_term)
         report = _rebuild_report(out, time.perf_counter() - wall0)
     total = time.perf_counter() - wall0
-    console.print(f"wrote {report} ({len(done)} of {len(scenarios)} runs, {total:.1f} s)")
+    runs = "run" if len(scenarios) == 1 else "runs"
+    console.print(f"wrote {report} ({len(done)} of {len(scenarios)} {runs}, {total:.1f} s)")
     if code:
         console.print(
             f"interrupted: the runs completed are in {out}; the partial run is in "
@@ -120,6 +122,19 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
         )
         raise typer.Exit(code=code)
     return report
+
+
+class _Elapsed(ProgressColumn):
+    """The task's wall time with a tenth of a second (rich's TimeElapsedColumn shows whole
+    seconds: a run that simulates in 0.7 s read 0:00:00)."""
+
+    def render(self, task: Task) -> Text:
+        elapsed = task.finished_time if task.finished else task.elapsed
+        if elapsed is None:
+            return Text("-.- s", style="progress.elapsed")
+        minutes, seconds = divmod(elapsed, 60.0)
+        shown = f"{int(minutes)}:{seconds:04.1f}" if minutes else f"{seconds:.1f} s"
+        return Text(shown, style="progress.elapsed")
 
 
 def _manifest_extra(sc: Scenario, section: dict[str, Any]) -> dict[str, Any]:

@@ -173,10 +173,11 @@ class StatusHook:
                 struct.pack_into("<Q", buf, 8, self._seq)
 
 
-def watchdog_config(sim: Any) -> Any:
+def watchdog_config(sim: Any, overrun_streak: int = 10) -> Any:
     """The watchdog's bounds for the robot of ``sim``: encoder jumps from the robot's
     encoders and 1.5 × its steering rate limit (ideal actuators — the thesis's
-    simulations — turn in one period, so their steering-jump bound is lifted)."""
+    simulations — turn in one period, so their steering-jump bound is lifted); a trip
+    after ``overrun_streak`` overrun periods in a row (or skipped by one overrun)."""
     from cobot3d.hw.base import SampleStatus
     from cobot3d.runtime.watchdog import WatchdogConfig
 
@@ -190,6 +191,7 @@ def watchdog_config(sim: Any) -> Any:
         max_steering_speed_rad_s=1e6 if ideal else 1.5 * p.steering_rate_max,
         # a robot that enters its own safe state (e.g. after its command timeout) is a trip
         fault_status_mask=int(SampleStatus.FAULT | SampleStatus.SAFE_STATE),
+        overrun_streak=overrun_streak,
     )
 
 
@@ -244,6 +246,8 @@ def run_robot(
     quiet: bool = False,
     realtime: bool = False,
     overwrite: bool = False,
+    link_timeout_s: float = 0.02,
+    overrun_streak: int = 10,
 ) -> RunOutcome:
     """Run ``scenario``'s controller against the robot ``io_url`` (see module doc).
 
@@ -285,12 +289,15 @@ def run_robot(
             io = UdpRobotIO(
                 parse_udp_address(io_url),
                 {"scenario": scenario.resolved, "robot_toml": scenario.robot_toml},
+                link_timeout_s,
             )
             s_p0, tangent0 = _start_reference(sim)
         else:
             raise ConfigError(f"--io {io_url!r}: must be 'sim' or udp://HOST:PORT")
         if signals:
             raise KeyboardInterrupt
+        if not (isinstance(overrun_streak, int) and overrun_streak >= 1):
+            raise ConfigError(f"--overrun-streak {overrun_streak!r}: must be an integer >= 1")
         return _run(
             scenario,
             io,
@@ -304,6 +311,7 @@ def run_robot(
             quiet,
             realtime,
             signals,
+            watchdog_config(sim, overrun_streak),
         )
     finally:
         for sig, handler in old.items():
@@ -323,6 +331,7 @@ def _run(
     quiet: bool,
     realtime: bool,
     signals: list[int],
+    watchdog_cfg: Any,
 ) -> RunOutcome:
     from cobot3d.errors import Cobot3dError, ConfigError, LinkFault
     from cobot3d.estimation.state import EncoderEstimator
@@ -358,7 +367,7 @@ def _run(
         "start_time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
     law = build_law(sim)
-    watchdog = Watchdog(watchdog_config(sim))
+    watchdog = Watchdog(watchdog_cfg)
     path = sim.path
     end = None if path.closed else path.length - 1e-9
 
