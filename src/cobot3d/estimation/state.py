@@ -30,7 +30,7 @@ import math
 from collections.abc import Callable
 from typing import NamedTuple
 
-from cobot3d.estimation.encoders import angles_from_counts, force_B_from_L2
+from cobot3d.estimation.encoders import TWO_PI, force_B_from_L2
 from cobot3d.params import RobotParams
 from cobot3d.steering.motion import allowed_motion, motion_constants
 from cobot3d.types import Estimate, RawSample, Truth, Vec3
@@ -58,10 +58,12 @@ class EncoderEstimator:
         "_jc",
         "_jd",
         "_jo",
+        "_jq",
         "_k",
         "_sc",
         "_sd",
         "_so",
+        "_sq",
         "_tare",
         "params",
         "rest_speed",
@@ -89,6 +91,9 @@ class EncoderEstimator:
             se.steering_offset_counts,
         )
         self._tare = se.force_tare_n
+        # the counts' quanta 2π / counts per revolution (as angles_from_counts computes them)
+        self._jq = tuple(TWO_PI / n for n in self._jc)
+        self._sq = tuple(TWO_PI / n for n in self._sc)
         self._k = motion_constants(params)
         self.tau_v = tau_v
         self._dt_a = (period, 1.0 - math.exp(-period / tau_v))  # the filter gain at dt
@@ -117,9 +122,22 @@ class EncoderEstimator:
         time between the robot's own sample timestamps (the robot's clock, which a plant
         stepped per command also keeps); ``dt`` (the measured period) only when the
         samples carry no usable time."""
-        theta = angles_from_counts(sample.joint_counts, self._jc, self._jd, self._jo)
-        phi = angles_from_counts(sample.steering_counts, self._sc, self._sd, self._so)
-        t1, t2, t3 = theta
+        # angles_from_counts, inlined (same arithmetic): this runs every period
+        (c1, c2, c3), (n1, n2, n3), (d1, d2, d3), (o1, o2, o3) = (
+            sample.joint_counts,
+            self._jq,
+            self._jd,
+            self._jo,
+        )
+        t1, t2, t3 = d1 * (c1 - o1) * n1, d2 * (c2 - o2) * n2, d3 * (c3 - o3) * n3
+        theta = (t1, t2, t3)
+        (c1, c2, c3), (n1, n2, n3), (d1, d2, d3), (o1, o2, o3) = (
+            sample.steering_counts,
+            self._sq,
+            self._sd,
+            self._so,
+        )
+        phi = (d1 * (c1 - o1) * n1, d2 * (c2 - o2) * n2, d3 * (c3 - o3) * n3)
         L1, L2 = self.L1, self.L2
         w = L2 * math.sin(t2 + t3) + L1 * math.cos(t2)
         R = (L2 * math.cos(t2 + t3) - L1 * math.sin(t2), math.sin(t1) * w, math.cos(t1) * w)

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple, Protocol
 
-from cobot3d.estimation.encoders import R_BL2, counts_from_angles
+from cobot3d.estimation.encoders import R_BL2
 from cobot3d.params import RobotParams
 from cobot3d.sim.actuators import MotorState, SteeringMotors
 from cobot3d.sim.dynamic_plant import DynamicCobot, DynamicState
@@ -78,10 +78,11 @@ class _PlantBase:
         self.motors = motors
         self.L1, self.L2 = params.L1, params.L2
         se = params.sensors
-        self._sensors = (
-            se.joint_counts_per_rev,
+        q = 2.0 * math.pi
+        self._sensors = (  # (quanta 2π/counts, directions) of the joints, then the wheels
+            tuple(q / n for n in se.joint_counts_per_rev),
             se.joint_direction,
-            se.steering_counts_per_rev,
+            tuple(q / n for n in se.steering_counts_per_rev),
             se.steering_direction,
             se.steering_offset_counts,
             se.force_tare_n,
@@ -107,9 +108,22 @@ class _PlantBase:
         self, x: PlantState, t: float, seq: int, joint_offsets: tuple[int, int, int]
     ) -> RawSample:
         """Encoder counts of θ and φ (nearest count), the force in link 2's frame + tare."""
-        jc, jd, sc, sd, so, tare = self._sensors
-        joints = counts_from_angles(x.theta, jc, jd, joint_offsets)
-        steer = counts_from_angles(x.motors.angle, sc, sd, so)
+        (q1, q2, q3), (d1, d2, d3), (s1, s2, s3), (e1, e2, e3), (o1, o2, o3), tare = self._sensors
+        f = math.floor
+        # counts_from_angles, inlined (same arithmetic): this runs every period
+        a1, a2, a3 = x.theta
+        j1, j2, j3 = joint_offsets
+        joints = (
+            j1 + int(f(d1 * a1 / q1 + 0.5)),
+            j2 + int(f(d2 * a2 / q2 + 0.5)),
+            j3 + int(f(d3 * a3 / q3 + 0.5)),
+        )
+        a1, a2, a3 = x.motors.angle
+        steer = (
+            o1 + int(f(e1 * a1 / s1 + 0.5)),
+            o2 + int(f(e2 * a2 / s2 + 0.5)),
+            o3 + int(f(e3 * a3 / s3 + 0.5)),
+        )
         fx, fy, fz = x.force
         if fx == 0.0 and fy == 0.0 and fz == 0.0:
             return RawSample(t, seq, joints, steer, tare, 0)
