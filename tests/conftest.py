@@ -1,3 +1,4 @@
+import hashlib
 import json
 from pathlib import Path
 
@@ -7,14 +8,43 @@ from hypothesis import HealthCheck, settings
 
 from cobot3d import Robot
 
-# Seeded, reproducible property tests (STYLE.md rule 8).
+ROOT = Path(__file__).resolve().parents[1]
+
+# Property tests: reproducible *and* exploring (STYLE.md rule 8). The seed changes with the
+# code (a hash of the sources) and is printed in the header, so
+# a CI failure replays with `pytest --hypothesis-seed=N`; no example database, so a run
+# depends on the seed alone.
 settings.register_profile(
     "default",
-    derandomize=True,
+    derandomize=False,
+    database=None,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
 )
 settings.load_profile("default")
+
+
+def _code_seed() -> int:
+    """A hash of the package's and the tests' sources: it changes with the code (so the
+    property tests explore new examples as the code changes) and is known before a commit
+    (so the seed CI will use can be run first)."""
+    h = hashlib.sha256()
+    for p in sorted((ROOT / "src").rglob("*.py")) + sorted((ROOT / "tests").rglob("*.py")):
+        h.update(p.relative_to(ROOT).as_posix().encode())
+        h.update(p.read_bytes())
+    return int(h.hexdigest()[:8], 16)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_configure(config: pytest.Config) -> None:
+    if config.getoption("hypothesis_seed", None) is None:
+        config.option.hypothesis_seed = str(_code_seed())
+
+
+def pytest_report_header(config: pytest.Config) -> str:
+    seed = config.getoption("hypothesis_seed", None)
+    return f"hypothesis seed: {seed} (from the code; replay with --hypothesis-seed={seed})"
+
 
 REFERENCE = Path(__file__).resolve().parents[1] / "tests" / "data" / "reference-vectors.json"
 

@@ -26,7 +26,12 @@ H = 2e-5  # step along the handle path (m)
 def brute_force(robot, theta0, t, k, U):
     """Every space's (T, kN) and the steering rates by differentiating along the curve."""
     s = H * np.arange(-4, 5)
-    R = robot.forward_kinematics(theta0) + s[:, None] * t + 0.5 * s[:, None] ** 2 * k
+    # the brute force explores θ beyond the prototype's joint limits on purpose
+    R = (
+        robot.forward_kinematics(theta0, check_limits=False)
+        + s[:, None] * t
+        + 0.5 * s[:, None] ** 2 * k
+    )
     th = [np.asarray(theta0, dtype=float)]
     for j in range(5, 9):  # march out from the centre so Newton stays on the branch
         th.append(solve_theta(R[j], th[-1]))
@@ -74,7 +79,7 @@ def curves(draw):
 
 def _usable(robot, theta, t):
     """Far enough from every singular set that 4th-order FD with H = 20 µm is accurate."""
-    R = robot.forward_kinematics(theta)
+    R = robot.forward_kinematics(theta, check_limits=False)
     r = float(np.linalg.norm(R))
     if min(L1 + L2 - r, r - abs(L1 - L2), math.hypot(R[1], R[2])) < 0.01:
         return False

@@ -20,7 +20,16 @@ def test_fk_and_ik():
     assert out.returncode == 0 and "R = (250.000, 0.000, 400.000) mm" in out.stdout
     out = run("ik", "250", "0", "400", "--mm", "--branch", "all")
     assert out.returncode == 0 and "home : θ = (0.000000, 0.000000, 0.000000)" in out.stdout
-    assert "other: θ = (0.000000, -1.117199, 3.141593)" in out.stdout
+    # the other elbow at home has θ3 = 180°, outside the prototype's ±150°: said so
+    assert "other: outside the joint limits (theta3 = 3.14159 rad (180°)" in out.stdout
+    out = run("ik", "250", "0", "400", "--mm", "--branch", "other", "--ignore-limits")
+    assert out.returncode == 0 and "other: θ = (0.000000, -1.117199, 3.141593)" in out.stdout
+    out = run("ik", "250", "0", "400", "--mm", "--branch", "other")
+    assert out.returncode == 2 and "outside the joint limits" in out.stderr
+    out = run("fk", "1.5", "0", "0")  # 86° > 80°
+    assert out.returncode == 2 and "theta1 = 1.5 rad" in out.stderr
+    out = run("fk", "1.5", "0", "0", "--ignore-limits")
+    assert out.returncode == 0
 
 
 @pytest.mark.parametrize(

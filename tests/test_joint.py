@@ -128,11 +128,19 @@ def test_elbow_singularity_in_jacobian(robot):
     assert e.value.kind == "elbow" and e.value.distance < 1e-9
 
 
-def test_boundary_point_is_reachable(robot):
-    R = 0.65 * np.array([math.cos(0.1), 0.0, math.sin(0.1)])  # |R| = L1 + L2: stretched
-    th = robot.inverse_kinematics(R)
-    np.testing.assert_allclose(robot.forward_kinematics(th), R, atol=1e-7)
-    assert th[2] == pytest.approx(math.pi / 2, abs=1e-6)
+def test_the_workspace_boundary_is_refused_as_singular(robot):
+    """|R| = L1 + L2 (full stretch) is cos θ3 = 0: singular, refused (issue 8); a point
+    just inside is solved, with θ3 just short of π/2."""
+    from cobot3d import SingularityError
+
+    u = np.array([math.cos(0.1), 0.0, math.sin(0.1)])
+    with pytest.raises(SingularityError, match="elbow") as err:
+        robot.inverse_kinematics(0.65 * u)
+    assert err.value.kind == "elbow"
+    inside = 0.65 * (1 - 1e-6) * u
+    th = robot.inverse_kinematics(inside, check_limits=False)  # θ2 −84°: past its limit
+    np.testing.assert_allclose(robot.forward_kinematics(th, check_limits=False), inside, atol=1e-9)
+    assert 1.5 < th[2] < math.pi / 2
 
 
 def test_bad_shapes_and_values(robot):

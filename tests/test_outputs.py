@@ -116,3 +116,39 @@ def test_a_run_name_cannot_leave_out(tmp_path, name):
 
     with pytest.raises(ConfigError, match=r"name = .*a run name is 1-100 letters"):
         load_scenario("line", {"name": name})
+
+
+def test_interrupts_at_random_moments_never_leave_a_folder_that_lies(tmp_path):
+    """21 seeded moments (7 each of SIGINT, SIGTERM, SIGKILL) during `reproduce` of short
+    scenarios: every run folder is complete and matches its manifest, or is marked
+    incomplete; nothing outside --out is touched."""
+    import random
+
+    rng = random.Random(20261215)
+    out = tmp_path / "out"
+    moments = [(sig, rng.uniform(0.5, 4.0)) for sig in (signal.SIGINT, signal.SIGTERM,
+               signal.SIGKILL) for _ in range(7)]  # fmt: skip
+    rng.shuffle(moments)
+    for sig, at in moments:
+        p = _reproduce(out, "line", "thesis-5.4", "--set", "run.duration_s=1.0")
+        err = ""
+        try:
+            _, err = p.communicate(timeout=at)
+        except subprocess.TimeoutExpired:
+            p.send_signal(sig)
+            _, err = p.communicate(timeout=120)
+        assert p.returncode in (0, 130, 143, -signal.SIGKILL), (sig, at, p.returncode, err)
+        for d in out.iterdir():
+            if d.name.startswith("."):
+                continue  # the lock, temporary files of an atomic write
+            if d.is_dir() and d.name.endswith(".incomplete"):
+                continue  # marked incomplete by its name (never counted in the report)
+            if d.is_dir():
+                assert outputs.verify_run(d) is not None, (sig, at, d)
+            else:
+                assert d.name in ("report.md", "summary.json"), d
+        assert sorted(q.name for q in tmp_path.iterdir()) == ["out"]
+    # the report lists exactly the runs that are complete
+    report = (out / "report.md").read_text()
+    for d, _ in outputs.complete_runs(out):
+        assert f"({d.name}/error.png)" in report

@@ -22,10 +22,14 @@ def _cases(reference):
 def test_joint_space(robot, reference, i):
     c = reference["cases"][i]
     th = c["theta_rad"]
-    np.testing.assert_allclose(robot.forward_kinematics(th), c["position_m"], atol=1e-14)
+    # the reference implementation knows no joint limits: its cases span the whole space
+    np.testing.assert_allclose(
+        robot.forward_kinematics(th, check_limits=False), c["position_m"], atol=1e-14
+    )
     R = np.array(c["position_m"])
-    np.testing.assert_allclose(robot.inverse_kinematics(R), c["ik_home_rad"], atol=1e-12)
-    np.testing.assert_allclose(robot.inverse_kinematics(R, "other"), c["ik_other_rad"], atol=1e-12)
+    ik = robot.inverse_kinematics
+    np.testing.assert_allclose(ik(R, check_limits=False), c["ik_home_rad"], atol=1e-12)
+    np.testing.assert_allclose(ik(R, "other", check_limits=False), c["ik_other_rad"], atol=1e-12)
     np.testing.assert_allclose(robot.ik_jacobian(th), c["ik_jacobian_rad_per_m"], atol=1e-12)
     np.testing.assert_allclose(robot.ik_hessians(th), c["ik_hessians_rad_per_m2"], atol=1e-11)
     np.testing.assert_allclose(robot.sphere_jacobian(th), c["J_B"], atol=1e-15)

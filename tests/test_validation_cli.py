@@ -385,9 +385,12 @@ def test_bad_input_is_one_clear_message(tmp_path, args, words, absent, one_line)
         (("fk", "-1", "0", "0"), "R = (250.000, -336.588, 216.121) mm"),
         (("fk", "-0.5", "-1e-1", "0", "--deg"), "R = (250.698, -3.487, 399.548) mm"),
         (("fk", "--deg", "-5", "0", "0"), "R = (250.000, -34.862, 398.478) mm"),
-        (("ik", "250", "0", "-400", "--mm"), "home : θ = (3.141593, 0.000000, 0.000000)"),
+        (  # θ1 = 180°: outside the prototype's limits, asked for anyway
+            ("ik", "250", "0", "-400", "--mm", "--ignore-limits"),
+            "home : θ = (3.141593, 0.000000, 0.000000)",
+        ),
         (("ik", "-100", "0", "400", "--mm"), "home : θ = (0.000000, 0.869952, -0.265612)"),
-        (("ik", "--mm", "-100", "0", "400", "--branch", "all"), "other: θ ="),
+        (("ik", "--mm", "-100", "0", "400", "--branch", "all", "--ignore-limits"), "other: θ ="),
     ],
 )
 def test_negative_numbers_are_arguments(args, expected):

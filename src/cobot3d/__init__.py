@@ -15,6 +15,8 @@ from typing import TYPE_CHECKING, Any
 from cobot3d.errors import (
     Cobot3dError,
     ConfigError,
+    InputError,
+    InputTypeError,
     JointLimitError,
     LockedError,
     SingularityError,
@@ -32,6 +34,8 @@ __all__ = [
     "ChainResult",
     "Cobot3dError",
     "ConfigError",
+    "InputError",
+    "InputTypeError",
     "JointLimitError",
     "LockedError",
     "MassProperties",

@@ -7,10 +7,15 @@ Geometric errors carry the signed distance to the limit that was crossed, so a c
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 __all__ = [
     "LINK_FAULT_KINDS",
     "Cobot3dError",
     "ConfigError",
+    "InputError",
+    "InputTypeError",
     "JointLimitError",
     "LinkFault",
     "LockedError",
@@ -34,16 +39,39 @@ class ConfigError(Cobot3dError, ValueError):
         self.key = key
 
 
+class InputError(Cobot3dError, ValueError):
+    """An argument of a public function has a value it cannot take: NaN or inf, the
+    wrong shape, a tangent that is not a unit vector, a negative speed.
+
+    ``argument`` is the argument's name as in the signature and ``value`` the offending
+    value (for an array, the first offending element, or the array's shape for a shape
+    error). The message names both and what is allowed.
+    """
+
+    def __init__(self, message: str, argument: str, value: Any = None) -> None:
+        super().__init__(message)
+        self.argument = argument
+        self.value = value
+
+
+class InputTypeError(InputError, TypeError):
+    """An argument of the wrong type, e.g. complex numbers where real ones are needed
+    (numpy would silently drop the imaginary part). Also a :class:`TypeError`."""
+
+
 class WorkspaceError(Cobot3dError, ValueError):
     """A handle position the arm cannot reach.
 
     ``distance_m`` is how far outside the reachable shell |L1 - L2| <= r <= L1 + L2
-    the point lies (positive = outside).
+    the (worst) point lies (positive = outside). For a batch, ``rows`` holds the batch
+    indices of every unreachable point (ints for a 1-D batch, index tuples for a deeper
+    one; empty for a single point).
     """
 
-    def __init__(self, message: str, distance_m: float) -> None:
+    def __init__(self, message: str, distance_m: float, *, rows: tuple[Any, ...] = ()) -> None:
         super().__init__(message)
         self.distance_m = distance_m
+        self.rows = rows
 
 
 class SingularityError(Cobot3dError, ValueError):
@@ -53,25 +81,53 @@ class SingularityError(Cobot3dError, ValueError):
     (cos theta3 = 0, i.e. |d| = L2: the workspace boundary) or ``"sphere"``
     (cos theta2 = 0: J_B singular). ``distance`` is the distance to the singular set in
     the quantity named by ``unit`` and ``tolerance`` the threshold that was applied.
+    For a batch, ``rows`` holds the batch indices of every singular entry (as for
+    :class:`WorkspaceError`).
     """
 
     def __init__(
-        self, message: str, kind: str, distance: float, tolerance: float, unit: str
+        self,
+        message: str,
+        kind: str,
+        distance: float,
+        tolerance: float,
+        unit: str,
+        *,
+        rows: tuple[Any, ...] = (),
     ) -> None:
         super().__init__(message)
         self.kind = kind
         self.distance = distance
         self.tolerance = tolerance
         self.unit = unit
+        self.rows = rows
 
 
 class JointLimitError(Cobot3dError, ValueError):
-    """A joint angle outside the robot's configured joint limits."""
+    """A joint angle outside the robot's configured joint limits.
 
-    def __init__(self, message: str, joint: int, excess_rad: float) -> None:
+    ``joint`` is the joint's number (1, 2, 3), ``excess_rad`` how far the (worst) angle
+    lies outside, ``value_rad`` that angle and ``limits_rad`` the joint's (lo, hi). For a
+    batch, ``rows`` holds the batch indices of every configuration with any joint
+    outside its limits (as for :class:`WorkspaceError`).
+    """
+
+    def __init__(
+        self,
+        message: str,
+        joint: int,
+        excess_rad: float,
+        *,
+        value_rad: float = math.nan,
+        limits_rad: tuple[float, float] = (math.nan, math.nan),
+        rows: tuple[Any, ...] = (),
+    ) -> None:
         super().__init__(message)
         self.joint = joint
         self.excess_rad = excess_rad
+        self.value_rad = value_rad
+        self.limits_rad = limits_rad
+        self.rows = rows
 
 
 class LockedError(Cobot3dError):

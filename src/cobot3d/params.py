@@ -17,7 +17,16 @@ from dataclasses import dataclass, field
 
 from cobot3d.errors import ConfigError
 
-__all__ = ["ORTHONORMAL_TOL", "THESIS_CVT", "MassProperties", "RobotParams", "SensorParams", "Vec3"]
+__all__ = [
+    "MAX_ANGLE_RAD",
+    "MAX_LENGTH_M",
+    "ORTHONORMAL_TOL",
+    "THESIS_CVT",
+    "MassProperties",
+    "RobotParams",
+    "SensorParams",
+    "Vec3",
+]
 
 Vec3 = tuple[float, float, float]
 Mat3 = tuple[Vec3, Vec3, Vec3]
@@ -25,6 +34,13 @@ Mat3 = tuple[Vec3, Vec3, Vec3]
 #: Tolerance on |R Rᵀ − I| and |z_i · z_j| when validating CVT rotations. TOML files hold
 #: 1/√6 etc. as 16-digit decimals, so 1e-9 leaves ample room without admitting real error.
 ORTHONORMAL_TOL = 1e-9
+
+#: Plausibility bound on L1, L2 and r_ball (m): a hand-guided arm is metres, not
+#: kilometres, long; a bigger value is a unit mistake (mm for m) or a typo.
+MAX_LENGTH_M = 10.0
+#: Plausibility bound on |joint limit| and on a finite |steering limit| (rad): one turn.
+#: ±1000° is a degrees-for-radians mistake or a typo.
+MAX_ANGLE_RAD = 2.0 * math.pi
 
 _S6, _S2, _S3, _Q = 1 / math.sqrt(6), 1 / math.sqrt(2), 1 / math.sqrt(3), math.sqrt(2 / 3)
 #: The thesis's CVT rotations (4.28)–(4.30), rows x_i, y_i, z_i in {B}, to full precision.
@@ -132,11 +148,33 @@ class RobotParams:
         self.validate()
 
     def validate(self) -> None:
-        """Apply the geometric rules; raise :class:`ConfigError` naming the field."""
+        """Apply the geometric and plausibility rules; raise :class:`ConfigError` whose
+        ``key`` is the field (``"L1"``, ``"joint_limits[2]"``, ``"mass.com_link1"``, ...)
+        and whose message names the value and the rule.
+
+        * L1, L2, r_ball in (0, :data:`MAX_LENGTH_M`] m; rho, steering_rate_max and
+          steering_accel_max finite and > 0;
+        * the CVT rotations orthonormal, right-handed, contact directions perpendicular;
+        * each joint's limits finite, lo < hi, within ±:data:`MAX_ANGLE_RAD` (one turn),
+          and lo <= 0 <= hi: the home pose θ = 0, where homing pins the joints (thesis
+          §6.2), must be inside the limits;
+        * steering limits lo < hi, each finite bound within ±:data:`MAX_ANGLE_RAD`
+          (±inf: continuous steering);
+        * with mass properties: masses and inertias finite and >= 0, each link's centre
+          of mass on the link, 0 <= a_i <= L_i.
+        """
         for key in ("L1", "L2", "r_ball", "rho", "steering_rate_max", "steering_accel_max"):
             value = getattr(self, key)
             if not (isinstance(value, float | int) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{key} = {value!r}: must be a finite number > 0", key)
+        for key in ("L1", "L2", "r_ball"):
+            value = getattr(self, key)
+            if value > MAX_LENGTH_M:
+                raise ConfigError(
+                    f"{key} = {value!r} m: implausible length, must be in (0, {MAX_LENGTH_M:g}] m "
+                    "(a value in mm instead of m?)",
+                    key,
+                )
         for i, rot in enumerate(self.cvt, start=1):
             _check_rotation(rot, f"cvt[{i}]")
         for i in range(3):
@@ -151,21 +189,83 @@ class RobotParams:
                         f"cvt[{j + 1}]",
                     )
         for i, (lo, hi) in enumerate(self.joint_limits, start=1):
+            key = f"joint_limits[{i}]"
             if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
                 raise ConfigError(
-                    f"joint_limits theta{i} = ({lo!r}, {hi!r}): must be finite with lo < hi",
-                    f"joint_limits[{i}]",
+                    f"joint_limits theta{i} = ({lo!r}, {hi!r}): must be finite with lo < hi", key
+                )
+            text = f"joint_limits theta{i} = ({lo:.6g}, {hi:.6g}) rad = ({_deg(lo)}, {_deg(hi)})"
+            if max(-lo, hi) > MAX_ANGLE_RAD:
+                raise ConfigError(
+                    f"{text}: implausible, each limit must be within ±{MAX_ANGLE_RAD:.6g} rad "
+                    "(±360°)",
+                    key,
+                )
+            if not lo <= 0.0 <= hi:
+                raise ConfigError(
+                    f"{text}: must include the home pose theta{i} = 0 (lo <= 0 <= hi), where "
+                    "homing pins the joints (thesis §6.2)",
+                    key,
                 )
         lo, hi = self.steering_limits
         if not lo < hi:
             raise ConfigError(
                 f"steering_limits = ({lo!r}, {hi!r}): must have lo < hi", "steering_limits"
             )
+        for v in (lo, hi):
+            if math.isfinite(v) and abs(v) > MAX_ANGLE_RAD:
+                raise ConfigError(
+                    f"steering_limits = ({lo:.6g}, {hi:.6g}) rad = ({_deg(lo)}, {_deg(hi)}): "
+                    f"implausible, a finite limit must be within ±{MAX_ANGLE_RAD:.6g} rad "
+                    "(±360°); use ±inf for continuous steering",
+                    "steering_limits",
+                )
+        if self.mass is not None:
+            _check_mass(self.mass, self.L1, self.L2)
 
     @property
     def contact_directions(self) -> Mat3:
         """z_1, z_2, z_3: unit vectors from the sphere centre to the contacts, in {B}."""
         return (self.cvt[0][2], self.cvt[1][2], self.cvt[2][2])
+
+
+def _deg(rad: float) -> str:
+    return f"{math.degrees(rad):.6g}°"
+
+
+def _check_mass(m: MassProperties, L1: float, L2: float) -> None:
+    """Masses and inertias finite and >= 0; centres of mass on their links."""
+    scalars = (
+        ("mass_link1", m.mass_link1, "kg"),
+        ("mass_link2", m.mass_link2, "kg"),
+        ("mass_ball", m.mass_ball, "kg"),
+        ("inertia_ball", m.inertia_ball, "kg·m²"),
+        ("inertia_ball_z", m.inertia_ball_z, "kg·m²"),
+    )
+    for name, value, unit in scalars:
+        if not (isinstance(value, float | int) and math.isfinite(value) and value >= 0):
+            raise ConfigError(
+                f"mass.{name} = {value!r} {unit}: must be a finite number >= 0", f"mass.{name}"
+            )
+    for name, vec in (("inertia_link1", m.inertia_link1), ("inertia_link2", m.inertia_link2)):
+        if len(vec) != 3 or not all(
+            isinstance(v, float | int) and math.isfinite(v) and v >= 0 for v in vec
+        ):
+            raise ConfigError(
+                f"mass.{name} = {vec!r} kg·m²: must be three finite numbers >= 0 "
+                "(principal inertias Ix, Iy, Iz)",
+                f"mass.{name}",
+            )
+    for name, value, link, length in (
+        ("com_link1", m.com_link1, "L1", L1),
+        ("com_link2", m.com_link2, "L2", L2),
+    ):
+        if not (isinstance(value, float | int) and 0.0 <= value <= length):
+            raise ConfigError(
+                f"mass.{name} = {value!r} m: the centre of mass must lie on the link, "
+                f"0 <= a <= {link} = {length!r} m",
+                f"mass.{name}",
+            )
 
 
 def _check_rotation(rot: Mat3, name: str) -> None:

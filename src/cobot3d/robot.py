@@ -1,8 +1,16 @@
 """``Robot``: one 3D Cobot's parameters bound to the kinematics and steering functions.
 
 All methods take and return SI units (m, rad, s) and accept a leading batch axis:
-``theta`` of shape (3,) or (..., 3). The per-step scalar path for controllers is
-:attr:`Robot.kernel` (floats in, floats out, no numpy).
+``theta`` of shape (3,) or (..., 3). The per-step scalar path is :attr:`Robot.kernel`
+(floats in, floats out, no numpy).
+
+Every public method checks its input (issue 8: bad input gets a clear error naming the
+argument, the value and what is allowed): real numbers only (complex →
+:class:`~cobot3d.errors.InputTypeError`), finite, the right shape, unit tangents within
+:data:`UNIT_TOL`, speeds >= 0 (:class:`~cobot3d.errors.InputError`), configurations off
+the singular sets (:class:`~cobot3d.errors.SingularityError`) and, where documented,
+inside the joint limits (:class:`~cobot3d.errors.JointLimitError`). A batch with some
+bad rows raises one error whose ``rows`` attribute lists them all.
 """
 
 from __future__ import annotations
@@ -18,19 +26,21 @@ from numpy.typing import ArrayLike, NDArray
 
 from cobot3d import steering as _steer
 from cobot3d._backend import MATH, backend, columns
-from cobot3d.errors import JointLimitError
+from cobot3d.errors import InputError
 from cobot3d.kinematics import chain as _chain
 from cobot3d.kinematics import joint as _joint
 from cobot3d.kinematics.coupling import coupling_jacobians
 from cobot3d.kinematics.sphere import sphere_hessian, sphere_jacobian
 from cobot3d.params import RobotParams
 
-__all__ = ["ChainKernel", "ChainResult", "Robot"]
+__all__ = ["UNIT_TOL", "ChainKernel", "ChainResult", "MaskedIK", "Robot", "SteeringState"]
 
 F64 = NDArray[np.float64]
+MaskedIK = _joint.MaskedIK
 
-#: |‖T‖ − 1| above which a tangent is rejected as not a unit vector.
+#: |‖T‖ − 1| above which a tangent is rejected as not a unit vector (Robot and kernel).
 UNIT_TOL = 1e-6
+_UNIT_LO2, _UNIT_HI2 = (1.0 - UNIT_TOL) ** 2, (1.0 + UNIT_TOL) ** 2
 
 
 @dataclass(frozen=True, slots=True)
@@ -79,14 +89,60 @@ class ChainResult:
 class ChainKernel:
     """The scalar per-step path: plain floats in, tuples of floats out (STYLE.md rule 4).
 
-    No validation is done here (the caller's loop is trusted); use the :class:`Robot`
-    methods for checked, batched calls.
+    The methods are a checked front door (≈ 0.6 µs per call): every argument must be a
+    finite number (:class:`~cobot3d.errors.InputError` naming the argument and value),
+    the tangent a unit vector within :data:`UNIT_TOL`, the speed >= 0, and θ at least
+    :data:`~cobot3d.kinematics.joint.SINGULAR_TOL` from the singular sets of J_J and J_B
+    (:class:`~cobot3d.errors.SingularityError`), as for the :class:`Robot` methods. For
+    such input the results are finite: no NaN steering angle or rate (at a wheel
+    singularity the wheel keeps its previous angle and its rate is 0).
+
+    A controller's trusted 1 kHz loop binds the unchecked cores instead
+    (``functools.partial(chain.steering_core, MATH, chain.constants(params))``, as
+    :mod:`cobot3d.control.laws` does): no checks, no wrapper.
     """
 
-    __slots__ = ("_k",)
+    __slots__ = ("_L1", "_L2", "_k")
 
     def __init__(self, params: RobotParams) -> None:
         self._k = _chain.constants(params)
+        self._L1, self._L2 = params.L1, params.L2
+
+    def _check(
+        self,
+        t1: float,
+        t2: float,
+        t3: float,
+        Tx: float,
+        Ty: float,
+        Tz: float,
+        more: tuple[float, ...],
+        names: tuple[str, ...],
+    ) -> None:
+        """Raise for non-finite arguments, a non-unit tangent or a singular θ."""
+        total = t1 + t2 + t3 + Tx + Ty + Tz + sum(more)
+        if total - total != 0.0:  # NaN or inf somewhere (or an overflowing sum)
+            values = (t1, t2, t3, Tx, Ty, Tz, *more)
+            for name, v in zip(("t1", "t2", "t3", "Tx", "Ty", "Tz", *names), values, strict=True):
+                if not math.isfinite(v):
+                    raise InputError(f"{name} = {v!r}: must be a finite number", name, v)
+        n2 = Tx * Tx + Ty * Ty + Tz * Tz
+        if not _UNIT_LO2 <= n2 <= _UNIT_HI2:
+            n = math.sqrt(n2)
+            raise InputError(
+                f"tangent (Tx, Ty, Tz) = ({Tx!r}, {Ty!r}, {Tz!r}): must be a unit vector "
+                f"(|T| = {n:.6g}; allowed 1 ± {UNIT_TOL:g})",
+                "tangent",
+                n,
+            )
+        c2, c3 = math.cos(t2), math.cos(t3)  # is_regular(..., sphere=True), inlined
+        tol = _joint.SINGULAR_TOL
+        if (
+            abs(c3) < tol
+            or abs(c2) < tol
+            or abs(self._L2 * math.sin(t2 + t3) + self._L1 * c2) < tol
+        ):
+            _joint.check_theta(self._L1, self._L2, (t1, t2, t3), sphere=True)
 
     def steering_rates(
         self,
@@ -102,6 +158,9 @@ class ChainKernel:
         U: float,
     ) -> tuple[float, float, float]:
         """φ̇ (rad/s) from θ, T, kN (1/m), U (m/s): the full chain's output, compact form."""
+        self._check(t1, t2, t3, Tx, Ty, Tz, (Kx, Ky, Kz, U), ("Kx", "Ky", "Kz", "U"))
+        if not U >= 0.0:
+            raise InputError(f"U = {U!r}: must be finite and >= 0 m/s", "U", U)
         r: tuple[float, float, float] = _chain.rates_core(
             MATH, self._k, t1, t2, t3, Tx, Ty, Tz, Kx, Ky, Kz, U
         )
@@ -121,6 +180,9 @@ class ChainKernel:
         U: float,
     ) -> tuple[float, ...]:
         """Every intermediate of the five-space walk (order: :func:`chain_core`)."""
+        self._check(t1, t2, t3, Tx, Ty, Tz, (Kx, Ky, Kz, U), ("Kx", "Ky", "Kz", "U"))
+        if not U >= 0.0:
+            raise InputError(f"U = {U!r}: must be finite and >= 0 m/s", "U", U)
         out: tuple[float, ...] = _chain.chain_core(
             MATH, self._k, t1, t2, t3, Tx, Ty, Tz, Kx, Ky, Kz, U
         )
@@ -140,6 +202,7 @@ class ChainKernel:
         has_previous: bool = True,
     ) -> tuple[float, float, float]:
         """φ (rad) for tangent T at θ, nearest the previous angles (p1, p2, p3)."""
+        self._check(t1, t2, t3, Tx, Ty, Tz, (p1, p2, p3), ("p1", "p2", "p3"))
         out: tuple[float, float, float] = _chain.steering_core(
             MATH, self._k, t1, t2, t3, Tx, Ty, Tz, p1, p2, p3, 1.0 if has_previous else 0.0
         )
@@ -188,19 +251,61 @@ class Robot:
         return cls(load_robot_params(path))
 
     # -- configuration ↔ joint space --------------------------------------------------
-    def forward_kinematics(self, theta: ArrayLike) -> F64:
-        """Handle position R (..., 3) in m for joint angles θ (..., 3) in rad (4.5)."""
+    def forward_kinematics(self, theta: ArrayLike, *, check_limits: bool = True) -> F64:
+        """Handle position R (..., 3) in m for joint angles θ (..., 3) in rad (4.5).
+
+        With ``check_limits`` (default) a θ outside the joint limits raises
+        :class:`JointLimitError` (naming the joint, the angle in rad and degrees and the
+        limits; for a batch ``rows`` lists the offending rows); ``check_limits=False``
+        evaluates (4.5) for any finite θ.
+        """
+        if check_limits:
+            theta = _joint.check_joint_limits(self.params.joint_limits, theta)
         return _joint.forward_kinematics(self.params.L1, self.params.L2, theta)
 
-    def inverse_kinematics(self, position: ArrayLike, branch: _joint.Branch = "home") -> F64:
+    def inverse_kinematics(
+        self, position: ArrayLike, branch: _joint.Branch = "home", *, check_limits: bool = True
+    ) -> F64:
         """θ (..., 3) in rad for handle position (..., 3) in m (4.6); ``branch`` = "home"
-        (contains θ = 0) or "other" (the other elbow). Typed errors outside the workspace
-        (:class:`WorkspaceError`) and on the line y = z = 0 (:class:`SingularityError`)."""
-        return _joint.inverse_kinematics(self.params.L1, self.params.L2, position, branch)
+        (contains θ = 0) or "other" (the other elbow).
 
-    def inverse_kinematics_all(self, position: ArrayLike) -> dict[str, F64]:
-        """Both elbow solutions, labelled: ``{"home": θ, "other": θ}``."""
-        return {b: self.inverse_kinematics(position, b) for b in ("home", "other")}
+        Raises :class:`WorkspaceError` outside the workspace, :class:`SingularityError`
+        on the line y = z = 0 (``kind="theta1"``) and on the workspace boundary itself
+        (``kind="elbow"``: |cos θ3| < :data:`~cobot3d.kinematics.joint.SINGULAR_TOL`, full
+        stretch or the inner shell, where every other method refuses θ as singular).
+        A solution outside the joint limits raises :class:`JointLimitError` (naming the
+        joint, the value and the limits); ``check_limits=False`` returns it anyway (e.g.
+        the other elbow at home, outside the prototype's θ3 limits). For a batch, every
+        error's ``rows`` lists the bad rows; :meth:`inverse_kinematics_masked` marks them
+        instead of raising.
+        """
+        th = _joint.inverse_kinematics(self.params.L1, self.params.L2, position, branch)
+        if check_limits:
+            _joint.check_joint_limits(self.params.joint_limits, th)
+        return th
+
+    def inverse_kinematics_masked(
+        self, position: ArrayLike, branch: _joint.Branch = "home", *, check_limits: bool = True
+    ) -> MaskedIK:
+        """IK of a batch without raising for bad rows: ``(theta, valid)`` (:class:`MaskedIK`)
+        with ``theta`` (..., 3) NaN and ``valid`` (...,) False in every row that
+        :meth:`inverse_kinematics` would refuse (non-finite, unreachable, y = z = 0, the
+        workspace boundary, and with ``check_limits`` (default) outside the joint limits).
+        Wrong types, shapes or branch names still raise."""
+        limits = self.params.joint_limits if check_limits else None
+        return _joint.inverse_kinematics_masked(
+            self.params.L1, self.params.L2, position, branch, limits=limits
+        )
+
+    def inverse_kinematics_all(
+        self, position: ArrayLike, *, check_limits: bool = False
+    ) -> dict[str, F64]:
+        """Both elbow solutions, labelled: ``{"home": θ, "other": θ}`` (see
+        :meth:`inverse_kinematics`; by default without the joint-limit check)."""
+        return {
+            b: self.inverse_kinematics(position, b, check_limits=check_limits)
+            for b in ("home", "other")
+        }
 
     def fk_jacobian(self, theta: ArrayLike) -> F64:
         """∂R/∂θ (..., 3, 3) in m/rad."""
@@ -219,21 +324,10 @@ class Robot:
         return _joint.ik_hessians(self.params.L1, self.params.L2, theta)
 
     def check_joint_limits(self, theta: ArrayLike) -> F64:
-        """Return θ as an array, or raise :class:`JointLimitError` naming joint and excess."""
-        th = np.asarray(theta, dtype=np.float64)
-        for j, (lo, hi) in enumerate(self.params.joint_limits):
-            col = th[..., j]
-            excess = np.maximum(lo - col, col - hi)
-            if np.any(excess > 0):
-                worst = float(np.max(excess))
-                val = float(np.ravel(col)[int(np.argmax(excess))])
-                raise JointLimitError(
-                    f"theta{j + 1} = {val:.6g} rad ({math.degrees(val):.4g}°) is outside the "
-                    f"joint limits [{lo:.6g}, {hi:.6g}] rad by {worst:.3g} rad",
-                    j + 1,
-                    worst,
-                )
-        return th
+        """Return θ as an array, or raise :class:`JointLimitError` naming the joint, its
+        angle (rad and degrees), the limits and the excess; for a batch ``rows`` lists
+        every configuration outside (:func:`cobot3d.kinematics.joint.check_joint_limits`)."""
+        return _joint.check_joint_limits(self.params.joint_limits, theta)
 
     # -- sphere and coupling spaces --------------------------------------------------
     def sphere_jacobian(self, theta: ArrayLike) -> F64:
@@ -357,7 +451,7 @@ class Robot:
         th = _joint.check_theta(self.params.L1, self.params.L2, theta, sphere=True)
         T = self._unit(tangent, "tangent")
         has_prev = previous is not None
-        P = np.zeros(3) if previous is None else _steer.noslip._angles(previous)
+        P = np.zeros(3) if previous is None else _steer.noslip._angles(previous, "previous")
         shape = np.broadcast_shapes(th.shape, T.shape, P.shape)
         if shape != th.shape or shape != T.shape or shape != P.shape:
             th, T, P = (np.broadcast_to(a, shape) for a in (th, T, P))
@@ -420,9 +514,9 @@ class Robot:
     # -- helpers ----------------------------------------------------------------------
     @staticmethod
     def _speed(speed: ArrayLike) -> F64:
-        U = np.asarray(speed, dtype=np.float64)
+        U = _joint._real(speed, "speed")
         if not np.all(np.isfinite(U)) or np.any(U < 0):
-            raise ValueError(f"speed = {speed!r}: must be finite and >= 0 m/s")
+            raise InputError(f"speed = {speed!r}: must be finite and >= 0 m/s", "speed", speed)
         return U
 
     @staticmethod
@@ -435,8 +529,10 @@ class Robot:
         n = np.linalg.norm(v, axis=-1)
         if np.any(np.abs(n - 1.0) > UNIT_TOL):
             bad = float(np.ravel(n)[int(np.argmax(np.abs(n - 1.0)))])
-            raise ValueError(
-                f"{name}: must be a unit vector (|{name}| = {bad:.6g}; allowed 1 ± {UNIT_TOL:g})"
+            raise InputError(
+                f"{name}: must be a unit vector (|{name}| = {bad:.6g}; allowed 1 ± {UNIT_TOL:g})",
+                name,
+                bad,
             )
         return v
 

@@ -346,7 +346,7 @@ def _build(
         raise ConfigError(f"{where('path.type')}: path: {exc}", "path") from None
     start = _mm(raw.start.position_mm)
     try:
-        robot.inverse_kinematics(start)
+        robot.inverse_kinematics(start, check_limits=True)
     except Cobot3dError as exc:  # WorkspaceError / SingularityError
         raise ConfigError(
             f"{where('start.position_mm')}: start.position_mm: {exc}", "start.position_mm"

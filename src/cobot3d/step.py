@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from cobot3d.errors import LinkFault
+from cobot3d.errors import Cobot3dError, LinkFault
 from cobot3d.safety import lock_setting
 from cobot3d.types import (
     LOG_COLUMNS,
@@ -205,7 +205,13 @@ class ControlCycle:
         self._last_est = est
         ls = self._ls
         if self.safe == SafeState.NONE:
-            ls, cmd = self.law.step(ls, est, dt)
+            try:
+                ls, cmd = self.law.step(ls, est, dt)
+            except (Cobot3dError, ValueError, ArithmeticError) as exc:
+                # a non-finite estimate reaching the path, a singular input: no command
+                nan = math.nan
+                cmd = SteeringCommand((nan, nan, nan), (nan, nan, nan))
+                self.recorder.event(t, EventKind.WATCHDOG, f"the law failed: {exc}")
             (a1, a2, a3), (r1, r2, r3) = cmd
             if math.isfinite(a1 + a2 + a3 + r1 + r2 + r3):
                 self._ls = ls

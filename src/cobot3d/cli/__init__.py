@@ -78,13 +78,16 @@ def fk(
         list[str], typer.Argument(help="θ1 θ2 θ3 (rad, or degrees with --deg)", metavar="θ1 θ2 θ3")
     ],
     deg: Annotated[bool, typer.Option("--deg", help="Angles in degrees.")] = False,
+    ignore_limits: Annotated[
+        bool, typer.Option("--ignore-limits", help="Accept θ outside the joint limits.")
+    ] = False,
     robot: RobotOpt = None,
 ) -> None:
-    """Forward kinematics: handle position for joint angles."""
-    th = _three(_numbers(theta, "θ1 θ2 θ3", ("--deg", "--robot")), "θ1 θ2 θ3")
+    """Forward kinematics: handle position for joint angles (within the joint limits)."""
+    th = _three(_numbers(theta, "θ1 θ2 θ3", ("--deg", "--robot", "--ignore-limits")), "θ1 θ2 θ3")
     if deg:
         th = [math.radians(t) for t in th]
-    p = _robot(robot).forward_kinematics(th)
+    p = _robot(robot).forward_kinematics(th, check_limits=not ignore_limits)
     typer.echo(f"R = ({p[0] * 1e3:.3f}, {p[1] * 1e3:.3f}, {p[2] * 1e3:.3f}) mm")
 
 
@@ -95,12 +98,18 @@ def ik(
     ],
     mm: Annotated[bool, typer.Option("--mm", help="Position in millimetres.")] = False,
     branch: Annotated[str, typer.Option(help="Elbow branch: home, other or all.")] = "home",
+    ignore_limits: Annotated[
+        bool, typer.Option("--ignore-limits", help="Also solutions outside the joint limits.")
+    ] = False,
     robot: RobotOpt = None,
 ) -> None:
-    """Inverse kinematics: joint angles for a handle position."""
-    from cobot3d.errors import WorkspaceError
+    """Inverse kinematics: joint angles for a handle position (within the joint limits;
+    with ``--branch all`` a branch outside them is reported as such)."""
+    from cobot3d.errors import JointLimitError, WorkspaceError
 
-    given = _three(_numbers(position, "X Y Z", ("--mm", "--branch", "--robot")), "X Y Z")
+    given = _three(
+        _numbers(position, "X Y Z", ("--mm", "--branch", "--robot", "--ignore-limits")), "X Y Z"
+    )
     p = [v * 1e-3 for v in given] if mm else given
     if branch not in ("home", "other", "all"):
         raise typer.BadParameter(f"{branch!r}: allowed: home, other, all", param_hint="--branch")
@@ -108,7 +117,12 @@ def ik(
     branches = ("home", "other") if branch == "all" else (branch,)
     for b in branches:
         try:
-            th = r.inverse_kinematics(p, branch=b)
+            th = r.inverse_kinematics(p, branch=b, check_limits=not ignore_limits)
+        except JointLimitError as exc:
+            if branch != "all":
+                raise
+            typer.echo(f"{b:5s}: outside the joint limits ({exc})")
+            continue
         except WorkspaceError as exc:
             if not mm and max(abs(v) for v in given) > MM_HINT:
                 raise Cobot3dError(
@@ -319,12 +333,24 @@ def _numbers(values: list[str], name: str, options: tuple[str, ...]) -> list[flo
 
 
 def main() -> None:
-    """Entry point: run the app, turning cobot3d errors into one-line messages (exit 2)."""
+    """Entry point: run the app, turning cobot3d errors into one-line messages (exit 2).
+
+    Once the command has finished (its outputs written or marked incomplete), a late
+    SIGINT / SIGTERM is ignored: the exit status is the command's, not "killed by a
+    signal" from the interpreter's shutdown."""
+    import signal
+
     try:
         app()
     except (Cobot3dError, ValueError) as exc:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         typer.secho(f"error: {exc}", fg=typer.colors.RED, err=True)
         sys.exit(2)
     except KeyboardInterrupt as exc:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         typer.secho(str(exc) or "interrupted", err=True)
         sys.exit(130)
+    except SystemExit:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        raise

@@ -27,6 +27,7 @@ def run_demo(robot: Robot, out: Path, speed: float = 0.075, samples: int = 13) -
 
     home = np.zeros(3)
     R0 = robot.forward_kinematics(home)
+    other = robot.inverse_kinematics(R0, "other", check_limits=False)
     J = robot.ik_jacobian(home)
     lines += [
         "## Home configuration θ = 0",
@@ -34,7 +35,7 @@ def run_demo(robot: Robot, out: Path, speed: float = 0.075, samples: int = 13) -
         f"- handle position R = {_mm(R0)} mm",
         f"- J_J = ∂θ/∂R (rad/m) = {np.array2string(J, precision=4, separator=', ')}",
         f"- J_B = {np.array2string(robot.sphere_jacobian(home), precision=4, separator=', ')}",
-        f"- other elbow solution: θ = {_deg(robot.inverse_kinematics(R0, 'other'))}°",
+        f"- other elbow solution (outside the joint limits): θ = {_deg(other)}°",
         "",
     ]
     # the thesis's XY circle (SPEC §6): R_p(s) = (0.1 cos(s/0.1) + 0.2, 0.1 sin(s/0.1), 0.4)

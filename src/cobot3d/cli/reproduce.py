@@ -43,8 +43,8 @@ log = logging.getLogger("cobot3d.reproduce")
 STREAM_LOG = "log.arrow"
 
 
-class _Terminated(Exception):
-    """SIGTERM arrived (handled like Ctrl-C: partial output kept, marked incomplete)."""
+class _Stopped(Exception):
+    """A signal arrived between two steps of a run (its folder stays incomplete)."""
 
 
 def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None = None) -> Path:
@@ -72,14 +72,23 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
         _Elapsed(),
     )
 
-    def on_term(signum: int, frame: Any) -> None:
-        raise _Terminated
+    # SIGINT / SIGTERM only set a flag, checked by the simulation loop every period and
+    # between a run's steps: an exception raised by a handler can land anywhere (in a
+    # weakref callback it is swallowed and the run goes on as if nothing happened)
+    signals: list[int] = []
 
-    old_term = signal.getsignal(signal.SIGTERM)
+    def on_signal(signum: int, frame: Any) -> None:
+        signals.append(signum)
+
+    def stopped() -> bool:
+        return bool(signals)
+
+    old = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     code = 0
     done: list[str] = []
     with outputs.OutLock(out):
-        signal.signal(signal.SIGTERM, on_term)
+        for sig in old:
+            signal.signal(sig, on_signal)
         try:
             with Progress(*columns, console=console, transient=False) as bar:
                 for sc in scenarios:
@@ -95,23 +104,27 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
                         sc.simulation.duration,
                         sc.simulation.dt * 1e3,
                     )
-                    work = outputs.start_run(out, sc.name)
-                    result = _simulate_logged(sc, work / STREAM_LOG, advance)
-                    log.info("%s: %d steps in %.2f s", sc.name, result.cycles, result.wall_time)
-                    section = _write_run(sc, result, work)
-                    if result.interrupted:  # Ctrl-C in the loop: the partial run stays
-                        code = 130  # in <run>.incomplete/, without a manifest
+                    if stopped():
                         break
+                    work = outputs.start_run(out, sc.name)
+                    result = _simulate_logged(sc, work / STREAM_LOG, advance, stopped)
+                    log.info("%s: %d steps in %.2f s", sc.name, result.cycles, result.wall_time)
+                    if result.cycles == 0:  # stopped before its first period
+                        break
+                    section = _write_run(sc, result, work, stopped)
+                    if result.interrupted or stopped():  # the partial run stays in
+                        break  # <run>.incomplete/, without a manifest
                     outputs.finish_run(out, sc.name, work, _manifest_extra(sc, section))
                     done.append(sc.name)
                     _rebuild_report(out, time.perf_counter() - wall0)
-        except KeyboardInterrupt:
-            code = 130
-        except _Terminated:
-            code = 143
+        except _Stopped:
+            pass
         finally:
-            signal.signal(signal.SIGTERM, old_term)
-        report = _rebuild_report(out, time.perf_counter() - wall0)
+            if signals:
+                code = 143 if signals[0] == signal.SIGTERM else 130
+            report = _rebuild_report(out, time.perf_counter() - wall0)
+            for sig, handler in old.items():
+                signal.signal(sig, handler)
     total = time.perf_counter() - wall0
     runs = "run" if len(scenarios) == 1 else "runs"
     console.print(f"wrote {report} ({len(done)} of {len(scenarios)} {runs}, {total:.1f} s)")
@@ -169,12 +182,16 @@ def _rebuild_report(out: Path, total: float) -> Path:
     return report
 
 
-def _simulate_logged(sc: Scenario, stream: Path, progress: Any = None) -> SimResult:
+def _simulate_logged(
+    sc: Scenario, stream: Path, progress: Any = None, should_stop: Any = None
+) -> SimResult:
     """Simulate ``sc``, its rows streamed to ``stream`` and kept in memory; the result's
     log carries the run's wall time in its metadata (``wall_time_s``)."""
     memory = MemoryRecorder()
     tee = TeeRecorder(memory, ArrowStreamRecorder(stream, flush_interval_s=0.1))
-    result = simulate(sc.simulation, progress=progress, recorder=tee, meta=sc.meta)
+    result = simulate(
+        sc.simulation, progress=progress, recorder=tee, meta=sc.meta, should_stop=should_stop
+    )
     return _with_log(result, memory.log)
 
 
@@ -194,7 +211,7 @@ def _flipped_meta(sc: Scenario) -> dict[str, Any]:
     return meta
 
 
-def _write_run(sc: Scenario, result: SimResult, out: Path) -> dict[str, Any]:
+def _write_run(sc: Scenario, result: SimResult, out: Path, stopped: Any = None) -> dict[str, Any]:
     runlog = result.log
     assert runlog is not None
     path, params = sc.simulation.path, sc.simulation.robot.params
@@ -203,7 +220,12 @@ def _write_run(sc: Scenario, result: SimResult, out: Path) -> dict[str, Any]:
     files = run_figures(runlog, out, path, error, params)
     if sc.simulation.controller == "general":
         other = dataclasses.replace(sc.simulation, projection=not sc.simulation.projection)
-        other_log = simulate(other, meta=_flipped_meta(sc)).log
+        if stopped is not None and stopped():
+            raise _Stopped
+        other_run = simulate(other, meta=_flipped_meta(sc), should_stop=stopped)
+        if other_run.interrupted:
+            raise _Stopped
+        other_log = other_run.log
         assert other_log is not None
         euler, projected = (
             (runlog, other_log) if not sc.simulation.projection else (other_log, runlog)

@@ -191,12 +191,17 @@ def rates_core(
     C3 = W1 * V2 - W2 * V1
     WW = W1 * W1 + W2 * W2 + W3 * W3
     cut = WW * (WHEEL_TOL * WHEEL_TOL)
+    # the divisor is kept >= cut: at a singular wheel (den <= cut, often den = 0 exactly)
+    # the quotient is then bounded before the (den > cut) = 0 factor, so it can never be
+    # inf × 0 = NaN (with max(den, _TINY) it reached 1e306 near the elbow singularity).
+    # Where den > cut the divisor is den itself: the same rates, bit for bit.
+    floor_ = cut + _TINY
     out = []
     for i in (4, 13, 22):  # offsets of x_i in k; z_i = k[i + 6 : i + 9]
         zx, zy, zz = k[i + 6], k[i + 7], k[i + 8]
         zW = zx * W1 + zy * W2 + zz * W3
         den = WW - zW * zW
-        out.append(U * (C1 * zx + C2 * zy + C3 * zz) / m.maximum(den, _TINY) * (den > cut))
+        out.append(U * (C1 * zx + C2 * zy + C3 * zz) / m.maximum(den, floor_) * (den > cut))
     return out[0], out[1], out[2]
 
 

@@ -11,22 +11,38 @@ Handle position R = (x, y, z) in {B} (metres) and joint angles θ = (θ1, θ2, �
 
 Batch convention: arrays with geometry on the trailing axis, ``(..., 3)``; Jacobians
 ``(..., 3, 3)``; Hessians ``(..., 3, 3, 3)``.
+
+Input checks (issue 8): every array argument must be real (complex input is an
+:class:`~cobot3d.errors.InputTypeError`, not a silently dropped imaginary part), of shape
+``(..., 3)`` and finite (:class:`~cobot3d.errors.InputError`). A batch in which some rows
+fail a geometric check raises one error for the batch whose ``rows`` attribute lists every
+failing row (the message names the first few); :func:`inverse_kinematics_masked` instead
+returns NaN rows and a validity mask.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any, Literal
+from collections.abc import Sequence
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from cobot3d._backend import NUMPY, backend, columns
-from cobot3d.errors import SingularityError, WorkspaceError
+from cobot3d.errors import (
+    InputError,
+    InputTypeError,
+    JointLimitError,
+    SingularityError,
+    WorkspaceError,
+)
 
 __all__ = [
     "SINGULAR_TOL",
     "Branch",
+    "MaskedIK",
+    "check_joint_limits",
     "check_position",
     "check_theta",
     "fk_core",
@@ -40,10 +56,14 @@ __all__ = [
     "ik_jacobian",
     "ik_jacobian_appendix_b",
     "inverse_kinematics",
+    "inverse_kinematics_masked",
+    "is_regular",
+    "limit_excess",
 ]
 
 Branch = Literal["home", "other"]
 F64 = NDArray[np.float64]
+Limits = Sequence[tuple[float, float]]
 
 #: Distance below which a configuration counts as singular: metres for a = √(y² + z²)
 #: (θ1 undefined), and |cos θ3| (elbow, workspace boundary) / |cos θ2| (J_B singular).
@@ -78,19 +98,130 @@ def ik_core(
     return m.atan2(y, z), m.atan2(B * a - A * x, A * a + B * x), t3 + _TWO_PI * (t3 <= -_PI)
 
 
+def _real(value: ArrayLike, name: str) -> F64:
+    """``value`` as a float64 array; :class:`InputTypeError` for complex, text or other
+    non-numeric input (numpy would drop an imaginary part with only a warning)."""
+    try:
+        arr = np.asarray(value)
+    except ValueError as exc:  # ragged nested sequences
+        raise InputError(f"{name}: not a regular array of numbers ({exc})", name, value) from None
+    kind = arr.dtype.kind
+    if kind == "f":
+        return arr.astype(np.float64, copy=False)
+    if kind in "biu":
+        return arr.astype(np.float64)
+    if kind == "c":
+        flat = arr.ravel()
+        bad = complex(flat[int(np.argmax(flat.imag != 0))]) if flat.size else value
+        raise InputTypeError(
+            f"{name}: complex values are not allowed (got {bad!r}, dtype {arr.dtype}); "
+            "pass real numbers (e.g. the .real part, if that is what you mean)",
+            name,
+            bad,
+        )
+    if kind == "O":
+        try:
+            return arr.astype(np.float64)
+        except (TypeError, ValueError):
+            pass
+    raise InputTypeError(
+        f"{name}: expected real numbers, got {value!r:.80} ({arr.dtype})", name, value
+    )
+
+
 def _as3(value: ArrayLike, name: str) -> F64:
-    arr = np.asarray(value, dtype=np.float64)
+    arr = _real(value, name)
     if arr.ndim == 0 or arr.shape[-1] != 3:
-        raise ValueError(f"{name}: expected shape (..., 3), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name}: contains NaN or inf: {arr!r}")
-    return arr
+        raise InputError(f"{name}: expected shape (..., 3), got {arr.shape}", name, arr.shape)
+    if arr.ndim == 1:
+        if math.isfinite(float(arr[0]) + float(arr[1]) + float(arr[2])):
+            return arr
+    elif np.all(np.isfinite(arr)):
+        return arr
+    bad_idx = np.argwhere(~np.isfinite(arr))
+    if bad_idx.size == 0:  # the sum overflowed; every element is finite
+        return arr
+    first = tuple(int(i) for i in bad_idx[0])
+    v = float(arr[first])
+    where = f"{name}[{', '.join(map(str, first))}]" if arr.ndim > 1 else f"{name}[{first[0]}]"
+    raise InputError(
+        f"{name}: contains NaN or inf ({where} = {v!r}; {len(bad_idx)} non-finite "
+        f"element{'s' if len(bad_idx) > 1 else ''}): must be finite",
+        name,
+        v,
+    )
+
+
+def _rows(mask: NDArray[np.bool_]) -> tuple[Any, ...]:
+    """Batch indices where ``mask`` is true: () for a single entry, ints for a 1-D batch,
+    index tuples for a deeper one."""
+    if mask.ndim == 0:
+        return ()
+    idx = np.argwhere(mask)
+    if mask.ndim == 1:
+        return tuple(int(i) for i in idx[:, 0])
+    return tuple(tuple(int(j) for j in i) for i in idx)
+
+
+def _rows_text(rows: tuple[Any, ...], batch: tuple[int, ...], what: str, shown: int = 5) -> str:
+    """The message suffix ``[2 of 6 rows unreachable: 1, 4]`` ("" for a single entry)."""
+    if not batch:
+        return ""
+    total = int(np.prod(batch))
+    head = ", ".join(str(r) for r in rows[:shown]) + (", …" if len(rows) > shown else "")
+    return f" [{len(rows)} of {total} rows {what}: {head}]"
 
 
 def forward_kinematics(L1: float, L2: float, theta: ArrayLike) -> F64:
     """Handle position (..., 3) in metres for joint angles θ (..., 3) in rad (4.5)."""
     th = _as3(theta, "theta")
     return np.stack(fk_core(NUMPY, L1, L2, th[..., 0], th[..., 1], th[..., 2]), axis=-1)
+
+
+def limit_excess(limits: Limits, theta: ArrayLike) -> F64:
+    """How far each joint angle lies outside its limits, (..., 3) in rad: > 0 outside,
+    <= 0 inside. ``limits`` = ((lo, hi),) * 3 in rad (``RobotParams.joint_limits``)."""
+    th = _as3(theta, "theta")
+    lo = np.array([lim[0] for lim in limits], dtype=np.float64)
+    hi = np.array([lim[1] for lim in limits], dtype=np.float64)
+    out: F64 = np.maximum(lo - th, th - hi)
+    return out
+
+
+def check_joint_limits(limits: Limits, theta: ArrayLike) -> F64:
+    """Return θ as an array, or raise :class:`JointLimitError` (the one owner of this rule).
+
+    The error names the first joint (in order 1, 2, 3) that leaves its limits, its worst
+    angle in rad and degrees, the limits and the excess; for a batch, ``rows`` lists every
+    configuration with any joint outside (the message names the first few).
+    """
+    th = _as3(theta, "theta")
+    if th.ndim == 1:
+        (l1, h1), (l2, h2), (l3, h3) = limits
+        if l1 <= th[0] <= h1 and l2 <= th[1] <= h2 and l3 <= th[2] <= h3:
+            return th
+    excess = limit_excess(limits, th)
+    bad = excess > 0
+    if not np.any(bad):
+        return th
+    j = int(np.argmax(np.any(bad.reshape(-1, 3), axis=0)))
+    col = excess[..., j]
+    idx = np.unravel_index(int(np.argmax(col)), col.shape) if col.ndim else ()
+    worst = float(col[idx])
+    val = float(th[..., j][idx])
+    lo, hi = (float(v) for v in limits[j])
+    rows = _rows(np.any(bad, axis=-1))
+    raise JointLimitError(
+        f"theta{j + 1} = {val:.6g} rad ({math.degrees(val):.4g}°) is outside the joint "
+        f"limits [{math.degrees(lo):.4g}°, {math.degrees(hi):.4g}°] = [{lo:.6g}, {hi:.6g}] "
+        f"rad by {worst:.3g} rad ({math.degrees(worst):.3g}°)"
+        + _rows_text(rows, th.shape[:-1], "outside the joint limits"),
+        j + 1,
+        worst,
+        value_rad=val,
+        limits_rad=(lo, hi),
+        rows=rows,
+    )
 
 
 def check_position(L1: float, L2: float, position: ArrayLike, tol: float = SINGULAR_TOL) -> F64:
@@ -101,24 +232,52 @@ def check_position(L1: float, L2: float, position: ArrayLike, tol: float = SINGU
     if np.any(outside > tol):
         idx = np.unravel_index(int(np.argmax(outside)), outside.shape) if outside.ndim else ()
         bad = p[idx]
+        rows = _rows(outside > tol)
         raise WorkspaceError(
             f"position {np.array2string(bad, precision=6)} m is unreachable: |R| = "
             f"{float(r[idx]):.6g} m lies {float(outside[idx]):.3g} m outside the reachable "
-            f"shell {abs(L1 - L2):.6g} <= |R| <= {L1 + L2:.6g} m",
+            f"shell {abs(L1 - L2):.6g} <= |R| <= {L1 + L2:.6g} m"
+            + _rows_text(rows, p.shape[:-1], "unreachable"),
             float(outside[idx]),
+            rows=rows,
         )
     a = np.sqrt(p[..., 1] ** 2 + p[..., 2] ** 2)
     if np.any(a < tol):
         idx = np.unravel_index(int(np.argmin(a)), a.shape) if a.ndim else ()
+        rows = _rows(a < tol)
         raise SingularityError(
             f"position {np.array2string(p[idx], precision=6)} m lies on the singular line "
-            f"y = z = 0 (distance {float(a[idx]):.3g} m < {tol:g} m): θ1 is undefined",
+            f"y = z = 0 (distance {float(a[idx]):.3g} m < {tol:g} m): θ1 is undefined"
+            + _rows_text(rows, p.shape[:-1], "on the line y = z = 0"),
             "theta1",
             float(a[idx]),
             tol,
             "m",
+            rows=rows,
         )
     return p
+
+
+def _elbow_error(
+    L1: float, L2: float, p: F64, c3: F64, singular: NDArray[np.bool_], tol: float
+) -> SingularityError:
+    idx = np.unravel_index(int(np.argmin(c3)), c3.shape) if c3.ndim else ()
+    v = float(c3[idx])
+    rows = _rows(singular)
+    r = float(np.sqrt(np.sum(p[idx] * p[idx])))
+    where = "full stretch" if r > 0.5 * (L1 + L2 + abs(L1 - L2)) else "fully folded"
+    shell = L1 + L2 if where == "full stretch" else abs(L1 - L2)
+    return SingularityError(
+        f"position {np.array2string(p[idx], precision=6)} m lies on the workspace boundary "
+        f"(|R| = {r:.9g} m, {where} |R| = {shell:.6g} m): |cos θ3| = {v:.3g} < {tol:g}, the "
+        "elbow is singular (J_J is not defined there); keep |cos θ3| >= the tolerance"
+        + _rows_text(rows, p.shape[:-1], "on the boundary"),
+        "elbow",
+        math.asin(min(1.0, v)),
+        tol,
+        "rad",
+        rows=rows,
+    )
 
 
 def inverse_kinematics(
@@ -128,13 +287,71 @@ def inverse_kinematics(
 
     ``branch="home"`` is the elbow branch containing θ = 0 (θ3 ∈ [−π/2, π/2]);
     ``branch="other"`` the other elbow. Raises WorkspaceError outside the reachable shell
-    and SingularityError on the line y = z = 0.
+    (more than ``tol`` m), SingularityError(kind="theta1") within ``tol`` m of the line
+    y = z = 0 and SingularityError(kind="elbow") on the workspace boundary itself, where
+    |cos θ3| < ``tol`` (full stretch |R| = L1 + L2 or the inner shell |R| = |L1 − L2|: the
+    same test :func:`check_theta` applies, so every θ returned here passes it). Near the
+    boundary |cos θ3| ≈ √(2 (L1 + L2) δ / (L1 L2)) for a point δ m inside it, so with the
+    default tolerance only points on the boundary to rounding (or up to ``tol`` m outside)
+    are refused. Joint limits are not checked here (:func:`check_joint_limits`).
     """
     if branch not in ("home", "other"):
-        raise ValueError(f"branch = {branch!r}: must be 'home' or 'other'")
+        raise InputError(f"branch = {branch!r}: must be 'home' or 'other'", "branch", branch)
     p = check_position(L1, L2, position, tol)
     sign = 1.0 if branch == "home" else -1.0
-    return np.stack(ik_core(NUMPY, L1, L2, p[..., 0], p[..., 1], p[..., 2], sign), axis=-1)
+    th = np.stack(ik_core(NUMPY, L1, L2, p[..., 0], p[..., 1], p[..., 2], sign), axis=-1)
+    if th.ndim == 1 and abs(math.cos(float(th[2]))) >= tol:
+        return th
+    c3 = np.abs(np.cos(th[..., 2]))
+    singular = c3 < tol
+    if np.any(singular):
+        raise _elbow_error(L1, L2, p, c3, singular, tol)
+    return th
+
+
+class MaskedIK(NamedTuple):
+    """The IK of a batch with the unusable rows marked instead of raised.
+
+    ``theta`` (..., 3) in rad, NaN in every row that is not ``valid``; ``valid`` (...,)
+    is False where the position is non-finite, unreachable, within ``tol`` of the line
+    y = z = 0, on the workspace boundary (|cos θ3| < ``tol``) or, with limits, outside
+    the joint limits.
+    """
+
+    theta: F64
+    valid: NDArray[np.bool_]
+
+
+def inverse_kinematics_masked(
+    L1: float,
+    L2: float,
+    position: ArrayLike,
+    branch: Branch = "home",
+    tol: float = SINGULAR_TOL,
+    limits: Limits | None = None,
+) -> MaskedIK:
+    """:func:`inverse_kinematics` for a batch that may contain unusable rows: never raises
+    for a row's value (only for a wrong type, shape or branch); returns :class:`MaskedIK`
+    with NaN rows and ``valid`` False where :func:`inverse_kinematics` (plus
+    :func:`check_joint_limits` when ``limits`` is given) would refuse the row."""
+    if branch not in ("home", "other"):
+        raise InputError(f"branch = {branch!r}: must be 'home' or 'other'", "branch", branch)
+    p = _real(position, "position")
+    if p.ndim == 0 or p.shape[-1] != 3:
+        raise InputError(f"position: expected shape (..., 3), got {p.shape}", "position", p.shape)
+    finite = np.all(np.isfinite(p), axis=-1)
+    home = np.array([L2, 0.0, L1])  # FK(0): a harmless stand-in for non-finite rows
+    p = np.where(finite[..., None], p, home)
+    r = np.sqrt(np.sum(p * p, axis=-1))
+    outside = np.maximum(r - (L1 + L2), abs(L1 - L2) - r)
+    a = np.sqrt(p[..., 1] ** 2 + p[..., 2] ** 2)
+    sign = 1.0 if branch == "home" else -1.0
+    th = np.stack(ik_core(NUMPY, L1, L2, p[..., 0], p[..., 1], p[..., 2], sign), axis=-1)
+    valid = finite & (outside <= tol) & (a >= tol) & (np.abs(np.cos(th[..., 2])) >= tol)
+    if limits is not None:
+        valid &= np.all(limit_excess(limits, th) <= 0, axis=-1)
+    th[~valid] = np.nan
+    return MaskedIK(th, np.asarray(valid))
 
 
 def check_theta(
@@ -146,12 +363,8 @@ def check_theta(
     with ``sphere=True``, |cos θ2| (J_B singular, det J_B = −ρ c2).
     """
     th = _as3(theta, "theta")
-    if th.ndim == 1:  # single configuration: the cheap scalar test first
-        t2, t3 = float(th[1]), float(th[2])
-        a1 = abs(L2 * math.sin(t2 + t3) + L1 * math.cos(t2))
-        c3, c2 = abs(math.cos(t3)), abs(math.cos(t2))
-        if a1 >= tol and c3 >= tol and (not sphere or c2 >= tol):
-            return th
+    if th.ndim == 1 and is_regular(L1, L2, float(th[1]), float(th[2]), tol, sphere):
+        return th  # single configuration: the cheap scalar test first
     t2a, t3a = th[..., 1], th[..., 2]
     a = np.abs(L2 * np.sin(t2a + t3a) + L1 * np.cos(t2a))
     checks: list[tuple[str, F64, str, str]] = [
@@ -170,15 +383,29 @@ def check_theta(
             idx = np.unravel_index(int(np.argmin(value)), value.shape) if value.ndim else ()
             v = float(value[idx])
             dist = v if unit == "m" else math.asin(min(1.0, v))
+            rows = _rows(value < tol)
             raise SingularityError(
                 f"theta {np.array2string(th[idx], precision=6)} rad is singular "
-                f"(distance {dist:.3g} {unit} < {tol:g}): {what}",
+                f"(distance {dist:.3g} {unit} < {tol:g}): {what}"
+                + _rows_text(rows, th.shape[:-1], "singular"),
                 kind,
                 dist,
                 tol,
                 unit,
+                rows=rows,
             )
     return th
+
+
+def is_regular(L1: float, L2: float, t2: float, t3: float, tol: float, sphere: bool) -> bool:
+    """Scalar: True when (θ2, θ3) is at least ``tol`` from every singular set that
+    :func:`check_theta` tests (a = |L2 s23 + L1 c2|, |cos θ3|, with ``sphere`` |cos θ2|);
+    False also for NaN. Allocation-free, for front-door checks of scalar calls."""
+    return (
+        abs(L2 * math.sin(t2 + t3) + L1 * math.cos(t2)) >= tol
+        and abs(math.cos(t3)) >= tol
+        and (not sphere or abs(math.cos(t2)) >= tol)
+    )
 
 
 def _arm_terms(L1: float, L2: float, theta: ArrayLike) -> tuple[F64, ...]:

@@ -4,15 +4,22 @@ A path gives, at arc length s (m), the point R_p(s), the unit tangent T_p(s) and
 curvature vector kN_p(s) = dT_p/ds (1/m) — what the controllers of chapter 5 need — and
 the closest-point parameter to a handle position. ``evaluate`` is the per-step scalar
 path (nine floats, no numpy); ``sample`` is the batched numpy view for plots and checks.
+
+A NaN or infinite arc length or position is refused with an
+:class:`~cobot3d.errors.InputError` naming the argument (``evaluate``, ``wrap`` and
+``closest``); the check costs one comparison on the usual in-range call.
 """
 
 from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from typing import NoReturn
 
 import numpy as np
 from numpy.typing import NDArray
+
+from cobot3d.errors import InputError
 
 __all__ = ["Eval", "Path", "PathError"]
 
@@ -39,8 +46,8 @@ class Path(ABC):
     def wrap(self, s: float) -> float:
         """``s`` reduced to [0, length) on a closed path, clamped on an open one."""
         if self.closed:
-            return s % self.length
-        return min(max(s, 0.0), self.length)
+            return wrap_closed(s, self.length)
+        return clamp_open(s, self.length)
 
     def closest(
         self, x: float, y: float, z: float, s_guess: float | None = None, window: float = 0.05
@@ -51,7 +58,25 @@ class Path(ABC):
         guess, each step limited to ``window`` (m), so the answer never jumps to a distant
         branch of a non-convex path. Without a guess, the path is sampled every ≤ 2 mm and
         the best sample is refined the same way (the global closest point).
+
+        Raises :class:`~cobot3d.errors.InputError` for a non-finite x, y, z or ``s_guess``
+        or a ``window`` that is not a finite number > 0.
         """
+        total = x + y + z
+        if total - total != 0.0:
+            for name, v in (("x", x), ("y", y), ("z", z)):
+                if not math.isfinite(v):
+                    raise InputError(f"{name} = {v!r}: a position must be finite (m)", name, v)
+        if s_guess is not None and not math.isfinite(s_guess):
+            raise InputError(
+                f"s_guess = {s_guess!r}: must be a finite arc length (m) or None",
+                "s_guess",
+                s_guess,
+            )
+        if not (math.isfinite(window) and window > 0):
+            raise InputError(
+                f"window = {window!r}: must be a finite number > 0 (m)", "window", window
+            )
         if s_guess is None:
             n = max(64, math.ceil(self.length / 0.002))
             best, s_best = math.inf, 0.0
@@ -86,6 +111,29 @@ class Path(ABC):
     def positions(self, n: int = 400) -> NDArray[np.float64]:
         """(n, 3) points along the path (m), for plots."""
         return self.sample(n)[1][:, :3]
+
+
+def bad_arc_length(s: float) -> NoReturn:
+    """Raise the error for a non-finite arc length ``s``."""
+    raise InputError(f"s = {s!r}: the arc length must be a finite number (m)", "s", s)
+
+
+def clamp_open(s: float, length: float) -> float:
+    """``s`` clamped to [0, length]; InputError for NaN or ±inf."""
+    if 0.0 <= s <= length:
+        return s
+    if s - s != 0.0:  # NaN or ±inf (NaN fails both comparisons above)
+        bad_arc_length(s)
+    return 0.0 if s < 0.0 else length
+
+
+def wrap_closed(s: float, length: float) -> float:
+    """``s`` reduced to [0, length); InputError for NaN or ±inf."""
+    if 0.0 <= s < length:
+        return s
+    if s - s != 0.0:
+        bad_arc_length(s)
+    return s % length
 
 
 def unit(v: tuple[float, float, float] | list[float], name: str) -> tuple[float, float, float]:

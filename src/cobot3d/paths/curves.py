@@ -8,7 +8,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from cobot3d.paths.base import Eval, Path, PathError, dot, unit
+from cobot3d.paths.base import Eval, Path, PathError, clamp_open, dot, unit, wrap_closed
 from cobot3d.paths.shapes import Arc, CompositePath, Line
 
 __all__ = ["Polyline", "Spline"]
@@ -123,7 +123,7 @@ class Spline(Path):
 
     def evaluate(self, s: float) -> Eval:
         """R_p, T_p, kN_p at arc length ``s`` (see :meth:`Path.evaluate`)."""
-        s = s % self.length if self.closed else min(max(s, 0.0), self.length)
+        s = wrap_closed(s, self.length) if self.closed else clamp_open(s, self.length)
         i = min(max(bisect.bisect_right(self._breaks, s) - 1, 0), len(self._coef) - 1)
         h = s - self._breaks[i]
         a0, a1, a2, b0, b1, b2, c0, c1, c2, d0, d1, d2 = self._coef[i]

@@ -7,7 +7,17 @@ import itertools
 import math
 from collections.abc import Sequence
 
-from cobot3d.paths.base import Eval, Path, PathError, cross, dot, unit
+from cobot3d.paths.base import (
+    Eval,
+    Path,
+    PathError,
+    bad_arc_length,
+    clamp_open,
+    cross,
+    dot,
+    unit,
+    wrap_closed,
+)
 
 __all__ = ["Arc", "Circle", "CompositePath", "Helix", "Line"]
 
@@ -38,7 +48,7 @@ class Line(Path):
 
     def evaluate(self, s: float) -> Eval:
         """R_p, T_p, kN_p at arc length ``s`` (see :meth:`Path.evaluate`)."""
-        s = min(max(s, 0.0), self.length)
+        s = clamp_open(s, self.length)
         (x0, y0, z0), (tx, ty, tz) = self.start, self._t
         return (x0 + s * tx, y0 + s * ty, z0 + s * tz, tx, ty, tz, 0.0, 0.0, 0.0)
 
@@ -76,7 +86,9 @@ class Arc(Path):
     def evaluate(self, s: float) -> Eval:
         """R_p, T_p, kN_p at arc length ``s`` (see :meth:`Path.evaluate`)."""
         if not self.closed:
-            s = min(max(s, 0.0), self.length)
+            s = clamp_open(s, self.length)
+        elif s - s != 0.0:  # NaN or ±inf (a closed arc takes any finite s as it is)
+            bad_arc_length(s)
         r = self.radius
         c, sn = math.cos(s / r), math.sin(s / r)
         (a1, a2, a3), (b1, b2, b3), (o1, o2, o3) = self.e1, self.e2, self.centre
@@ -149,7 +161,7 @@ class Helix(Path):
 
     def evaluate(self, s: float) -> Eval:
         """R_p, T_p, kN_p at arc length ``s`` (see :meth:`Path.evaluate`)."""
-        s = min(max(s, 0.0), self.length)
+        s = clamp_open(s, self.length)
         r, b, ell = self.radius, self.b, self.ell
         u = s / ell
         c, sn = math.cos(u), math.sin(u)
@@ -191,6 +203,6 @@ class CompositePath(Path):
 
     def evaluate(self, s: float) -> Eval:
         """R_p, T_p, kN_p at arc length ``s`` (see :meth:`Path.evaluate`)."""
-        s = s % self.length if self.closed else min(max(s, 0.0), self.length)
+        s = wrap_closed(s, self.length) if self.closed else clamp_open(s, self.length)
         i = min(bisect.bisect_right(self._starts, s) - 1, len(self.pieces) - 1)
         return self.pieces[i].evaluate(s - self._starts[i])

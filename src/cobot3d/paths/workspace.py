@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from cobot3d.errors import Cobot3dError
-from cobot3d.kinematics.joint import check_theta, inverse_kinematics
+from cobot3d.kinematics.joint import check_theta, inverse_kinematics, limit_excess
 from cobot3d.params import RobotParams
 from cobot3d.paths.base import Path, PathError
 
@@ -31,11 +31,13 @@ def check_in_workspace(path: Path, params: RobotParams, margin: float = 1e-3) ->
                 f"the path leaves the usable workspace at s = {s[i] * 1e3:.1f} mm "
                 f"(point {np.round(point * 1e3, 2).tolist()} mm): {exc}"
             ) from None
-        for j, (lo, hi) in enumerate(params.joint_limits):
-            if not lo <= th[j] <= hi:
-                raise PathError(
-                    f"the path leaves the joint limits at s = {s[i] * 1e3:.1f} mm (point "
-                    f"{np.round(point * 1e3, 2).tolist()} mm): theta{j + 1} = "
-                    f"{math.degrees(th[j]):.1f}° outside [{math.degrees(lo):.0f}°, "
-                    f"{math.degrees(hi):.0f}°]"
-                )
+        excess = limit_excess(params.joint_limits, th)
+        if float(np.max(excess)) > 0.0:
+            j = int(np.argmax(excess > 0.0))
+            lo, hi = params.joint_limits[j]
+            raise PathError(
+                f"the path leaves the joint limits at s = {s[i] * 1e3:.1f} mm (point "
+                f"{np.round(point * 1e3, 2).tolist()} mm): theta{j + 1} = "
+                f"{math.degrees(th[j]):.1f}° outside [{math.degrees(lo):.0f}°, "
+                f"{math.degrees(hi):.0f}°]"
+            )

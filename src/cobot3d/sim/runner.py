@@ -218,12 +218,15 @@ def simulate(
     recorder: Recorder | None = None,
     meta: dict[str, Any] | None = None,
     estimator: Literal["encoders", "truth"] = "encoders",
+    should_stop: Callable[[], bool] | None = None,
 ) -> SimResult:
     """Run ``sim`` through the one control cycle (:class:`cobot3d.step.ControlCycle`)
     against the simulated robot, faster than real time; ``progress(fraction)`` is called
     about 100 times if given. Rows go to ``recorder`` (default: kept in memory and
     returned as ``SimResult.log``). ``estimator="truth"`` feeds the law the plant's truth
-    (test-only: the pre-refactor simulator's behaviour)."""
+    (test-only: the pre-refactor simulator's behaviour). ``should_stop()``, asked every
+    period, ends the run early like Ctrl-C (``SimResult.interrupted``; the log is marked
+    incomplete)."""
     io, s_p, tangent = build_robot_io(sim)
     law = build_law(sim)
     io.configure()
@@ -277,8 +280,9 @@ def simulate(
     wall0 = time.perf_counter()
     finished = False
     try:
-        loop.run(body, cycles=n)
-        finished = True
+        loop.run(body, cycles=n, should_stop=should_stop)
+        finished = loop.cycles >= n or cycle.reached_end
+        interrupted = not finished
     except KeyboardInterrupt:  # Ctrl-C: keep every sample logged so far
         interrupted = True
     finally:
@@ -291,7 +295,7 @@ def simulate(
         io.close()
     if progress is not None and not interrupted:
         progress(1.0)
-    if cycle.cycles == 0:
-        raise ValueError("the run recorded no samples (interrupted before the first step)")
+    if cycle.cycles == 0 and not interrupted:
+        raise ValueError("the run recorded no samples")
     log = rec.log if isinstance(rec, MemoryRecorder) else None
     return SimResult(sim, log, wall, cycle.reached_end, interrupted, cycle.cycles)

@@ -22,7 +22,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from cobot3d.errors import LockedError
+from cobot3d.errors import InputError, LockedError
+from cobot3d.kinematics.joint import _as3
 from cobot3d.params import THESIS_CVT, RobotParams
 
 __all__ = [
@@ -48,13 +49,9 @@ F64 = NDArray[np.float64]
 LOCK_TOL = 1e-6
 
 
-def _angles(steering: ArrayLike) -> F64:
-    phi = np.asarray(steering, dtype=np.float64)
-    if phi.ndim == 0 or phi.shape[-1] != 3:
-        raise ValueError(f"steering: expected shape (..., 3), got {phi.shape}")
-    if not np.all(np.isfinite(phi)):
-        raise ValueError(f"steering: contains NaN or inf: {phi!r}")
-    return phi
+def _angles(steering: ArrayLike, name: str = "steering") -> F64:
+    """Steering angles as a real, finite (..., 3) array; InputError / InputTypeError."""
+    return _as3(steering, name)
 
 
 def consistency(steering: ArrayLike) -> F64:
@@ -172,12 +169,25 @@ def steering_for_axis(
     ``previous`` when given. Where wheel i's contact does not move (|j_wi ω|/(r|ω|) <
     ``wheel_tol``) any angle is admissible: ``previous`` is kept (0 without one).
     """
-    w = np.asarray(axis, dtype=np.float64)
+    w = _as3(axis, "axis")
+    n = np.linalg.norm(w, axis=-1)
+    if np.any(n < 1e-12):
+        bad = w[np.unravel_index(int(np.argmin(n)), n.shape) if n.ndim else ()]
+        raise InputError(
+            f"axis = {np.array2string(bad, precision=6)}: must be a non-zero vector "
+            f"(|axis| = {float(np.min(n)):.3g} < 1e-12)",
+            "axis",
+            bad,
+        )
     rot = np.asarray(params.cvt, dtype=np.float64)
     tx = -np.einsum("wk,...k->...w", rot[:, 1, :], w)
     ty = np.einsum("wk,...k->...w", rot[:, 0, :], w)
     raw = np.arctan2(ty, tx)
-    prev = np.zeros_like(raw) if previous is None else np.broadcast_to(_angles(previous), raw.shape)
+    prev = (
+        np.zeros_like(raw)
+        if previous is None
+        else np.broadcast_to(_angles(previous, "previous"), raw.shape)
+    )
     if previous is not None:
         raw = raw - math.pi * np.floor((raw - prev) / math.pi + 0.5)
     moving = tx * tx + ty * ty > np.sum(w * w, axis=-1, keepdims=True) * wheel_tol**2
@@ -218,7 +228,13 @@ def project_consistent(
     consistent set within ``tol`` and, from a nearby start, within O(δ²) of the nearest
     point. Steps are capped at 0.3 rad (far from the set, where |∇δ| is small); where
     ∇δ = 0 exactly (δ = ±1) the start is nudged by 1e-3 rad.
+
+    Raises :class:`~cobot3d.errors.InputError` naming the angle when p1, p2 or p3 is NaN
+    or infinite (checked with one addition: cheap enough for the per-step path).
     """
+    total = p1 + p2 + p3
+    if total - total != 0.0:
+        _check_finite_angles(p1, p2, p3)
     for _ in range(max_iter):
         d, g1, g2, g3 = _delta_grad(p1, p2, p3)
         if abs(d) <= tol:
@@ -233,6 +249,14 @@ def project_consistent(
             step *= _MAX_NEWTON_STEP / length
         p1, p2, p3 = p1 - step * g1, p2 - step * g2, p3 - step * g3
     return p1, p2, p3
+
+
+def _check_finite_angles(p1: float, p2: float, p3: float) -> None:
+    for name, v in (("p1", p1), ("p2", p2), ("p3", p3)):
+        if not math.isfinite(v):
+            raise InputError(
+                f"{name} = {v!r}: a steering angle must be a finite number (rad)", name, v
+            )
 
 
 def _start_on_set(q: tuple[float, float, float], cvt: F64) -> tuple[float, float, float]:
@@ -326,7 +350,7 @@ def nearest_consistent(
     steering: ArrayLike,
     params: RobotParams | None = None,
     tol: float = 1e-12,
-    max_iter: int = 200,
+    max_iter: int = 2000,
 ) -> F64:
     """The consistent steering (δ = 0) nearest to ``steering`` in the Euclidean metric on φ.
 
