@@ -25,3 +25,35 @@ def test_readme_scenario_example_loads_and_runs(tmp_path):
     sc = load_scenario(path)
     assert sc.name == "my-circle" and sc.simulation.controller == "general"
     assert simulate(sc.simulation).t.size == 1000
+
+
+def test_shell_blocks_tagged_test_run_top_to_bottom(tmp_path):
+    """Every ```sh test block of the README runs, line by line, in a fresh folder (with
+    the shipped robots/ and scenarios/ beside it), each command within 60 s."""
+    import os
+    import subprocess
+    import sys
+
+    root = README.parent
+    (tmp_path / "robots").symlink_to(root / "robots")
+    (tmp_path / "scenarios").symlink_to(root / "scenarios")
+    env = {**os.environ, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    blocks = re.findall(r"```sh test\n(.*?)```", README.read_text(), flags=re.S)
+    assert blocks, "README has no runnable shell block"
+    for block in blocks:
+        for line in block.splitlines():
+            cmd = line.split("  #")[0].strip()
+            if not cmd:
+                continue
+            p = subprocess.run(
+                ["bash", "-c", cmd],
+                cwd=tmp_path,
+                env=env,
+                capture_output=True,
+                text=True,
+                timeout=60,
+            )
+            assert p.returncode == 0, (cmd, p.stdout, p.stderr)
+    assert (tmp_path / "out" / "report.md").exists()
+    assert (tmp_path / "out" / "kinematics.md").exists()  # beside the report, not over it
+    assert "thesis-6.3" in (tmp_path / "out" / "report.md").read_text()
