@@ -134,9 +134,36 @@ def test_every_public_name_exists_and_is_documented(module):
                     assert meth.__doc__, f"{module}.{name}.{meth_name} has no docstring"
 
 
-def test_robot_methods_reject_unknown_keywords(robot):
-    with pytest.raises(TypeError):
-        robot.inverse_kinematics([0.25, 0, 0.4], brnach="home")  # type: ignore[call-arg]
+def _callables(module):
+    mod = importlib.import_module(module)
+    for name in mod.__all__:
+        obj = getattr(mod, name)
+        if inspect.isfunction(obj):
+            yield f"{module}.{name}", obj
+        elif inspect.isclass(obj) and not getattr(obj, "_is_protocol", False):
+            # (a Protocol's __init__ is typing's placeholder, not the project's)
+            for meth_name, meth in vars(obj).items():
+                if inspect.isfunction(meth) and (
+                    not meth_name.startswith("_") or meth_name == "__init__"
+                ):
+                    yield f"{module}.{name}.{meth_name}", meth
+
+
+@pytest.mark.parametrize("module", PUBLIC)
+def test_no_public_callable_swallows_unknown_keywords(module):
+    """A misspelt keyword (``brnach="home"``) must be an error, never silently ignored:
+    no public function or method takes ``**kwargs`` (python-control's meta-test)."""
+    for qual, fn in _callables(module):
+        kinds = {p.kind for p in inspect.signature(fn).parameters.values()}
+        assert inspect.Parameter.VAR_KEYWORD not in kinds, f"{qual} takes **kwargs"
+
+
+def test_the_meta_test_would_catch_kwargs():
+    def sloppy(x, **options):
+        return x
+
+    kinds = {p.kind for p in inspect.signature(sloppy).parameters.values()}
+    assert inspect.Parameter.VAR_KEYWORD in kinds
 
 
 def test_missing_matplotlib_extra_is_a_clear_error(monkeypatch):
