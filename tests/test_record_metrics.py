@@ -211,3 +211,17 @@ def test_tee_closes_every_recorder_even_if_one_fails():
         tee.close(complete=False)
     assert b.log is not None and len(b.log) == 1 and not b.log.complete
     assert b.log.meta == {"x": 1} and b.log.events[0].message == "go"
+
+
+def test_lock_ups_count_the_episodes_of_inconsistent_wheels():
+    from cobot3d.cli.reproduce import lock_ups
+    from cobot3d.runlog import RunLog
+
+    sigma = np.array([0.0, 0.02, 0.03, 0.0, 0.0, 0.5, 0.0, 0.011, 0.012, 0.013])
+    t = np.arange(sigma.size) * 1e-3
+    log = RunLog.from_rows((("t_s", 1), ("sigma_min_estimate", 1)), np.column_stack([t, sigma]))
+    lk = lock_ups(log, 0.01, 1e-3)
+    assert lk["episodes"] == 3 and lk["first_s"] == pytest.approx(1e-3)
+    assert lk["seconds"] == pytest.approx(6e-3) and lk["longest_s"] == pytest.approx(3e-3)
+    none = lock_ups(log, 1.0, 1e-3)
+    assert none["episodes"] == 0 and none["first_s"] is None

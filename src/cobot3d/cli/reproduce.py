@@ -218,6 +218,7 @@ def _write_run(sc: Scenario, result: SimResult, out: Path, stopped: Any = None) 
     error = path_error(runlog, path)
     metrics = run_metrics(runlog, path, sc.thesis, error, params)
     files = run_figures(runlog, out, path, error, params)
+    metrics["lock_ups"] = lock_ups(runlog, sc.simulation.creep_sigma, sc.simulation.dt)
     if sc.simulation.controller == "general":
         other = dataclasses.replace(sc.simulation, projection=not sc.simulation.projection)
         if stopped is not None and stopped():
@@ -243,6 +244,29 @@ def _write_run(sc: Scenario, result: SimResult, out: Path, stopped: Any = None) 
     save_mat(runlog, out / "log.mat")
     outputs.write_atomic(out / "metrics.json", json.dumps(metrics, indent=2))
     return {"scenario": sc, "metrics": metrics, "files": files, "dir": out, "result": result}
+
+
+def lock_ups(log: RunLog, creep_sigma: float, dt: float) -> dict[str, Any]:
+    """Episodes where the true wheels are inconsistent beyond the creep σ_c (the plant
+    then slows the handle to half its speed or less): count, total and longest time, the
+    first one's start."""
+    out: dict[str, Any] = {"creep_sigma": creep_sigma, "episodes": 0, "seconds": 0.0}
+    out.update(longest_s=0.0, first_s=None)
+    if "sigma_min_estimate" not in log or len(log) == 0:
+        return out
+    locked = np.asarray(log["sigma_min_estimate"]) > creep_sigma
+    edges = np.diff(np.concatenate([[0], locked.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+    if starts.size:
+        t = log["t_s"]
+        lengths = (ends - starts) * dt
+        out.update(
+            episodes=int(starts.size),
+            seconds=float(lengths.sum()),
+            longest_s=float(lengths.max()),
+            first_s=float(t[starts[0]]),
+        )
+    return out
 
 
 def _fmt(v: float | None, unit: str = "", digits: int = 1) -> str:
@@ -333,6 +357,14 @@ def _report(sections: list[dict[str, Any]], total: float) -> str:
             f"| fraction of time the wheels are consistent (\\|δ\\| ≤ 1e-3) | "
             f"{m['steering_true']['consistent_fraction']:.1%} | — |",
         ]
+        lk = m.get("lock_ups")
+        if lk and lk["episodes"]:
+            lines.append(
+                f"| wheels locked (σ of the true wheels > creep σ_c = {lk['creep_sigma']:g}): "
+                f"the handle at half its speed or less | {lk['episodes']} episode(s), "
+                f"{lk['seconds']:.2f} s in all, the longest {lk['longest_s']:.3f} s, "
+                f"the first from {lk['first_s']:.2f} s | — |"
+            )
         if "drift_comparison" in m:
             d = m["drift_comparison"]
             lines.append(
