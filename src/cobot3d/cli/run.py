@@ -195,14 +195,6 @@ def watchdog_config(sim: Any, overrun_streak: int = 10) -> Any:
     )
 
 
-def _start_reference(sim: Any) -> tuple[float, tuple[float, float, float]]:
-    path = sim.path
-    x0, y0, z0 = sim.start
-    s_p = path.closest(x0, y0, z0) if sim.s_p0 is None else path.wrap(sim.s_p0)
-    ev = path.evaluate(s_p)
-    return s_p, (ev[3], ev[4], ev[5])
-
-
 def _check_telemetry(telemetry: str) -> tuple[str, int]:
     """Parse and try to bind the telemetry address now (a clear error, not a run that
     nothing can stop)."""
@@ -259,7 +251,7 @@ def run_robot(
     with ``telemetry`` the run stays locked, waiting for ``rearm`` or ``stop`` (exit 3 if
     it ends locked)."""
     from cobot3d.errors import ConfigError
-    from cobot3d.sim.runner import build_robot_io
+    from cobot3d.sim.runner import build_robot_io, start_reference
 
     signals: list[int] = []
 
@@ -291,7 +283,7 @@ def run_robot(
                 {"scenario": scenario.resolved, "robot_toml": scenario.robot_toml},
                 link_timeout_s,
             )
-            s_p0, tangent0 = _start_reference(sim)
+            s_p0, tangent0 = start_reference(sim)
         else:
             raise ConfigError(f"--io {io_url!r}: must be 'sim' or udp://HOST:PORT")
         if signals:

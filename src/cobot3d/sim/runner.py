@@ -33,7 +33,15 @@ from cobot3d.sim.plants import DynamicPlant, KinematicPlant
 from cobot3d.step import ControlCycle, columns
 from cobot3d.types import EventKind, Recorder, Timing, Vec3
 
-__all__ = ["DynamicConfig", "SimResult", "Simulation", "build_law", "build_robot_io", "simulate"]
+__all__ = [
+    "DynamicConfig",
+    "SimResult",
+    "Simulation",
+    "build_law",
+    "build_robot_io",
+    "simulate",
+    "start_reference",
+]
 
 F64 = NDArray[np.float64]
 
@@ -174,16 +182,23 @@ class SimResult:
         return out
 
 
-def build_robot_io(sim: Simulation) -> tuple[SimRobotIO, float, Vec3]:
-    """The simulated robot of ``sim`` (plant, person, timing) at its start; also the
-    starting path parameter and tangent."""
-    robot, path = sim.robot, sim.path
-    theta0 = robot.inverse_kinematics(np.asarray(sim.start))
-    theta = (float(theta0[0]), float(theta0[1]), float(theta0[2]))
+def start_reference(sim: Simulation) -> tuple[float, Vec3]:
+    """The starting path parameter (``s_p0``, else the closest point to the start) and the
+    path's tangent there — what the law and the estimator start from."""
+    path = sim.path
     x0, y0, z0 = sim.start
     s_p = path.closest(x0, y0, z0) if sim.s_p0 is None else path.wrap(sim.s_p0)
     ev = path.evaluate(s_p)
-    tangent = (ev[3], ev[4], ev[5])
+    return s_p, (ev[3], ev[4], ev[5])
+
+
+def build_robot_io(sim: Simulation) -> tuple[SimRobotIO, float, Vec3]:
+    """The simulated robot of ``sim`` (plant, person, timing) at its start; also the
+    starting path parameter and tangent."""
+    robot = sim.robot
+    theta0 = robot.inverse_kinematics(np.asarray(sim.start))
+    theta = (float(theta0[0]), float(theta0[1]), float(theta0[2]))
+    s_p, tangent = start_reference(sim)
     # initial wheels: aligned with the path tangent at the start (SPEC §6)
     phi0 = robot.kernel.steering_for_tangent(*theta, *tangent, has_previous=False)
     params = robot.params
