@@ -15,6 +15,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+from cobot3d import steering
 from cobot3d.kinematics.chain import WHEEL_TOL
 from cobot3d.kinematics.sphere import sphere_hessian, sphere_jacobian
 from cobot3d.kinematics.transforms import push_curve
@@ -148,27 +149,86 @@ def test_errata_1_2_corrected_forms_pass_and_printed_forms_fail(robot, reference
         assert bad_err > max(1e-3 * scale, 100 * ok_err), f"{name}: printed form passes"
 
 
-def test_erratum_2_printed_rates_are_15_to_150_times_too_large_in_mm():
-    """In the thesis's mm units, the unsquared (4.52) inflates k_wi by |j_wi T_B| (mm)."""
-    from cobot3d import Robot
+def _rates_in_mm(robot, theta, t, k_per_m, U, squared_452):
+    """φ̇ (rad/s) through the chain worked in the thesis's units (mm, rad, s), with (4.52)
+    as corrected (``squared_452=True``) or as printed, |j_wi T_B| unsquared; (4.21) is
+    the corrected one in both (erratum 1 is shown above)."""
+    J = robot.ik_jacobian(theta) / 1e3  # rad/mm
+    H = robot.ik_hessians(theta) / 1e6  # rad/mm²
+    k = np.asarray(k_per_m) / 1e3  # 1/mm
+    T_J, kN_J, nJ = push_curve(J, np.einsum("iab,a,b->i", H, t, t), t, k)
+    J_B = sphere_jacobian(robot.params.rho, theta)
+    sec_B = np.einsum("ijk,j,k->i", sphere_hessian(robot.params.rho, theta), T_J, T_J)
+    T_B, kN_B, nB = push_curve(J_B, sec_B, T_J, kN_J)
+    rates = []
+    for jw in robot.coupling_jacobians() * 1e3:  # j_wi in mm (r_ball = 108 mm)
+        tw, mw, nw = push_curve(jw, np.zeros(2), T_B, kN_B, squared=squared_452)
+        k_w = tw[0] * mw[1] - tw[1] * mw[0]  # signed curvature in Σ_i (4.53)–(4.55)
+        u = (U * 1e3) * nJ * nB * nw  # rolling speed u_i (mm/s), erratum 3
+        rates.append(u * k_w)
+    return np.array(rates)
 
-    robot = Robot.prototype()
+
+def _on_thesis_circle(robot, s):
+    """θ, T_p, kN_p at arc angle s on the §5.2 XY circle (centre (200, 0, 400) mm, r 100)."""
+    R = np.array([0.2 + 0.1 * math.cos(s), 0.1 * math.sin(s), 0.4])
+    t = np.array([-math.sin(s), math.cos(s), 0.0])
+    k = np.array([-10 * math.cos(s), -10 * math.sin(s), 0.0])
+    return robot.inverse_kinematics(R), t, k
+
+
+def test_erratum_2_printed_rates_are_15_to_150_times_too_large_in_mm(robot):
+    """(4.51)/(4.52) as printed, evaluated in the thesis's mm on its own §5.2 circle: the
+    steering rates come out |j_wi T_B| (mm) times too large — against the brute-force
+    dφ/dt, which the corrected form matches — and the wheels they steer jam within 0.1 s.
+
+    The corrected chain worked in mm gives the SI rates exactly (the rates are unit-free);
+    the printed one depends on the unit of length, the mark of a missing factor."""
+    U = 0.05  # 50 mm/s, the lower end of a hand's push (SPEC §6)
     ratios = []
     for s in np.linspace(0, 2 * math.pi, 13)[:-1]:
-        R = np.array([0.2 + 0.1 * math.cos(s), 0.1 * math.sin(s), 0.4])
-        res = robot.chain(
-            robot.inverse_kinematics(R),
-            [-math.sin(s), math.cos(s), 0],
-            [-10 * math.cos(s), -10 * math.sin(s), 0],
-            0.05,
-        )
-        ratios.extend(res.coupling_speed_ratio * 1e3)  # printed/corrected = |j_wi T_B| in mm
-    assert 10 < np.median(ratios) < 150 and max(ratios) <= 108.0 + 1e-9
+        theta, t, k = _on_thesis_circle(robot, s)
+        corrected = _rates_in_mm(robot, theta, t, k, U, squared_452=True)
+        printed = _rates_in_mm(robot, theta, t, k, U, squared_452=False)
+        res = robot.chain(theta, t, k, U)
+        np.testing.assert_allclose(corrected, res.steering_rates, rtol=1e-12)
+        if s in (0.0, math.pi / 2):  # the independent reference at two points
+            _, fd = brute_force(robot, theta, t, k, U)
+            assert_close(corrected, fd, 2e-4, "corrected (4.52) vs dφ/dt")
+            assert np.min(np.abs(printed - fd) / np.abs(fd)) > 10, "printed (4.52) passes"
+        ratio = printed / corrected
+        # the factor the printed form leaves in: |j_wi T_B| in mm
+        np.testing.assert_allclose(ratio, res.coupling_speed_ratio * 1e3, rtol=1e-9)
+        ratios.extend(ratio)
+    assert min(ratios) > 15 and max(ratios) < 150  # SPEC §9: 15–150× too large
+
+    # the jam: integrate both rates (Euler, 1 kHz) while the handle runs along the circle
+    # at U, from wheels aligned with the path. The plant's creep model halves the speed
+    # at σ_min(N) = σ_c = 0.01 (cobot3d.sim.plant); the printed rates get there in < 0.1 s
+    dt, sigma_c = 0.001, 0.01
+    theta, t, _ = _on_thesis_circle(robot, 0.0)
+    phi0 = robot.steering_for_tangent(theta, t)
+    sigma_at = {}
+    for squared in (True, False):
+        phi, sig = phi0.copy(), []
+        for n in range(100):  # 0.1 s
+            theta, t, k = _on_thesis_circle(robot, U * n * dt / 0.1)  # arc angle = s / r
+            phi = phi + dt * _rates_in_mm(robot, theta, t, k, U, squared_452=squared)
+            sig.append(float(steering.sigma_min(robot.params, phi)))
+        sigma_at[squared] = np.array(sig)
+    # corrected: consistent up to Euler's O(dt) drift (≈ 2e-5 here), far below σ_c
+    assert np.max(sigma_at[True]) < 0.01 * sigma_c
+    locked = np.flatnonzero(sigma_at[False] > sigma_c)
+    assert locked.size and (locked[0] + 1) * dt < 0.1, "the printed rates do not jam"
 
 
 def test_erratum_3_rolling_speed(robot):
+    """(4.55) leaves u_i undefined. It is wheel i's rolling speed U |J_J T||J_B T_J||j_wi T_B|;
+    the handle speed U itself (the reading the text invites) gives rates far from dφ/dt."""
     theta, t, k, U = np.array([0.25, -0.3, 0.4]), np.array([0.3, -0.5, 0.81]), np.zeros(3), 0.08
     t = t / np.linalg.norm(t)
+    k = np.array([2.0, 1.0, 3.0])
+    k = k - (k @ t) * t  # ⊥ t: a curvature vector
     res = robot.chain(theta, t, k, U)
     nJ = np.linalg.norm(robot.ik_jacobian(theta) @ t)
     nB = np.linalg.norm(sphere_jacobian(1.0, theta) @ res.joint_tangent)
@@ -177,6 +237,10 @@ def test_erratum_3_rolling_speed(robot):
     np.testing.assert_allclose(
         res.steering_rates, res.rolling_speed * res.coupling_signed_curvature, rtol=1e-12
     )
+    _, fd = brute_force(robot, theta, t, k, U)
+    assert_close(res.steering_rates, fd, 2e-4, "u_i k_wi vs dφ/dt")
+    with_U = U * res.coupling_signed_curvature  # u_i read as the handle speed
+    assert np.min(np.abs(with_U - fd) / np.abs(fd)) > 1.0, "u_i = U passes"
 
 
 def test_wheel_singularity_rate_is_zero_and_flagged(robot):
@@ -190,8 +254,28 @@ def test_wheel_singularity_rate_is_zero_and_flagged(robot):
     assert res.wheel_singular.tolist() == [True, False, False]
     assert res.steering_rates[0] == 0.0 and np.all(np.isfinite(res.steering_rates))
     assert robot.kernel.steering_rates(*theta, *t, 1.0, 2.0, 3.0, 0.1)[0] == 0.0
-    # just outside the tolerance the rate is finite and large
-    assert WHEEL_TOL < 1e-3
+    # tilt T_B off z1 by ε: |j_w1 T_B| / r_ball = sin ε. Outside the tolerance the rate is
+    # finite and grows like 1/ε (u_1 ∝ ε, k_w1 ∝ 1/ε²) down to the cut; inside it is 0
+    x1 = np.array(robot.params.cvt[0][0])
+    scaled = {}
+    for eps in (1e-2, 1e-4, 2 * WHEEL_TOL, 1.01 * WHEEL_TOL, 0.99 * WHEEL_TOL):
+        T_B = math.cos(eps) * z1 + math.sin(eps) * x1
+        t = robot.fk_jacobian(theta) @ np.linalg.solve(sphere_jacobian(1.0, theta), T_B)
+        t /= np.linalg.norm(t)
+        res = robot.chain(theta, t, [1.0, 2.0, 3.0], 0.1)
+        assert res.coupling_speed_ratio[0] / robot.params.r_ball == pytest.approx(math.sin(eps))
+        kern = robot.kernel.steering_rates(*theta, *t, 1.0, 2.0, 3.0, 0.1)[0]
+        assert bool(res.wheel_singular[0]) == (eps < WHEEL_TOL)
+        if eps < WHEEL_TOL:
+            assert res.steering_rates[0] == 0.0 and kern == 0.0
+        else:
+            assert math.isfinite(res.steering_rates[0])
+            assert kern == pytest.approx(res.steering_rates[0], rel=1e-3)
+            scaled[eps] = res.steering_rates[0] * eps
+    ref = scaled[1e-2]
+    assert abs(ref) > 0.1  # a generic curvature: the 1/ε law has a non-zero coefficient
+    for eps, v in scaled.items():
+        assert v == pytest.approx(ref, rel=0.01), f"rate × ε at ε = {eps:g}"
 
 
 def test_chain_batch_matches_single(robot, rng):

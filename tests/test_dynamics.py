@@ -129,6 +129,11 @@ def test_erratum_11_13_mass_matrix_is_the_lagrangian_of_the_kinematics(symbolic,
         np.testing.assert_allclose(
             gravity(PARAMS, th), np.array(Gf(*args), float).ravel(), atol=1e-12
         )
+        # erratum 13: the thesis's C.10–C.11 (the sphere only through its shaft spin)
+        # is not the Lagrangian of the kinematics: it misses I_b J_Bᵀ J_B − ρ² I_b e3 e3ᵀ
+        shaft = mass_matrix(PARAMS, th, "shaft")
+        missed = np.max(np.abs(shaft - np.array(Mf(*args), float)))
+        assert missed >= 0.99 * PARAMS.mass.inertia_ball  # M11 and M22 lack I_b
 
 
 def test_erratum_13_sphere_inertia_replaces_the_shaft_term():
@@ -140,8 +145,12 @@ def test_erratum_13_sphere_inertia_replaces_the_shaft_term():
     extra[2, 2] -= Ib * PARAMS.rho**2  # the shaft term ρ² I_bz is kept, not added twice
     np.testing.assert_allclose(full - shaft, extra, atol=1e-15)
     assert full[0, 2] == pytest.approx(-PARAMS.rho * Ib * math.sin(-0.4))
-    # larger than any link's own inertia (SPEC §7): not a negligible correction
-    assert Ib > max(*PARAMS.mass.inertia_link1, *PARAMS.mass.inertia_link2)
+    # not a negligible correction (SPEC §7): with the prototype's own masses the shaft
+    # model's M is off by more than 10 % of |M| at every pose sampled
+    rng = np.random.default_rng(0)
+    for pose in rng.uniform(-1.2, 1.2, (50, 3)):
+        M = mass_matrix(P, pose)
+        assert np.max(np.abs(M - mass_matrix(P, pose, "shaft"))) > 0.1 * np.max(np.abs(M))
 
 
 @settings(max_examples=300)

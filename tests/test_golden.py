@@ -6,6 +6,11 @@
 at rest), the new cycle must reproduce them to 1e-9 m; with the real estimator (encoders,
 steering, clock only) the on-path time within ±0.2 s and the p5/p95 error band within
 ±0.5 mm of the golden run (the issue's bounds).
+
+The old code had one form of each piece that is now selectable (docs/guidance.md): the
+runs here pin them (``PINNED``) — (5.1) and (5.14) as printed, forward travel, no
+reachable-set guidance, servos aiming at the literal angle, a person who neither holds
+the arm before pushing nor integrates the speed error.
 """
 
 from pathlib import Path
@@ -20,11 +25,27 @@ from cobot3d.sim import simulate
 GOLDEN = Path(__file__).parent / "data" / "golden"
 NAMES = ["thesis-5.2", "thesis-5.4", "thesis-6.3", "thesis-6.4", "line", "dynamic-circle"]
 
+PINNED: dict[str, object] = {
+    "controller.path_parameter": "thesis",
+    "controller.law": "thesis",
+    "controller.direction": "forward",
+    "controller.limit_margin_deg": 0.0,
+    "actuators.wrap_pi": False,
+    "operator.force_integral_n_per_m": 0.0,
+    "operator.hold_stiffness_n_per_m": 0.0,
+    "operator.hold_damping_n_s_per_m": 0.0,
+}
+
+
+def pinned(name: str):
+    """The shipped scenario with the pre-refactor forms pinned."""
+    return load_scenario(name, PINNED)
+
 
 @pytest.mark.parametrize("name", NAMES)
 def test_cycle_with_the_truth_reproduces_the_golden_trajectory(name):
     g = np.load(GOLDEN / f"{name}.npz")
-    r = simulate(load_scenario(name).simulation, estimator="truth")
+    r = simulate(pinned(name).simulation, estimator="truth")
     assert r.position.shape == g["position_m"].shape
     np.testing.assert_allclose(r.position, g["position_m"], rtol=0, atol=1e-9)
     # the old log's steering row i was the wheels *after* step i (φ(tᵢ₊₁) beside R(tᵢ));
@@ -35,7 +56,7 @@ def test_cycle_with_the_truth_reproduces_the_golden_trajectory(name):
 @pytest.mark.parametrize("name", NAMES)
 def test_cycle_with_the_estimator_stays_within_the_golden_bands(name):
     g = np.load(GOLDEN / f"{name}.npz")
-    sc = load_scenario(name)
+    sc = pinned(name)
     r = simulate(sc.simulation)
     m = run_metrics(r, sc.thesis)
     assert m["on_path_s"] == pytest.approx(float(g["on_path_s"]), abs=0.2)

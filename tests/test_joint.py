@@ -208,6 +208,39 @@ def test_appendix_b_forms_match_branch_independent_forms_on_home_branch(theta):
     assert_close(jt.ik_hessians_appendix_b(L1, L2, R), jt.ik_hessians(L1, L2, theta), tol, "H")
 
 
+def test_erratum_6_appendix_b_form_is_the_home_branch_only():
+    """Appendix B differentiates θ2 = acos(c/r) − atan2(x, a), θ3 = asin(d/L2), a form it
+    does not state and that holds on the home branch only: at a point reached on the other
+    elbow branch its derivatives are not those of θ(R) on that branch (finite differences
+    of the FK's inverse), while the branch-independent J_J(θ) is."""
+    for theta in ([0.2, -0.3, 2.6], [-0.4, 0.5, -2.2], [0.1, 0.9, 2.0]):
+        theta = np.array(theta)
+        assert math.cos(theta[2]) < 0 and w_of(theta) > 0  # the other branch, a > 0
+        R = jt.forward_kinematics(L1, L2, theta)
+        fd = central_jacobian(lambda r, th=theta: solve_theta(r, th), R, 1e-6)
+        assert_close(jt.ik_jacobian(L1, L2, theta), fd, 1e-6, "J_J on the other branch")
+        printed = jt.ik_jacobian_appendix_b(L1, L2, R)
+        assert np.max(np.abs(printed - fd)) > 0.1 * np.max(np.abs(fd)), "appendix B passes"
+
+
+def test_erratum_7_sphere_hessian_is_not_a_symmetric_hessian():
+    """(4.22)–(4.27): H_B is ∂J_B[i, j]/∂θ_k — finite differences of J_B give it, and it is
+    not symmetric in (j, k), so it is not the Hessian of any map (read as one, with
+    H[i, j, k] = H[i, k, j], it would be wrong); only T_Jᵀ H_B T_J enters (4.21)."""
+    theta, rho = np.array([0.3, -0.4, 0.5]), 1.0
+    fd = central_jacobian(lambda t: sphere_jacobian(rho, t), theta, 1e-4)
+    H = sphere_hessian(rho, theta)
+    assert_close(H, fd, 1e-10, "H_B vs FD of J_B")
+    asym = np.max(np.abs(fd - np.swapaxes(fd, -1, -2)))
+    assert asym > 0.5  # e.g. ∂J_B[2, 3]/∂θ1 = −ρ c1 c2 but ∂J_B[2, 1]/∂θ3 = 0
+    # the quadratic form the chain uses is the second derivative of J_B(θ(s)) T_J along
+    # θ(s) = θ + s T_J: d/ds (J_B T_J) = T_Jᵀ H_B T_J (either index order gives it)
+    T = np.array([0.3, -0.5, 0.81]) / np.linalg.norm([0.3, -0.5, 0.81])
+    h = 1e-5
+    d = (sphere_jacobian(rho, theta + h * T) - sphere_jacobian(rho, theta - h * T)) @ T / (2 * h)
+    np.testing.assert_allclose(np.einsum("ijk,j,k->i", H, T, T), d, atol=1e-9)
+
+
 @settings(max_examples=1000)
 @given(thetas(), st.floats(0.5, 2.0))
 def test_sphere_hessian_matches_finite_differences(theta, rho):

@@ -52,10 +52,25 @@ def test_sizes_are_the_documented_ones():
         assert f"{size} bytes" in text
 
 
+def _crc32_bitwise(data: bytes) -> int:
+    """CRC-32/ISO-HDLC bit by bit (reflected polynomial 0xEDB88320, init and final XOR
+    0xFFFFFFFF): an implementer's reference, independent of zlib."""
+    crc = 0xFFFFFFFF
+    for byte in data:
+        crc ^= byte
+        for _ in range(8):
+            crc = (crc >> 1) ^ (0xEDB88320 if crc & 1 else 0)
+    return crc ^ 0xFFFFFFFF
+
+
 def test_crc_is_the_standard_crc32():
-    # the check value of CRC-32/ISO-HDLC, quoted in docs/protocol.md for implementers
-    assert zlib.crc32(b"123456789") == 0xCBF43926
+    """Every packet ends with the CRC-32/ISO-HDLC of the bytes before it, little-endian —
+    checked with a bitwise reference whose check value is the one docs/protocol.md quotes."""
+    assert _crc32_bitwise(b"123456789") == 0xCBF43926
     assert "0xCBF43926" in DOCS.read_text()
+    for name, data in every_packet().items():
+        (crc,) = struct.unpack("<I", data[-4:])
+        assert crc == _crc32_bitwise(data[:-4]), name
 
 
 def test_docs_example_packets_match_the_code():

@@ -86,17 +86,22 @@ def test_hardware_log_gets_the_same_analysis(run):
     assert m["name"] == "thesis-6.4" and m["io"].startswith("udp://")
     assert m["on_path_threshold_mm"] == 11.0  # the thesis band, from the metadata
     assert m["on_path_s"] == pytest.approx(truth["on_path_s"], abs=0.05)
-    for k in ("p5", "median", "p95"):  # the encoders see the handle to well under 0.1 mm
+    # each error from the encoders' position differs from the true one by at most
+    # |R_est − R_true| <= q_R = (L1 + L2) 2π / counts, so every percentile does too
+    P = sc.simulation.robot.params
+    q_R_mm = 1e3 * (P.L1 + P.L2) * 2 * np.pi / P.sensors.joint_counts_per_rev[0]  # 3.9 µm
+    for k in ("p5", "median", "p95"):
         assert m["error_after_convergence_mm"][k] == pytest.approx(
-            truth["error_after_convergence_mm"][k], abs=0.1
+            truth["error_after_convergence_mm"][k], abs=q_R_mm
         )
     assert m["steering_meas"] == truth["steering_meas"]
-    # without a path: the guide's own error
+    # without a path: the guide's own error |R_est − R_p(s_p)|, s_p the law's (5.1) iterate:
+    # off the closest point by a lag whose effect on the distance is second order
     g = run_metrics(_hardware_style(log, keep_scenario=False))
     assert g["error_source"] == "guide" and g["name"] == "thesis-6.4"
     assert g["gains_thesis_units"] is None and g["operator_speed_mm_per_s"] is None
     assert g["error_after_convergence_mm"]["median"] == pytest.approx(
-        truth["error_after_convergence_mm"]["median"], abs=0.1
+        truth["error_after_convergence_mm"]["median"], abs=q_R_mm
     )
 
 

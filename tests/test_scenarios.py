@@ -1,6 +1,7 @@
 """Scenario files and the thesis's runs reproduced within asserted bands."""
 
 import json
+import math
 import re
 import subprocess
 import sys
@@ -13,6 +14,15 @@ from cobot3d import ConfigError
 from cobot3d.record import run_metrics
 from cobot3d.scenario import builtin_scenarios, load_scenario, scenario_dir
 from cobot3d.sim import simulate
+from test_control import (
+    MARGIN,
+    general_envelope,
+    general_theory,
+    heading_response,
+    tangent_decay,
+    tangent_theory,
+    travelled,
+)
 
 THESIS = ["thesis-5.2", "thesis-5.4", "thesis-6.3", "thesis-6.4"]
 
@@ -48,20 +58,46 @@ def thesis_runs():
 
 
 def test_reproduction_5_2(thesis_runs):
-    _, _res, m = thesis_runs["thesis-5.2"]
-    assert m["error_mm"]["final"] < 1.0  # follows the path
-    assert m["t_reach_s"]["5mm"] < 2.0
-    # overshoot of the under-damped law (ζ ≈ 0.34, SPEC §5: about 11 mm)
-    assert 3.0 < m["error_after_convergence_mm"]["max"] < 15.0
+    """The general law (5.2) from 50 mm off against its linear theory (tests/test_control.py):
+    in arc length e = env(s) cos(ω_d s − ψ), env(s) = e0 exp(−ζωs)/√(1 − ζ²), ζ ≈ 0.34."""
+    sc, res, m = thesis_runs["thesis-5.2"]
+    gains, e0, U = sc.simulation.gains, 0.05, sc.simulation.speed.speed
+    zeta, omega = gains.damping_ratio, math.sqrt(gains.G_R)
+    omega_d = omega * math.sqrt(1 - zeta**2)
+    # follows the path: the final error below MARGIN × (envelope + sampling and encoder
+    # floors); the floors dominate after 15 s (the envelope is < 0.1 µm)
+    assert m["error_mm"]["final"] < 1e3 * MARGIN * general_theory(res, gains, 10.0)[-1]
+    # reaching 5 mm. From 50 mm, ω e0 = 2.2 ≫ 1: the linear solution is out of its range
+    # (it would close the gap faster than U allows). The law saturates instead: it turns
+    # the handle at the commanded curvature G_R e0 = 100 /m — a quarter turn takes
+    # (π/2) / (G_R e0) of travel — and then closes the rest of the gap at up to U. So
+    # t_reach is at least (e0 − 5 mm) / U (the handle cannot move sideways faster than it
+    # moves) and at most MARGIN × (that + the quarter turn)
+    t_gap = (e0 - 0.005) / U
+    t_turn = (math.pi / 2) / (gains.G_R * e0 * U)
+    assert t_gap <= m["t_reach_s"]["5mm"] <= MARGIN * (t_gap + t_turn)
+    # the overshoot band after convergence (from on_path + 1 s): below the envelope there,
+    # and at least the envelope half a period later (a peak of |cos| falls in every half
+    # period) — the under-damped law's overshoot, not an ideal approach
+    s_w = travelled(res)[np.searchsorted(res.t, m["on_path_s"] + 1.0)]
+    upper = 1e3 * general_envelope(e0, s_w, gains)
+    lower = 1e3 * general_envelope(e0, s_w + math.pi / omega_d, gains)
+    assert lower / MARGIN < m["error_after_convergence_mm"]["max"] < MARGIN * upper
     assert m["steering_cmd"]["iac_near_minus_one_fraction"] < 1.0  # i_ac leaves −1 at times
     assert m["steering_cmd"]["delta_abs_max"] > 1e-4  # Euler drift (projection off)
 
 
 def test_reproduction_5_4(thesis_runs):
-    _, _, m = thesis_runs["thesis-5.4"]
+    """The tangent law (5.14) from 50 mm off decays as slowly as erratum 10 says,
+    e0 exp(−G_R Δt ∫U² dt) + κ/(2 G_R): within MARGIN either way over the whole run."""
+    sc, res, m = thesis_runs["thesis-5.4"]
     assert m["steering_cmd"]["iac_near_minus_one_fraction"] > 0.99  # i_ac ≈ −1 nearly always
     assert m["steering_cmd"]["delta_abs_max"] < 1e-12
-    assert m["error_mm"]["final"] < 1.0
+    gains, e = sc.simulation.gains, res.error()
+    theory = tangent_theory(res, gains, 10.0)
+    assert np.all(e <= MARGIN * theory)
+    assert np.all(e >= e[0] * tangent_decay(res, gains) / MARGIN)  # no faster either
+    assert m["error_mm"]["final"] == pytest.approx(1e3 * e[-1])
 
 
 @pytest.mark.parametrize(
@@ -216,11 +252,23 @@ def test_overrides_are_validated_and_applied(tmp_path):
 
 
 def test_dynamic_scenario_follows_the_path_and_the_wanted_speed():
-    sc = load_scenario("dynamic-circle")
+    """The dynamic plant pushed by a force-level person, with the thesis's (5.1), (5.14):
+    the error stays below MARGIN × ((5.14)'s theory along the speed the person actually
+    reached + the response to the real servos' error) — tests/test_control.py."""
+    thesis = {
+        "controller.law": "thesis",
+        "controller.path_parameter": "thesis",
+        "controller.direction": "forward",
+        "controller.limit_margin_deg": 0.0,
+    }
+    sc = load_scenario("dynamic-circle", thesis)
     assert sc.simulation.dynamics is not None
     res = simulate(sc.simulation)
     e = res.error()
-    assert e[-1] < 0.005 and np.all(np.isfinite(res.position))
+    assert np.all(np.isfinite(res.position))
+    gains = sc.simulation.gains
+    bound = MARGIN * (tangent_theory(res, gains, 10.0) + heading_response(res, gains))
+    assert np.all(e <= bound)
     late = res.t > 9.0  # a proportional "person" leaves a speed shortfall
     assert 0.05 < np.mean(res.speed[late]) < 0.12
     assert res.force is not None and np.max(np.linalg.norm(res.force, axis=1)) <= 40.0 + 1e-9

@@ -108,18 +108,6 @@ def test_inconsistent_wheels_creep_slowly():
         assert (factor < 0.5) == slower
 
 
-def test_plant_stops_at_joint_limits():
-    plant = KinematicCobot(ROBOT.params)
-    _lo, hi = ROBOT.params.joint_limits[0]
-    theta = (hi - 1e-6, 0.0, 0.3)
-    R = ROBOT.forward_kinematics(theta)
-    lateral = np.cross(R, [1.0, 0, 0])  # ∂R/∂θ1 = w e_1: θ1 increasing
-    t = lateral / np.linalg.norm(lateral)
-    phi = tuple(ROBOT.steering_for_tangent(theta, t))
-    new, _, speed, *_, stopped = plant.step(theta, phi, 0.5, tuple(t), 0.01)
-    assert stopped and speed == 0.0 and new == theta
-
-
 def test_ctrl_c_keeps_every_sample_logged_so_far():
     from cobot3d.control import Gains
     from cobot3d.paths import Circle

@@ -73,6 +73,23 @@ def test_steering_from_any_sphere_rotation_is_consistent(robot, omega):
             assert abs(abs(float(a @ omega)) - 1) < 1e-9
 
 
+def test_erratum_8_pairwise_axes_are_parallel_up_to_sign_not_equal(robot, rng):
+    """(5.12)'s derivation sets A12 = A23 = A31. For consistent wheels the three axes are
+    parallel (det N = 0 follows), but they are not equal: most settings have axes of
+    both signs, so the printed equalities fail there."""
+    omega = rng.normal(size=(200, 3))
+    omega /= np.linalg.norm(omega, axis=1, keepdims=True)
+    phi = steering.steering_for_axis(robot.params, omega)
+    assert np.max(np.abs(steering.consistency(phi))) < 1e-14  # the result holds
+    A = steering.axis_vectors(robot.params, phi)  # (200, 3 pairs, 3)
+    along = np.einsum("npi,ni->np", A, omega)
+    np.testing.assert_allclose(np.abs(along), 1.0, atol=1e-12)  # parallel to ω
+    mixed = np.any(along < 0, axis=1) & np.any(along > 0, axis=1)
+    assert np.mean(mixed) > 0.5  # A_ij = −A_jk: "equal" as printed is false
+    worst = np.max(np.linalg.norm(A - A[:, :1], axis=-1), axis=1)
+    np.testing.assert_allclose(worst[mixed], 2.0, atol=1e-12)
+
+
 @settings(max_examples=500)
 @given(generic_thetas(margin=0.02), unit_vectors())
 def test_allowed_tangent_returns_the_steered_direction(robot, theta, t):

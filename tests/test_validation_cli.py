@@ -73,6 +73,14 @@ def _robot(tmp: Path, old: str, new: str, *more: str) -> str:
     return str(path)
 
 
+def _line(name: str, key: str) -> int | None:
+    """The line of ``key`` in the shipped scenario ``name`` (so the table follows edits)."""
+    from cobot3d.config import key_line
+    from cobot3d.scenario import scenario_dir
+
+    return key_line((scenario_dir() / f"{name}.toml").read_text(encoding="utf-8"), key)
+
+
 def _set(name: str, *items: str) -> Callable[[Path], list[str]]:
     def args(tmp: Path) -> list[str]:
         sets = [a for item in items for a in ("--set", item)]
@@ -307,7 +315,8 @@ CASES: list[Case] = [
         "operator-starts-after-the-end",
         _set("thesis-6.3", "run.duration_s=3"),
         [
-            "thesis-6.3.toml:23: operator.start_s = 4.0: the operator must start before",
+            f"thesis-6.3.toml:{_line('thesis-6.3', 'operator.start_s')}: operator.start_s = 4.0: "
+            "the operator must start before",
             "run.duration_s = 3.0",
             "(--set run.duration_s)",
         ],

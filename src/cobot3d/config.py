@@ -99,6 +99,10 @@ class _Sensors(_Strict):
     force_tare_n: Force = [0.0, 0.0, 0.0]
 
 
+class _Checks(_Strict):
+    plausibility: bool = True
+
+
 class _RobotFile(_Strict):
     name: str = "3D Cobot"
     geometry: _Geometry
@@ -106,6 +110,7 @@ class _RobotFile(_Strict):
     limits: _Limits
     mass: _Mass | None = None
     sensors: _Sensors = _Sensors()
+    checks: _Checks = _Checks()
 
 
 # RobotParams field -> TOML key, to locate errors raised by RobotParams.validate().
@@ -140,6 +145,26 @@ _PARAM_KEYS = {
     "mass.inertia_ball": "mass.ball_inertia_kg_m2",
     "mass.inertia_ball_z": "mass.ball_shaft_inertia_kg_m2",
 }
+
+#: RobotParams fields whose rules, for a robot file, can only be plausibility ranges (the
+#: file's schema and the checks below refuse the structural mistakes first)
+_RANGE_KEYS = frozenset(
+    {
+        "L1",
+        "L2",
+        "r_ball",
+        "joint_limits[1]",
+        "joint_limits[2]",
+        "joint_limits[3]",
+        "steering_limits",
+        "mass.com_link1",
+        "mass.com_link2",
+    }
+)
+_OPT_OUT = (
+    " (a plausibility range: for a knowingly unusual robot, [checks] plausibility = false "
+    "in the file or --no-plausibility-checks skips the ranges)"
+)
 
 
 _HEADER = re.compile(r"^\s*\[\[?\s*[A-Za-z_\"'][^=]*\]\]?\s*(#.*)?$")
@@ -421,10 +446,21 @@ def _rot(m: list[list[float]]) -> tuple[tuple[float, float, float], ...]:
     return tuple((r[0], r[1], r[2]) for r in m)
 
 
-def load_robot_params(path: str | Path) -> RobotParams:
-    """Load and validate a robot file (``robots/*.toml``) into :class:`RobotParams`."""
+def load_robot_params(path: str | Path, *, plausibility: bool = True) -> RobotParams:
+    """Load and validate a robot file (``robots/*.toml``) into :class:`RobotParams`.
+
+    The structural rules always hold (positive finite lengths and ratio, orthonormal
+    right-handed CVT rotations with perpendicular contact directions, finite joint limits
+    with lo < hi, non-negative masses and inertias, encoder counts and signs: see
+    :meth:`RobotParams.validate`). The plausibility ranges (lengths <= 10 m, joint limits
+    within ±360° and containing θ = 0, finite steering limits within ±360°, centres of
+    mass on their links) are skipped for a knowingly unusual robot: with
+    ``plausibility=False`` or the file's ``[checks] plausibility = false`` (either
+    suffices; the returned parameters record it as ``RobotParams.plausibility``).
+    """
     path = Path(path)
     raw, text = load_toml_model(path, _RobotFile)
+    checked = plausibility and raw.checks.plausibility
     lim = raw.limits
     mass = None
     if raw.mass is not None:
@@ -480,10 +516,12 @@ def load_robot_params(path: str | Path) -> RobotParams:
             steering_accel_max=lim.steering_accel_max_rad_per_s2,
             mass=mass,
             sensors=sensors,
+            plausibility=checked,
         )
     except ConfigError as exc:
         key = _PARAM_KEYS.get(exc.key or "", exc.key or "")
-        raise ConfigError(f"{_where(path, text, key)}: {key}: {exc}", key) from None
+        hint = _OPT_OUT if checked and exc.key in _RANGE_KEYS else ""
+        raise ConfigError(f"{_where(path, text, key)}: {key}: {exc}{hint}", key) from None
 
 
 def _check_limits_deg(path: Path, text: str, lim: _Limits) -> None:

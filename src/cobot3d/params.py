@@ -129,6 +129,9 @@ class RobotParams:
         steering_accel_max: |φ̈| limit of the steering motors (rad/s²).
         mass: mass properties for the dynamics.
         sensors: encoders and force sensor (counts, directions, offsets, tare).
+        plausibility: apply the plausibility ranges (see :meth:`validate`); False for a
+            knowingly unusual robot (robot file ``[checks] plausibility = false``). The
+            structural rules hold either way.
     """
 
     name: str
@@ -143,33 +146,40 @@ class RobotParams:
     steering_accel_max: float = 500.0
     mass: MassProperties | None = field(default=None)
     sensors: SensorParams = field(default_factory=SensorParams)
+    plausibility: bool = True
 
     def __post_init__(self) -> None:
         self.validate()
 
     def validate(self) -> None:
-        """Apply the geometric and plausibility rules; raise :class:`ConfigError` whose
-        ``key`` is the field (``"L1"``, ``"joint_limits[2]"``, ``"mass.com_link1"``, ...)
-        and whose message names the value and the rule.
+        """Apply the structural and (unless ``plausibility`` is False) the plausibility
+        rules; raise :class:`ConfigError` whose ``key`` is the field (``"L1"``,
+        ``"joint_limits[2]"``, ``"mass.com_link1"``, ...) and whose message names the
+        value and the rule.
 
-        * L1, L2, r_ball in (0, :data:`MAX_LENGTH_M`] m; rho, steering_rate_max and
-          steering_accel_max finite and > 0;
+        Structural (always: without them the model is not a 3D Cobot):
+
+        * L1, L2, r_ball, rho, steering_rate_max and steering_accel_max finite and > 0;
         * the CVT rotations orthonormal, right-handed, contact directions perpendicular;
-        * each joint's limits finite, lo < hi, within ±:data:`MAX_ANGLE_RAD` (one turn),
-          and lo <= 0 <= hi: the home pose θ = 0, where homing pins the joints (thesis
-          §6.2), must be inside the limits;
-        * steering limits lo < hi, each finite bound within ±:data:`MAX_ANGLE_RAD`
-          (±inf: continuous steering);
-        * with mass properties: masses and inertias finite and >= 0, each link's centre
-          of mass on the link, 0 <= a_i <= L_i.
+        * each joint's limits finite with lo < hi; steering limits lo < hi;
+        * with mass properties: masses and inertias finite and >= 0, a_i finite.
+
+        Plausibility (a value outside is almost always a unit mistake or a typo):
+
+        * L1, L2, r_ball <= :data:`MAX_LENGTH_M` m;
+        * each joint's limits within ±:data:`MAX_ANGLE_RAD` (one turn), and lo <= 0 <= hi:
+          the home pose θ = 0, where homing pins the joints (thesis §6.2), inside them;
+        * each finite steering limit within ±:data:`MAX_ANGLE_RAD` (±inf: continuous);
+        * each link's centre of mass on the link, 0 <= a_i <= L_i.
         """
+        check = self.plausibility
         for key in ("L1", "L2", "r_ball", "rho", "steering_rate_max", "steering_accel_max"):
             value = getattr(self, key)
             if not (isinstance(value, float | int) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"{key} = {value!r}: must be a finite number > 0", key)
         for key in ("L1", "L2", "r_ball"):
             value = getattr(self, key)
-            if value > MAX_LENGTH_M:
+            if check and value > MAX_LENGTH_M:
                 raise ConfigError(
                     f"{key} = {value!r} m: implausible length, must be in (0, {MAX_LENGTH_M:g}] m "
                     "(a value in mm instead of m?)",
@@ -195,13 +205,13 @@ class RobotParams:
                     f"joint_limits theta{i} = ({lo!r}, {hi!r}): must be finite with lo < hi", key
                 )
             text = f"joint_limits theta{i} = ({lo:.6g}, {hi:.6g}) rad = ({_deg(lo)}, {_deg(hi)})"
-            if max(-lo, hi) > MAX_ANGLE_RAD:
+            if check and max(-lo, hi) > MAX_ANGLE_RAD:
                 raise ConfigError(
                     f"{text}: implausible, each limit must be within ±{MAX_ANGLE_RAD:.6g} rad "
                     "(±360°)",
                     key,
                 )
-            if not lo <= 0.0 <= hi:
+            if check and not lo <= 0.0 <= hi:
                 raise ConfigError(
                     f"{text}: must include the home pose theta{i} = 0 (lo <= 0 <= hi), where "
                     "homing pins the joints (thesis §6.2)",
@@ -213,7 +223,7 @@ class RobotParams:
                 f"steering_limits = ({lo!r}, {hi!r}): must have lo < hi", "steering_limits"
             )
         for v in (lo, hi):
-            if math.isfinite(v) and abs(v) > MAX_ANGLE_RAD:
+            if check and math.isfinite(v) and abs(v) > MAX_ANGLE_RAD:
                 raise ConfigError(
                     f"steering_limits = ({lo:.6g}, {hi:.6g}) rad = ({_deg(lo)}, {_deg(hi)}): "
                     f"implausible, a finite limit must be within ±{MAX_ANGLE_RAD:.6g} rad "
@@ -221,7 +231,7 @@ class RobotParams:
                     "steering_limits",
                 )
         if self.mass is not None:
-            _check_mass(self.mass, self.L1, self.L2)
+            _check_mass(self.mass, self.L1, self.L2, on_link=check)
 
     @property
     def contact_directions(self) -> Mat3:
@@ -233,8 +243,9 @@ def _deg(rad: float) -> str:
     return f"{math.degrees(rad):.6g}°"
 
 
-def _check_mass(m: MassProperties, L1: float, L2: float) -> None:
-    """Masses and inertias finite and >= 0; centres of mass on their links."""
+def _check_mass(m: MassProperties, L1: float, L2: float, on_link: bool = True) -> None:
+    """Masses and inertias finite and >= 0; centres of mass finite and (``on_link``) on
+    their links."""
     scalars = (
         ("mass_link1", m.mass_link1, "kg"),
         ("mass_link2", m.mass_link2, "kg"),
@@ -260,7 +271,9 @@ def _check_mass(m: MassProperties, L1: float, L2: float) -> None:
         ("com_link1", m.com_link1, "L1", L1),
         ("com_link2", m.com_link2, "L2", L2),
     ):
-        if not (isinstance(value, float | int) and 0.0 <= value <= length):
+        if not (isinstance(value, float | int) and math.isfinite(value)):
+            raise ConfigError(f"mass.{name} = {value!r} m: must be a finite number", f"mass.{name}")
+        if on_link and not 0.0 <= value <= length:
             raise ConfigError(
                 f"mass.{name} = {value!r} m: the centre of mass must lie on the link, "
                 f"0 <= a <= {link} = {length!r} m",

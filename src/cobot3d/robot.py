@@ -244,11 +244,13 @@ class Robot:
             return cls.from_toml(path)
 
     @classmethod
-    def from_toml(cls, path: str | Path) -> Robot:
-        """Load and validate a robot file; :class:`ConfigError` names file, key and line."""
+    def from_toml(cls, path: str | Path, *, plausibility: bool = True) -> Robot:
+        """Load and validate a robot file; :class:`ConfigError` names file, key and line.
+        ``plausibility=False`` skips the plausibility ranges for a knowingly unusual robot
+        (the structural rules hold: :func:`cobot3d.config.load_robot_params`)."""
         from cobot3d.config import load_robot_params
 
-        return cls(load_robot_params(path))
+        return cls(load_robot_params(path, plausibility=plausibility))
 
     # -- configuration ↔ joint space --------------------------------------------------
     def forward_kinematics(self, theta: ArrayLike, *, check_limits: bool = True) -> F64:

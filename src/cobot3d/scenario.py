@@ -20,11 +20,11 @@ from typing import Annotated, Any, Literal
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from cobot3d.config import apply_overrides, read_toml, validate_mapping, where_key
-from cobot3d.control.laws import Gains
+from cobot3d.control.laws import Gains, Guidance
 from cobot3d.errors import Cobot3dError, ConfigError
 from cobot3d.paths import Circle, Helix, Line, Path, PathError, Polyline, Spline
 from cobot3d.paths.shapes import Arc
-from cobot3d.paths.workspace import check_in_workspace
+from cobot3d.paths.workspace import check_in_workspace, singular_distances
 from cobot3d.robot import Robot
 from cobot3d.sim.actuators import SteeringMotors
 from cobot3d.sim.operator import ForceOperator, PushWander, SpeedProfile
@@ -111,6 +111,14 @@ class _Controller(_Strict):
     G_T_per_mm: NonNeg = 0.0
     projection: bool = True
     integrator: Literal["euler", "ab2"] = "ab2"
+    # robust guidance (docs/guidance.md); the thesis-* scenarios pin the thesis's forms
+    path_parameter: Literal["thesis", "safeguarded"] = "safeguarded"
+    reacquire_mm: Pos = 20.0
+    law: Literal["thesis", "field"] | None = None  # tangent: "field" by default
+    reference_speed_mm_per_s: Pos = 100.0  # field law: the speed its correction assumes
+    max_approach_deg: Annotated[float, Field(gt=0, le=90, allow_inf_nan=False)] = 60.0
+    direction: Literal["follow", "forward"] = "follow"
+    limit_margin_deg: Annotated[float, Field(ge=0, le=30, allow_inf_nan=False)] = 5.0
 
 
 class _Operator(_Strict):
@@ -125,6 +133,10 @@ class _Operator(_Strict):
     force_gain_n_s_per_m: NonNeg = 20.0  # dynamic plant: the person pushes with a force
     force_feedforward_n_s_per_m: NonNeg = 2.0
     force_max_n: NonNeg = 40.0
+    force_integral_n_per_m: NonNeg | None = None  # None: the operator model's default
+    hold_stiffness_n_per_m: NonNeg | None = None
+    hold_damping_n_s_per_m: NonNeg | None = None
+    reverse_at_s: NonNeg | None = None  # from then the person pushes back along the path
 
 
 class _Actuators(_Strict):
@@ -134,6 +146,7 @@ class _Actuators(_Strict):
     accel_max_rad_per_s2: Pos = 500.0
     kp_per_s: Pos = 60.0
     encoder_counts: Annotated[int, Field(ge=4, le=2**30)] | None = None  # default: robot file
+    wrap_pi: bool = True  # servo error modulo π (φ and φ + π are one steering setting)
 
 
 class _Plant(_Strict):
@@ -143,6 +156,10 @@ class _Plant(_Strict):
     damping_n_s_per_m: NonNeg = 2.0  # dynamic model
     lock_damping_n_s_per_m: NonNeg = 20.0
     slip_m_per_s_per_n: NonNeg = 0.0
+    elbow_margin_deg: Annotated[float, Field(ge=0, le=30, allow_inf_nan=False)] = 2.0
+    axis_margin_mm: NonNeg = 10.0
+    joint_rate_max_rad_per_s: Pos = 3.0
+    counterbalance: bool = False  # dynamic model: springs balance the arm's weight
 
 
 class _Run(_Strict):
@@ -151,6 +168,9 @@ class _Run(_Strict):
     # the plant steps dt_s / physics_substeps (an integer: a control period is a whole
     # number of physics steps)
     physics_substeps: Annotated[int, Field(ge=1, le=1000)] = 1
+    # a path closer than this to a singular set (full stretch, the folded arm, the x
+    # axis) gets a warning (a refusal with --strict)
+    singular_margin_mm: NonNeg = 20.0
 
 
 class _Thesis(_Strict):
@@ -204,6 +224,8 @@ class Scenario:
         self.resolved: dict[str, Any] = {}
         #: the robot file's text when the scenario names one (None: the prototype)
         self.robot_toml: str | None = None
+        #: what is worth a warning (the path near a singular set); ``strict`` refuses it
+        self.warnings: list[str] = []
 
     @property
     def meta(self) -> dict[str, Any]:
@@ -261,6 +283,7 @@ def load_scenario(
     overrides: dict[str, Any] | None = None,
     *,
     require_push: bool = False,
+    strict: bool = False,
 ) -> Scenario:
     """Load a scenario by file path or by the name of a shipped one (``thesis-6.3``).
 
@@ -269,7 +292,8 @@ def load_scenario(
     ``--set``); they are validated like the file's own keys. ``require_push`` refuses a
     run that ends before the operator starts pushing (``operator.start_s >=
     run.duration_s``): the CLI's runs do; a short run of the still phase (a test of the
-    control cycle) may not."""
+    control cycle) may not. ``strict`` turns the scenario's warnings (its path within
+    ``run.singular_margin_mm`` of a singular set) into a :class:`ConfigError`."""
     path = FilePath(source)
     if not path.exists():
         candidate = scenario_dir() / f"{source}.toml"
@@ -283,7 +307,7 @@ def load_scenario(
     overrides = overrides or {}
     if overrides:
         data = apply_overrides(data, overrides)
-    return _build(path, text, data, frozenset(overrides), require_push)
+    return _build(path, text, data, frozenset(overrides), require_push, strict)
 
 
 def scenario_from_dict(
@@ -312,6 +336,7 @@ def _build(
     data: dict[str, Any],
     overridden: frozenset[str],
     require_push: bool = False,
+    strict: bool = False,
 ) -> Scenario:
     raw = validate_mapping(path, text, data, _ScenarioFile, overridden)
 
@@ -344,6 +369,9 @@ def _build(
         check_in_workspace(curve, robot.params)
     except PathError as exc:
         raise ConfigError(f"{where('path.type')}: path: {exc}", "path") from None
+    warnings = _singular_warnings(curve, robot, raw.run.singular_margin_mm * 1e-3)
+    if strict and warnings:
+        raise ConfigError(f"{where('path.type')}: {warnings[0]} (--strict)", "path")
     start = _mm(raw.start.position_mm)
     try:
         robot.inverse_kinematics(start, check_limits=True)
@@ -369,9 +397,19 @@ def _build(
             sensors=sensors,
         )
     )
+    if c.type == "general" and c.law == "field":
+        raise ConfigError(
+            f"{where('controller.law')}: controller.law = 'field': the field form is the "
+            'tangent controller\'s (controller.type = "tangent"); the general controller '
+            "has one law, (5.2)",
+            "controller.law",
+        )
     o = raw.operator
     try:  # the rules are checked above; the objects check them again
-        motors = SteeringMotors.from_params(robot.params, ideal=a.ideal, tau=a.tau_s, kp=a.kp_per_s)
+        motors = dataclasses.replace(
+            SteeringMotors.from_params(robot.params, ideal=a.ideal, tau=a.tau_s, kp=a.kp_per_s),
+            wrap=a.wrap_pi,
+        )
         sim = Simulation(
             robot=robot,
             path=curve,
@@ -379,7 +417,12 @@ def _build(
             gains=Gains.from_thesis(c.G_R_per_mm2, c.G_T_per_mm),
             start=start,
             speed=SpeedProfile(
-                o.speed_mm_per_s * 1e-3, o.start_s, o.ramp_s, o.variation, o.period_s
+                o.speed_mm_per_s * 1e-3,
+                o.start_s,
+                o.ramp_s,
+                o.variation,
+                o.period_s,
+                reverse_at=o.reverse_at_s,
             ),
             motors=motors,
             creep_sigma=raw.plant.creep_sigma,
@@ -391,6 +434,18 @@ def _build(
             projection=c.projection,
             integrator=c.integrator,
             s_p0=None if raw.start.s_mm is None else raw.start.s_mm * 1e-3,
+            elbow_margin_deg=raw.plant.elbow_margin_deg,
+            axis_margin=raw.plant.axis_margin_mm * 1e-3,
+            joint_rate_max=raw.plant.joint_rate_max_rad_per_s,
+            guidance=Guidance(
+                path_parameter=c.path_parameter,
+                reacquire_distance=c.reacquire_mm * 1e-3,
+                law=c.law or ("field" if c.type == "tangent" else "thesis"),
+                reference_speed=c.reference_speed_mm_per_s * 1e-3,
+                max_approach_deg=c.max_approach_deg,
+                direction=c.direction,
+                limit_margin_deg=c.limit_margin_deg,
+            ),
             name=raw.name,
             dynamics=None
             if raw.plant.model == "kinematic"
@@ -399,8 +454,20 @@ def _build(
                 lock_damping=raw.plant.lock_damping_n_s_per_m,
                 slip_compliance=raw.plant.slip_m_per_s_per_n,
                 operator=ForceOperator(
-                    o.force_gain_n_s_per_m, o.force_feedforward_n_s_per_m, o.force_max_n
+                    o.force_gain_n_s_per_m,
+                    o.force_feedforward_n_s_per_m,
+                    o.force_max_n,
+                    **{
+                        k: v
+                        for k, v in (
+                            ("integral_gain", o.force_integral_n_per_m),
+                            ("hold_stiffness", o.hold_stiffness_n_per_m),
+                            ("hold_damping", o.hold_damping_n_s_per_m),
+                        )
+                        if v is not None
+                    },
                 ),
+                counterbalance=raw.plant.counterbalance,
             ),
         )
     except ValueError as exc:
@@ -408,7 +475,29 @@ def _build(
     sc = Scenario(raw.name, raw.title, sim, raw.thesis.model_dump(), path)
     sc.resolved = resolved
     sc.robot_toml = robot_toml
+    sc.warnings = warnings
     return sc
+
+
+_SINGULAR_SETS = {
+    "full_stretch": "full stretch (|R| = L1 + L2)",
+    "inner_shell": "the folded arm (|R| = L1 − L2)",
+    "x_axis": "the base's x axis (y = z = 0, θ1 undefined)",
+}
+
+
+def _singular_warnings(curve: Path, robot: Robot, margin: float) -> list[str]:
+    """One line per singular set the path comes within ``margin`` (m) of."""
+    if margin <= 0:
+        return []
+    out = []
+    for key, (d, s) in singular_distances(curve, robot.params).items():
+        if d < margin:
+            out.append(
+                f"the path comes within {d * 1e3:.1f} mm of {_SINGULAR_SETS[key]} at s = "
+                f"{s * 1e3:.1f} mm (run.singular_margin_mm = {margin * 1e3:g})"
+            )
+    return out
 
 
 #: PathError's leading name → the scenario key, per path type (the shapes name their

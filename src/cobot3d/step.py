@@ -26,6 +26,7 @@ from cobot3d.safety import lock_setting
 from cobot3d.types import (
     LOG_COLUMNS,
     TRUTH_COLUMNS,
+    Contact,
     EventKind,
     Mode,
     RawSample,
@@ -88,7 +89,8 @@ class ControlCycle:
         self._s_p0, self._tangent0 = s_p0, tangent0
         self._es: Any = None
         self._ls: Any = None
-        self._stopped_truth = False
+        self._contact_truth = 0
+        self._branch_truth: int | None = None
         self._append = recorder.append
         self.last_sample: RawSample | None = None
         self.last_applied: SteeringCommand | None = None
@@ -174,6 +176,47 @@ class ControlCycle:
         self.stop_reason = why
         return False
 
+    def _guide_events(self, t: float, prev: Any, ls: Any) -> None:
+        """Events from the law's guide bookkeeping: a re-acquired path parameter, a
+        reversed direction of travel, a stop entering the guidance margin."""
+        rec = self.recorder
+        tr, tp = getattr(ls, "track", None), getattr(prev, "track", None)
+        if tr is not None and tp is not None and tr.reacquired != tp.reacquired:
+            rec.event(
+                t,
+                EventKind.REACQUIRE,
+                f"path parameter re-acquired: s_p {tp.s_p * 1e3:.1f} → {tr.s_p * 1e3:.1f} mm "
+                f"(error {tr.error * 1e3:.1f} mm)",
+            )
+        d, dp = getattr(ls, "direction", 1), getattr(prev, "direction", 1)
+        if d != dp:
+            rec.event(
+                t,
+                EventKind.DIRECTION,
+                "travel along the path: " + ("forward" if d > 0 else "backward"),
+            )
+        near, was = getattr(ls, "near", 0), getattr(prev, "near", 0)
+        new = near & ~was
+        if new:
+            names = "|".join(c.name or "" for c in Contact if c and c & new)
+            kind = EventKind.JOINT_LIMIT if new == Contact.JOINT else EventKind.SINGULAR_APPROACH
+            rec.event(t, kind, f"guiding along the stop: {names.lower()} (within the margin)")
+
+    def _truth_events(self, t: float, truth: Truth) -> None:
+        """Events from the simulated arm: a stop touched or left, an elbow branch change."""
+        rec = self.recorder
+        new, gone = truth.contact & ~self._contact_truth, self._contact_truth & ~truth.contact
+        if new:
+            names = "|".join(c.name or "" for c in Contact if c and c & new)
+            rec.event(t, EventKind.JOINT_LIMIT, f"the arm touched its stop: {names.lower()}")
+        if gone:
+            names = "|".join(c.name or "" for c in Contact if c and c & gone)
+            rec.event(t, EventKind.JOINT_LIMIT, f"the arm left its stop: {names.lower()}")
+        self._contact_truth = truth.contact
+        if self._branch_truth is not None and truth.branch != self._branch_truth:
+            rec.event(t, EventKind.BRANCH_CHANGE, f"the elbow branch changed to {truth.branch:+d}")
+        self._branch_truth = truth.branch
+
     def _lock_reached(self, steering: Vec3) -> bool:
         """The wheels are at the lock setting (within 0.05 rad each)."""
         target = lock_setting(steering)
@@ -214,8 +257,12 @@ class ControlCycle:
                 self.recorder.event(t, EventKind.WATCHDOG, f"the law failed: {exc}")
             (a1, a2, a3), (r1, r2, r3) = cmd
             if math.isfinite(a1 + a2 + a3 + r1 + r2 + r3):
+                prev = self._ls
                 self._ls = ls
                 mode = Mode.PATH
+                # the guide's bookkeeping (direction, near stops, re-acquisitions): events
+                if ls[-2:] != prev[-2:] or ls.track.reacquired != prev.track.reacquired:
+                    self._guide_events(t, prev, ls)
             else:  # never sent: the robot locks instead
                 self.rejected += 1
                 why = f"non_finite: the law's command {cmd.steering}, rates {cmd.rates}"
@@ -278,11 +325,11 @@ class ControlCycle:
                 truth.sigma,
                 *truth.force,
                 truth.push,
+                truth.contact,
+                truth.branch,
             )
-            if truth.stopped != self._stopped_truth:
-                self._stopped_truth = truth.stopped
-                if truth.stopped:
-                    self.recorder.event(t, EventKind.JOINT_LIMIT, "the arm stopped (joint limit)")
+            if truth.contact != self._contact_truth or truth.branch != self._branch_truth:
+                self._truth_events(t, truth)
         self._append(row)
         self.cycles = k + 1
         self.rows += 1
@@ -297,7 +344,9 @@ class ControlCycle:
                 self.stop_reason = str(reason or "tripped")
                 return False
         end = self.path_end
-        if end is not None and ls.s_p >= end:
+        if end is not None and (
+            ls.s_p >= end or (ls.s_p <= 0.0 and getattr(ls, "direction", 1) < 0)
+        ):
             self.reached_end = True
             self.stop_reason = "path_end"
             self.recorder.event(t, EventKind.PATH_END, "the open path's end was reached")

@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import IntEnum
+from enum import IntEnum, IntFlag
 from typing import Any, NamedTuple, Protocol
 
 __all__ = [
     "LOG_COLUMNS",
     "TRUTH_COLUMNS",
+    "Contact",
     "Estimate",
     "EventKind",
     "HumanInput",
@@ -119,6 +120,20 @@ class Truth(NamedTuple):
     force: Vec3
     push: float
     stopped: bool
+    #: which stops the arm touches this period: a bit set of :class:`Contact` (0: free)
+    contact: int = 0
+    #: the elbow branch, sign of cos θ3 (+1: elbow out of full stretch on the home side)
+    branch: int = 1
+
+
+class Contact(IntFlag):
+    """The stops a simulated arm can touch (:attr:`Truth.contact`)."""
+
+    NONE = 0
+    JOINT = 1  #: a joint limit of the robot file
+    ELBOW = 2  #: the elbow stop: within the margin of full stretch or of the folded arm
+    AXIS = 4  #: the handle within the margin of the base's x axis (y = z = 0: θ1 undefined)
+    RATE = 8  #: the joint-rate cap: the person cannot turn the ball faster
 
 
 class SafeState(IntEnum):
@@ -156,7 +171,11 @@ class EventKind(IntEnum):
     OVERRUN = 6
     INTERRUPTED = 7
     PATH_END = 8
-    JOINT_LIMIT = 9
+    JOINT_LIMIT = 9  #: the arm came to (or left) a joint limit or the elbow/axis stop
+    REACQUIRE = 10  #: the path parameter was re-acquired (a jump to another arc)
+    SINGULAR_APPROACH = 11  #: the handle came within the guidance margin of a singular set
+    BRANCH_CHANGE = 12  #: the elbow branch (sign of cos θ3) changed
+    DIRECTION = 13  #: the direction of travel along the guide reversed
 
 
 @dataclass(frozen=True, slots=True)
@@ -227,6 +246,8 @@ TRUTH_COLUMNS: tuple[tuple[str, int], ...] = (
     ("sigma_min_estimate", 1),  # today's name: the plant's σ of the true wheels
     ("handle_force_true_n", 3),
     ("push_speed_m_per_s", 1),
+    ("limit_contact_true", 1),  # Contact bits
+    ("elbow_branch_true", 1),  # sign of cos θ3
 )
 
 

@@ -6,15 +6,27 @@ exits with status 2 — never a traceback.
 
 from __future__ import annotations
 
-import logging
-import math
-import sys
-from pathlib import Path
-from typing import Annotated
+import signal
 
-import typer
 
-from cobot3d.errors import Cobot3dError
+def _terminated_early(signum: int, frame: object) -> None:
+    """SIGTERM before a command installs its own handler (while the CLI still imports):
+    nothing written yet, so exit 143 at once (contracts.md) rather than die by signal."""
+    raise SystemExit(143)
+
+
+if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:  # first thing: imports take time
+    signal.signal(signal.SIGTERM, _terminated_early)
+
+import logging  # noqa: E402
+import math  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Annotated  # noqa: E402
+
+import typer  # noqa: E402
+
+from cobot3d.errors import Cobot3dError  # noqa: E402
 
 __all__ = ["app", "main"]
 
@@ -139,10 +151,30 @@ MM_HINT = 10.0
 
 
 @app.command("check-robot")
-def check_robot(path: Annotated[Path, typer.Argument(help="Robot TOML file.")]) -> None:
-    """Validate a robot TOML file and print its parameters."""
-    r = _robot(path)
-    typer.echo(f"{path}: OK — {r!r}")
+def check_robot(
+    path: Annotated[Path, typer.Argument(help="Robot TOML file.")],
+    no_plausibility_checks: Annotated[
+        bool,
+        typer.Option(
+            "--no-plausibility-checks",
+            help="Skip the plausibility ranges (lengths <= 10 m, joint limits within ±360° "
+            "and containing 0, centres of mass on their links) for a knowingly unusual "
+            "robot, like [checks] plausibility = false in the file. The structural rules "
+            "(positive lengths, orthonormal CVT frames, ...) still apply.",
+        ),
+    ] = False,
+) -> None:
+    """Validate a robot TOML file and print its parameters.
+
+    Refused: unknown keys, wrong types, structural mistakes (non-positive lengths,
+    non-orthonormal or left-handed CVT rotations, contact directions not mutually
+    perpendicular, inverted joint limits) and, unless skipped, values outside the
+    plausibility ranges. Exit status 2 with the file, line, key and rule."""
+    from cobot3d import Robot
+
+    r = Robot.from_toml(path, plausibility=not no_plausibility_checks)
+    skipped = " (plausibility ranges not checked)" if not r.params.plausibility else ""
+    typer.echo(f"{path}: OK — {r!r}{skipped}")
 
 
 @app.command()
@@ -162,10 +194,28 @@ SetOpt = Annotated[
 ]
 
 
+StrictOpt = Annotated[
+    bool,
+    typer.Option(
+        "--strict", help="Refuse a scenario whose path comes near a singular set (else: a warning)."
+    ),
+]
+
+
 def _overrides(items: list[str] | None) -> dict[str, object]:
     from cobot3d.config import parse_override
 
     return dict(parse_override(i) for i in items or [])
+
+
+def _load(source: str | Path, over: dict[str, object], strict: bool):  # type: ignore[no-untyped-def]
+    """Load a scenario for a run; its warnings to stderr (refused with ``strict``)."""
+    from cobot3d.scenario import load_scenario
+
+    sc = load_scenario(source, over, require_push=True, strict=strict)
+    for w in sc.warnings:
+        typer.secho(f"warning: {sc.name}: {w}", fg=typer.colors.YELLOW, err=True)
+    return sc
 
 
 @app.command()
@@ -174,10 +224,11 @@ def reproduce(
     all_: Annotated[bool, typer.Option("--all", help="Every shipped scenario.")] = False,
     out: Annotated[Path, typer.Option(help="Output directory.")] = Path("out"),
     set_: SetOpt = None,
+    strict: StrictOpt = False,
 ) -> None:
     """Run the thesis's runs (and others): figures, metrics.json, report.md."""
     from cobot3d.cli.reproduce import run_scenarios
-    from cobot3d.scenario import builtin_scenarios, load_scenario
+    from cobot3d.scenario import builtin_scenarios
 
     if all_ and names:
         raise typer.BadParameter("give scenario names or --all, not both", param_hint="--all")
@@ -188,7 +239,7 @@ def reproduce(
         )
     chosen = builtin_scenarios() if all_ else list(names or [])
     over = _overrides(set_)
-    run_scenarios([load_scenario(n, over, require_push=True) for n in chosen], out)
+    run_scenarios([_load(n, over, strict) for n in chosen], out)
 
 
 @app.command()
@@ -206,12 +257,12 @@ def simulate(
     scenario: Annotated[Path, typer.Argument(help="Scenario TOML file.")],
     out: Annotated[Path, typer.Option(help="Output directory.")] = Path("out"),
     set_: SetOpt = None,
+    strict: StrictOpt = False,
 ) -> None:
     """Run a user's scenario file: figures, metrics.json, report.md."""
     from cobot3d.cli.reproduce import run_scenarios
-    from cobot3d.scenario import load_scenario
 
-    run_scenarios([load_scenario(scenario, _overrides(set_), require_push=True)], out)
+    run_scenarios([_load(scenario, _overrides(set_), strict)], out)
 
 
 @app.command()
@@ -219,7 +270,7 @@ def demo(
     out: Annotated[Path, typer.Option(help="Output directory.")] = Path("out"),
 ) -> None:
     """The main job: reproduce every shipped scenario and write out/report.md."""
-    reproduce(None, True, out, None)
+    reproduce(None, True, out, None, False)
 
 
 @app.command()
@@ -250,12 +301,12 @@ def run(
         int, typer.Option(help="Trip after this many overrun periods in a row.")
     ] = 10,
     set_: SetOpt = None,
+    strict: StrictOpt = False,
 ) -> None:
     """Run the controller at 1 kHz against a robot (exit 3: the watchdog stopped it)."""
     from cobot3d.cli.run import run_robot
-    from cobot3d.scenario import load_scenario
 
-    sc = load_scenario(scenario, _overrides(set_), require_push=True)
+    sc = _load(scenario, _overrides(set_), strict)
     out = run_robot(
         sc,
         io,
@@ -292,6 +343,29 @@ def plant(
     from cobot3d.cli.run import serve_plant
 
     serve_plant(listen, command_timeout_s)
+
+
+@app.command()
+def robustness(
+    n: Annotated[int, typer.Option("--n", help="Number of generated cases.")] = 200,
+    seed: Annotated[int, typer.Option(help="Seed: case i replays from (seed, i).")] = 0,
+    out: Annotated[Path, typer.Option(help="Report folder (written atomically).")] = Path(
+        "out/robustness"
+    ),
+    workers: Annotated[
+        int | None, typer.Option(help="Worker processes (default: one per core).")
+    ] = None,
+    min_pass: Annotated[
+        float, typer.Option("--min-pass", help="Pass rate inside the envelope to exit 0.")
+    ] = 0.9,
+) -> None:
+    """Generated paths: N random reachable cases against bounds from theory (exit 1 below
+    --min-pass); DIR/report.md, cases.csv, figures of the worst."""
+    from cobot3d.cli.robustness import run_robustness
+
+    code = run_robustness(n, seed, out, workers, min_pass)
+    if code:
+        raise typer.Exit(code=code)
 
 
 def _add_log_app() -> None:

@@ -336,6 +336,9 @@ def _report(sections: list[dict[str, Any]], total: float) -> str:
             f"{m['error_mm']['final']:.2f} / {m['error_mm']['max']:.1f} | — |",
             f"| time to reach 20 / 5 / 1 mm (s) | {_fmt(m['t_reach_s']['20mm'], '', 2)} / "
             f"{_fmt(m['t_reach_s']['5mm'], '', 2)} / {_fmt(m['t_reach_s']['1mm'], '', 2)} | — |",
+            f"| time after which it stays below 20 / 5 / 1 mm (s) | "
+            f"{_fmt(m['t_settle_s']['20mm'], '', 2)} / {_fmt(m['t_settle_s']['5mm'], '', 2)} / "
+            f"{_fmt(m['t_settle_s']['1mm'], '', 2)} | — |",
             f"| on the path (e ≤ {m['on_path_threshold_mm']:g} mm) at (s) | "
             f"{_fmt(m['on_path_s'], '', 2)} | {_fmt(sc.thesis.get('on_path_by_s'), '', 1)} |",
             f"| error after convergence, min–max (median) mm | "
@@ -365,6 +368,16 @@ def _report(sections: list[dict[str, Any]], total: float) -> str:
                 f"{lk['seconds']:.2f} s in all, the longest {lk['longest_s']:.3f} s, "
                 f"the first from {lk['first_s']:.2f} s | — |"
             )
+        ev = m.get("events", {})
+        guide = {
+            "REACQUIRE": "path parameter re-acquired",
+            "DIRECTION": "direction of travel reversed",
+            "JOINT_LIMIT": "joint limit / stop touched, left or approached",
+            "SINGULAR_APPROACH": "singular set approached (guided along the stop)",
+            "BRANCH_CHANGE": "elbow branch changed",
+        }
+        seen = [f"{text}: {ev[k]}" for k, text in guide.items() if ev.get(k)]
+        lines.append(f"| guidance events (docs/guidance.md) | {'; '.join(seen) or 'none'} | — |")
         if "drift_comparison" in m:
             d = m["drift_comparison"]
             lines.append(

@@ -9,6 +9,20 @@ With ΔR = R − R_p(s_p) and ΔT = T − T_p(s_p):
 * tangent (5.14): T_c = T_p + [kN_p − (G_R ΔR + G_T ΔT)] U Δt, normalised, and the
   steering φ = steering_for_tangent(θ, T_c) (Fig. 5.6).
 
+Beyond the thesis (docs/guidance.md), selected by :class:`Guidance`; the thesis's
+forms stay selectable and the thesis-* scenarios pin them:
+
+* the path parameter comes from a :class:`~cobot3d.paths.tracking.PathTracker`: the
+  thesis's plain (5.1) step, or (default) a safeguarded Newton step with global
+  re-acquisition, which cannot fall into (5.1)'s period-2 cycle;
+* the tangent law's default form, ``"field"``, scales its correction by a fixed reference
+  speed instead of the measured one (so a collapsing speed estimate cannot switch the
+  correction off: no hunting) and caps the approach angle;
+* the direction of travel: a handle pushed backward along the path is guided backward
+  (``direction = "follow"``; the thesis's laws assume forward motion);
+* the reachable set (:class:`~cobot3d.kinematics.reach.Reach`): near a joint limit, the
+  elbow stop or the axis stop the commanded direction is turned along the boundary.
+
 Per-step code is scalar (floats and small tuples): these run at 1 kHz.
 """
 
@@ -21,16 +35,19 @@ from typing import NamedTuple
 
 from cobot3d._backend import MATH
 from cobot3d.kinematics.chain import constants, rates_core, steering_core
+from cobot3d.kinematics.reach import Reach, branch_of
 from cobot3d.paths.base import Path
+from cobot3d.paths.tracking import PathTracker, TrackState
 from cobot3d.robot import ChainKernel, Robot
 from cobot3d.steering.noslip import project_consistent
-from cobot3d.types import Estimate
+from cobot3d.types import Estimate, Vec3
 
 __all__ = [
     "Command",
     "Gains",
     "GeneralController",
     "GeneralState",
+    "Guidance",
     "Measurement",
     "TangentController",
     "TangentState",
@@ -78,10 +95,11 @@ class Measurement(NamedTuple):
     steering: tuple[float, float, float]  # steering encoders (rad)
     tangent: tuple[float, float, float]  # the handle's own unit tangent
     speed: float  # handle speed U (m/s)
+    moving: bool = True  # False: at rest (the tangent is the last valid one)
 
 
 #: What the laws read: a :class:`Measurement`, or a :class:`cobot3d.types.Estimate`
-#: (the same field names: theta, position, steering, tangent, speed).
+#: (the same field names: theta, position, steering, tangent, speed, moving).
 Measured = Measurement | Estimate
 
 
@@ -92,10 +110,64 @@ class Command(NamedTuple):
     rates: tuple[float, float, float]
 
 
+@dataclass(frozen=True, slots=True)
+class Guidance:
+    """How the laws follow the path beyond the printed equations (docs/guidance.md).
+
+    ``path_parameter``: ``"thesis"`` (5.1, one plain step) or ``"safeguarded"`` (a
+    trust-region Newton step plus global re-acquisition when the handle is more than
+    ``reacquire_distance`` (m) from the path or a closer arc appears);
+    ``law`` (the tangent controller): ``"thesis"`` (5.14 as printed: the correction
+    scaled by the *measured* speed U) or ``"field"`` (scaled by ``reference_speed``
+    (m/s) instead, the approach angle capped at ``max_approach_deg``) — identical to
+    (5.14) when the person pushes at ``reference_speed``; ``direction``: ``"follow"``
+    (a backward push is guided backward along the path) or ``"forward"`` (the thesis's
+    assumption); ``limit_margin_deg``: within this margin of a joint limit or the elbow
+    stop (and L1 × it of the axis stop) the commanded direction is turned along the
+    boundary, fully at the stop (0: off).
+    """
+
+    path_parameter: str = "safeguarded"
+    reacquire_distance: float = 0.02
+    law: str = "field"
+    reference_speed: float = 0.1
+    max_approach_deg: float = 60.0
+    direction: str = "follow"
+    limit_margin_deg: float = 5.0
+
+    def __post_init__(self) -> None:
+        for name, allowed in (
+            ("path_parameter", ("thesis", "safeguarded")),
+            ("law", ("thesis", "field")),
+            ("direction", ("follow", "forward")),
+        ):
+            v = getattr(self, name)
+            if v not in allowed:
+                raise ValueError(f"{name} = {v!r}: must be one of {', '.join(map(repr, allowed))}")
+        for name, ok, rule in (
+            ("reacquire_distance", self.reacquire_distance > 0, "> 0 m"),
+            ("reference_speed", self.reference_speed > 0, "> 0 m/s"),
+            ("max_approach_deg", 0 < self.max_approach_deg <= 90, "in (0, 90] degrees"),
+            ("limit_margin_deg", 0 <= self.limit_margin_deg <= 30, "in [0, 30] degrees"),
+        ):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and ok):
+                raise ValueError(f"{name} = {v!r}: must be {rule}")
+
+    @classmethod
+    def thesis(cls) -> Guidance:
+        """The thesis's forms: (5.1) as printed, (5.14) with the measured speed, forward
+        motion assumed, no reachable-set guidance."""
+        return cls(path_parameter="thesis", law="thesis", direction="forward", limit_margin_deg=0.0)
+
+
 class TangentState(NamedTuple):
     s_p: float  # path parameter (m)
     steering: tuple[float, float, float]  # last commanded angles (for the mod-π choice)
     error: float = 0.0  # |R − R_p(s_p)| at the updated s_p (m)
+    track: TrackState | None = None  # the path tracker's state
+    direction: int = 1  # +1: the handle travels toward increasing s, −1: backward
+    near: int = 0  # Contact bits of the stops within the guidance margin
 
 
 class GeneralState(NamedTuple):
@@ -103,29 +175,66 @@ class GeneralState(NamedTuple):
     steering: tuple[float, float, float]  # integrated command φ
     rates: tuple[float, float, float] | None = None  # previous φ̇ (for Adams–Bashforth 2)
     error: float = 0.0  # |R − R_p(s_p)| at the updated s_p (m)
+    track: TrackState | None = None
+    direction: int = 1
+    near: int = 0
 
 
 def update_path_parameter(path: Path, s_p: float, x: float, y: float, z: float) -> float:
     """(5.1): s_p ← s_p + (R − R_p(s_p))·T_p(s_p), the previous s_p as base point.
 
     One Gauss–Newton step toward the closest point per call; iterated every control cycle
-    it converges to it (taking s as the travelled arc length instead leaves an offset).
+    it converges to it (taking s as the travelled arc length instead leaves an offset) —
+    unless the handle is farther from the path than the local radius of curvature on the
+    outside of a bend, where it falls into a period-2 cycle
+    (:class:`~cobot3d.paths.tracking.PathTracker` explains and avoids it).
     """
     px, py, pz, tx, ty, tz = path.evaluate(s_p)[:6]
     return path.wrap(s_p + (x - px) * tx + (y - py) * ty + (z - pz) * tz)
 
 
+#: |T̂ · T_p| above which the direction of travel along the path is decided (hysteresis:
+#: a handle crossing the path at a steep angle keeps the direction it had)
+DIRECTION_THRESHOLD = 0.3
+
+
 class _PathFollower:
-    """Common part: gains, path, the robot's scalar kernel, the control period."""
+    """Common part: gains, path, tracker, the robot's scalar kernel, the control period."""
 
-    __slots__ = ("L1", "L2", "_gr", "_gt", "_rates", "_steer", "dt", "gains", "kernel", "path")
+    __slots__ = (
+        "L1",
+        "L2",
+        "_follow",
+        "_gr",
+        "_gt",
+        "_margin",
+        "_rates",
+        "_steer",
+        "dt",
+        "gains",
+        "guidance",
+        "kernel",
+        "path",
+        "reach",
+        "tracker",
+    )
 
-    def __init__(self, robot: Robot, path: Path, gains: Gains, dt: float) -> None:
+    def __init__(
+        self,
+        robot: Robot,
+        path: Path,
+        gains: Gains,
+        dt: float,
+        guidance: Guidance | None = None,
+        reach: Reach | None = None,
+    ) -> None:
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt = {dt!r}: the control period must be > 0 s")
+        g = Guidance() if guidance is None else guidance
         self.kernel: ChainKernel = robot.kernel
         self.path = path
         self.gains = gains
+        self.guidance = g
         self._gr, self._gt = gains.G_R, gains.G_T
         self.dt = dt
         self.L1, self.L2 = robot.params.L1, robot.params.L2
@@ -133,55 +242,201 @@ class _PathFollower:
         # the scalar cores bound to this robot (functools.partial: no wrapper overhead)
         self._steer = partial(steering_core, MATH, k)
         self._rates = partial(rates_core, MATH, k)
+        self.tracker = PathTracker(path, g.path_parameter, g.reacquire_distance)
+        self._follow = g.direction == "follow"
+        self._margin = math.radians(g.limit_margin_deg)
+        #: the reachable set the law guides within (its stops: the plant's); None when
+        #: the guidance margin is 0
+        self.reach: Reach | None = None
+        if self._margin > 0:
+            self.reach = Reach(robot.params) if reach is None else reach
+
+    def start_track(self, s_p: float) -> TrackState:
+        """The tracker's state at ``s_p``."""
+        return self.tracker.start(self.path.wrap(s_p))
 
     def reference(
-        self, s_p: float, meas: Measured
-    ) -> tuple[float, tuple[float, ...], float, float, float]:
-        """(s_p updated by 5.1, the path evaluated there, k_c N_c components (5.2))."""
+        self, track: TrackState | None, s_p: float, direction: int, meas: Measured
+    ) -> tuple[TrackState, tuple[float, ...], int]:
+        """(the tracker's state updated, the path evaluated at its s_p, the direction of
+        travel along the path)."""
         x, y, z = meas.position
-        path = self.path
-        px, py, pz, tx, ty, tz, _, _, _ = path.evaluate(s_p)  # (5.1), inlined
-        s_p = path.wrap(s_p + (x - px) * tx + (y - py) * ty + (z - pz) * tz)
-        ev = path.evaluate(s_p)
-        px, py, pz, tx, ty, tz, kx, ky, kz = ev
-        Tx, Ty, Tz = meas.tangent
-        gr, gt = self._gr, self._gt
-        cx = kx - (gr * (x - px) + gt * (Tx - tx))
-        cy = ky - (gr * (y - py) + gt * (Ty - ty))
-        cz = kz - (gr * (z - pz) + gt * (Tz - tz))
-        return s_p, ev, cx, cy, cz
+        if track is None:
+            track = self.start_track(s_p)
+        track, ev = self.tracker.update(track, x, y, z)
+        if self._follow and meas.moving:
+            Tx, Ty, Tz = meas.tangent
+            d = Tx * ev[3] + Ty * ev[4] + Tz * ev[5]
+            if d < -DIRECTION_THRESHOLD:
+                direction = -1
+            elif d > DIRECTION_THRESHOLD:
+                direction = 1
+        return track, ev, direction
+
+    def guide(self, theta: Vec3, v: Vec3, travel: Vec3) -> tuple[Vec3, int, bool]:
+        """Turn the commanded direction ``v`` (unit) along the boundary of the reachable
+        set: for each stop within the margin that the handle (moving along ±v, the sign
+        of ``travel``) approaches, remove the part of v that enters it, weighted from 0 at
+        the margin's edge to 1 at the stop. Returns (v, Contact bits of the stops within
+        the margin, hold) — hold: v pointed straight into a stop (nothing left to guide
+        along)."""
+        reach = self.reach
+        if reach is None:
+            return v, 0, False
+        t1, t2, t3 = theta
+        near = reach.near(t1, t2, t3, branch_of(t3), self._margin)
+        if not near:
+            return v, 0, False
+        vx, vy, vz = v
+        sgn = 1.0 if vx * travel[0] + vy * travel[1] + vz * travel[2] >= 0 else -1.0
+        bits = 0
+        changed = False
+        inv = _jr_inverse_transpose(self.L1, self.L2, t1, t2, t3)
+        if inv is None:
+            return v, 0, False
+        for bit, value, margin, (g1, g2, g3) in near:
+            bits |= bit
+            # ∇_R c = J_R⁻ᵀ ∇_θ c
+            (a, b, c), (d, e, f), (p, q, r) = inv
+            gx, gy, gz = (
+                a * g1 + b * g2 + c * g3,
+                d * g1 + e * g2 + f * g3,
+                p * g1 + q * g2 + r * g3,
+            )
+            gn = gx * gx + gy * gy + gz * gz
+            if gn <= 0.0:
+                continue
+            into = sgn * (vx * gx + vy * gy + vz * gz)  # < 0: the motion decreases c
+            if into >= 0.0:
+                continue
+            w = 1.0 if value <= 0.0 else max(0.0, 1.0 - value / margin)
+            k = w * into / gn * sgn
+            vx, vy, vz = vx - k * gx, vy - k * gy, vz - k * gz
+            changed = True
+        if not changed:
+            return v, bits, False
+        n = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if n < 0.1:
+            return v, bits, True
+        return (vx / n, vy / n, vz / n), bits, False
+
+
+def _jr_inverse_transpose(
+    L1: float, L2: float, t1: float, t2: float, t3: float
+) -> tuple[Vec3, Vec3, Vec3] | None:
+    """J_R(θ)⁻ᵀ (rows), J_R = ∂R/∂θ of FK (4.5), by cofactors; None where J_R is singular
+    (full stretch / folded: cos θ3 = 0; the x axis: w = 0)."""
+    s1, c1, s2, c2 = math.sin(t1), math.cos(t1), math.sin(t2), math.cos(t2)
+    s23, c23 = math.sin(t2 + t3), math.cos(t2 + t3)
+    w = L2 * s23 + L1 * c2
+    dx2, dx3 = -L2 * s23 - L1 * c2, -L2 * s23
+    dw2, dw3 = L2 * c23 - L1 * s2, L2 * c23
+    # columns of J_R: ∂R/∂θ1 = (0, c1 w, −s1 w), ∂R/∂θj = (dx_j, s1 dw_j, c1 dw_j)
+    a = (0.0, c1 * w, -s1 * w)
+    b = (dx2, s1 * dw2, c1 * dw2)
+    c = (dx3, s1 * dw3, c1 * dw3)
+    det = a[0] * (b[1] * c[2] - b[2] * c[1]) - b[0] * (a[1] * c[2] - a[2] * c[1])
+    det += c[0] * (a[1] * b[2] - a[2] * b[1])
+    if abs(det) < 1e-12:
+        return None
+    # rows of J⁻¹ are (b×c, c×a, a×b)/det, so J⁻ᵀ has those as columns
+    bc = ((b[1] * c[2] - b[2] * c[1]), (b[2] * c[0] - b[0] * c[2]), (b[0] * c[1] - b[1] * c[0]))
+    ca = ((c[1] * a[2] - c[2] * a[1]), (c[2] * a[0] - c[0] * a[2]), (c[0] * a[1] - c[1] * a[0]))
+    ab = ((a[1] * b[2] - a[2] * b[1]), (a[2] * b[0] - a[0] * b[2]), (a[0] * b[1] - a[1] * b[0]))
+    inv = 1.0 / det
+    return (
+        (bc[0] * inv, ca[0] * inv, ab[0] * inv),
+        (bc[1] * inv, ca[1] * inv, ab[1] * inv),
+        (bc[2] * inv, ca[2] * inv, ab[2] * inv),
+    )
 
 
 class TangentController(_PathFollower):
     """The tangent-vector controller (5.14), errata 10: its gain is G_R U Δt per metre.
 
-    The error decays roughly as exp(−G_R U² Δt t) with a small inward offset of order
-    κ/G_R on a curve of curvature κ.
+    ``law = "thesis"``: T_c = T_p + [kN_p − (G_R ΔR + G_T ΔT)] U Δt with the measured U;
+    the error decays roughly as exp(−G_R U² Δt t) with a small inward offset of order
+    κ/G_R on a curve of curvature κ. ``law = "field"`` (default): the correction
+    −(G_R ΔR + G_T ΔT) is scaled by U_ref Δt (U_ref = ``Guidance.reference_speed``,
+    Δt the nominal period) and capped at tan(``max_approach_deg``); the curvature
+    feed-forward kN_p U Δt keeps the measured U. The heading then makes the angle
+    atan(G_R U_ref Δt e) with the path, so the error decays as exp(−G_R U_ref Δt s) in
+    the arc length s travelled — whatever the speed estimate says.
     """
+
+    __slots__ = ("_field", "_kr", "_kt", "_tanmax")
+
+    def __init__(
+        self,
+        robot: Robot,
+        path: Path,
+        gains: Gains,
+        dt: float,
+        guidance: Guidance | None = None,
+        reach: Reach | None = None,
+    ) -> None:
+        super().__init__(robot, path, gains, dt, guidance, reach)
+        g = self.guidance
+        self._field = g.law == "field"
+        self._kr = self._gr * g.reference_speed * dt  # 1/m
+        self._kt = self._gt * g.reference_speed * dt  # dimensionless
+        self._tanmax = (
+            math.tan(math.radians(g.max_approach_deg)) if g.max_approach_deg < 90 else math.inf
+        )
 
     def initial_state(self, meas: Measured, s_p: float) -> TangentState:
         """Start at path parameter ``s_p``, wheels as the encoders read them."""
-        return TangentState(self.path.wrap(s_p), meas.steering)
+        s_p = self.path.wrap(s_p)
+        return TangentState(s_p, meas.steering, 0.0, self.start_track(s_p))
 
     def step(
         self, state: TangentState, meas: Measured, dt: float | None = None
     ) -> tuple[TangentState, Command]:
-        """One control cycle: s_p (5.1), T_c (5.14), φ = steering_for_tangent(θ, T_c).
-        ``dt``: the measured period (default: the nominal one)."""
+        """One control cycle: s_p (the tracker), T_c (5.14 or the field form), the
+        reachable set, φ = steering_for_tangent(θ, T_c). ``dt``: the measured period
+        (default: the nominal one)."""
         if dt is None:
             dt = self.dt
-        s_p, (px, py, pz, tx, ty, tz, _, _, _), cx, cy, cz = self.reference(state.s_p, meas)
+        track, ev, D = self.reference(state.track, state.s_p, state.direction, meas)
+        px, py, pz, tx, ty, tz, kx, ky, kz = ev
         x, y, z = meas.position
-        error = math.sqrt((x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2)
+        ex, ey, ez = x - px, y - py, z - pz
+        Tx, Ty, Tz = meas.tangent
+        if D < 0:
+            tx, ty, tz = -tx, -ty, -tz
+        gr, gt = self._gr, self._gt
         step = meas.speed * dt
-        Tcx, Tcy, Tcz = tx + cx * step, ty + cy * step, tz + cz * step
+        if self._field:
+            kr, kt = self._kr, self._kt
+            cx = -(kr * ex + kt * (Tx - tx))
+            cy = -(kr * ey + kt * (Ty - ty))
+            cz = -(kr * ez + kt * (Tz - tz))
+            cn = math.sqrt(cx * cx + cy * cy + cz * cz)
+            if cn > self._tanmax:
+                f = self._tanmax / cn
+                cx, cy, cz = cx * f, cy * f, cz * f
+            Tcx, Tcy, Tcz = tx + kx * step + cx, ty + ky * step + cy, tz + kz * step + cz
+        else:  # (5.14) as printed (with T_p the direction of travel along the path)
+            cx = kx - (gr * ex + gt * (Tx - tx))
+            cy = ky - (gr * ey + gt * (Ty - ty))
+            cz = kz - (gr * ez + gt * (Tz - tz))
+            Tcx, Tcy, Tcz = tx + cx * step, ty + cy * step, tz + cz * step
         n = math.sqrt(Tcx * Tcx + Tcy * Tcy + Tcz * Tcz)
+        v: Vec3 = (Tcx / n, Tcy / n, Tcz / n)
         t1, t2, t3 = meas.theta
+        near = 0
         p1, p2, p3 = state.steering
-        phi = self._steer(t1, t2, t3, Tcx / n, Tcy / n, Tcz / n, p1, p2, p3, 1.0)
+        if self.reach is not None:
+            v, near, hold = self.guide(meas.theta, v, meas.tangent)
+            if hold:
+                return (
+                    TangentState(track.s_p, state.steering, track.error, track, D, near),
+                    Command(state.steering, (0.0, 0.0, 0.0)),
+                )
+        phi = self._steer(t1, t2, t3, v[0], v[1], v[2], p1, p2, p3, 1.0)
         inv = 1.0 / dt
         rates = ((phi[0] - p1) * inv, (phi[1] - p2) * inv, (phi[2] - p3) * inv)
-        return TangentState(s_p, phi, error), Command(phi, rates)
+        return TangentState(track.s_p, phi, track.error, track, D, near), Command(phi, rates)
 
 
 class GeneralController(_PathFollower):
@@ -193,7 +448,11 @@ class GeneralController(_PathFollower):
     the first 0.1 s, when the 50 mm start offset commands a curvature of 100 /m).
     ``projection=True`` then moves φ back onto the consistent set δ = 0 every cycle
     (:func:`cobot3d.steering.project_consistent`), which removes the drift the thesis
-    saw in Fig. 5.5 altogether (|δ| stays at rounding level).
+    saw in Fig. 5.5 altogether (|δ| stays at rounding level). With ``direction =
+    "follow"`` ΔT = T − D T_p, D = ±1 the direction of travel along the path (for forward
+    travel (5.2) as printed); near a stop the commanded curvature's part that would carry
+    the handle into it is removed (the reachable set, :meth:`guide`, applied to the
+    tangent one period ahead).
     """
 
     __slots__ = ("integrator", "projection")
@@ -206,8 +465,10 @@ class GeneralController(_PathFollower):
         dt: float,
         projection: bool = True,
         integrator: str = "ab2",
+        guidance: Guidance | None = None,
+        reach: Reach | None = None,
     ) -> None:
-        super().__init__(robot, path, gains, dt)
+        super().__init__(robot, path, gains, dt, guidance, reach)
         if integrator not in ("euler", "ab2"):
             raise ValueError(f"integrator = {integrator!r}: must be 'euler' or 'ab2'")
         self.projection = projection
@@ -220,20 +481,37 @@ class GeneralController(_PathFollower):
         t1, t2, t3 = meas.theta
         p1, p2, p3 = meas.steering
         phi = self.kernel.steering_for_tangent(t1, t2, t3, tx, ty, tz, p1, p2, p3)
-        return GeneralState(s_p, phi)
+        return GeneralState(s_p, phi, None, 0.0, self.start_track(s_p))
 
     def step(
         self, state: GeneralState, meas: Measured, dt: float | None = None
     ) -> tuple[GeneralState, Command]:
-        """One control cycle: s_p (5.1), k_c N_c (5.2), φ̇ from the chain, φ += φ̇ Δt.
-        ``dt``: the measured period (default: the nominal one)."""
+        """One control cycle: s_p (the tracker), k_c N_c (5.2), φ̇ from the chain,
+        φ += φ̇ Δt. ``dt``: the measured period (default: the nominal one)."""
         if dt is None:
             dt = self.dt
-        s_p, ev, cx, cy, cz = self.reference(state.s_p, meas)
+        track, ev, D = self.reference(state.track, state.s_p, state.direction, meas)
+        px, py, pz, tx, ty, tz, kx, ky, kz = ev
+        if D < 0:
+            tx, ty, tz = -tx, -ty, -tz
         x, y, z = meas.position
-        error = math.sqrt((x - ev[0]) ** 2 + (y - ev[1]) ** 2 + (z - ev[2]) ** 2)
-        t1, t2, t3 = meas.theta
         Tx, Ty, Tz = meas.tangent
+        gr, gt = self._gr, self._gt
+        cx = kx - (gr * (x - px) + gt * (Tx - tx))
+        cy = ky - (gr * (y - py) + gt * (Ty - ty))
+        cz = kz - (gr * (z - pz) + gt * (Tz - tz))
+        t1, t2, t3 = meas.theta
+        near = 0
+        if self.reach is not None:
+            # the tangent one period ahead, turned along any stop it approaches: the
+            # curvature that reaches it instead
+            h = max(meas.speed, 1e-3) * dt
+            ax, ay, az = Tx + cx * h, Ty + cy * h, Tz + cz * h
+            an = math.sqrt(ax * ax + ay * ay + az * az)
+            ahead = (ax / an, ay / an, az / an)
+            v, near, _ = self.guide(meas.theta, ahead, meas.tangent)
+            if v is not ahead:
+                cx, cy, cz = (v[0] - Tx) / h, (v[1] - Ty) / h, (v[2] - Tz) / h
         rates = self._rates(t1, t2, t3, Tx, Ty, Tz, cx, cy, cz, meas.speed)
         p1, p2, p3 = state.steering
         r1, r2, r3 = rates
@@ -247,4 +525,7 @@ class GeneralController(_PathFollower):
         phi = (p1 + r1 * dt, p2 + r2 * dt, p3 + r3 * dt)
         if self.projection:
             phi = project_consistent(phi[0], phi[1], phi[2])
-        return GeneralState(s_p, phi, rates, error), Command(phi, rates)
+        return (
+            GeneralState(track.s_p, phi, rates, track.error, track, D, near),
+            Command(phi, rates),
+        )

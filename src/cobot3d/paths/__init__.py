@@ -8,7 +8,8 @@ All arc-length parametrised, in metres: :class:`Line`, :class:`Arc`, :class:`Cir
 from cobot3d.paths.base import Eval, Path, PathError
 from cobot3d.paths.curves import Polyline, Spline
 from cobot3d.paths.shapes import Arc, Circle, CompositePath, Helix, Line
-from cobot3d.paths.workspace import check_in_workspace
+from cobot3d.paths.tracking import PathTracker, TrackState, true_distance
+from cobot3d.paths.workspace import check_in_workspace, singular_distances
 
 __all__ = [
     "Arc",
@@ -19,7 +20,11 @@ __all__ = [
     "Line",
     "Path",
     "PathError",
+    "PathTracker",
     "Polyline",
     "Spline",
+    "TrackState",
     "check_in_workspace",
+    "singular_distances",
+    "true_distance",
 ]

@@ -12,10 +12,11 @@ runner adds it). A log without a scenario (a hardware run started without one) g
 Definitions (all from the logged run, none assumed):
 
 * error e(t) (mm), in order of preference: the ``error_m`` given; with a ``path``, the
-  distance from the handle to the path's closest point, searched locally from the logged
-  path parameter — the true handle position (``position_true_m``) when the log has plant
-  truth, else the estimated one (``position_m``); without a path, the guide's own error
-  ``guide_error_m`` (|R − R_p(s_p)| of the estimated R). ``error_source`` says which;
+  distance from the handle to the path's global closest point, whatever the logged path
+  parameter (:func:`path_error`) — the true handle position (``position_true_m``) when
+  the log has plant truth, else the estimated one (``position_m``); without a path, the
+  guide's own error ``guide_error_m`` (|R − R_p(s_p)| of the estimated R).
+  ``error_source`` says which;
 * ``t_reach_s[X]``: first time e ≤ X mm, X = 20, 5, 1 (None if never);
 * ``t_settle_s[X]``: the time from which e stays ≤ X mm to the end of the run: the
   sample after the last one with e > X (the first sample if e never exceeds X; None if
@@ -58,6 +59,7 @@ from numpy.typing import NDArray
 from cobot3d import steering
 from cobot3d.params import RobotParams
 from cobot3d.paths.base import Path
+from cobot3d.paths.tracking import true_distance
 from cobot3d.runlog import RunLog
 from cobot3d.types import EventKind, Mode
 
@@ -153,17 +155,14 @@ def consistency_series(
 
 
 def path_error(log: RunLog, path: Path) -> F64:
-    """Distance (m) from the handle to ``path``'s closest point, searched locally from the
-    logged path parameter: the true position (``position_true_m``) when the log has
-    plant truth, else the estimated one (``position_m``)."""
+    """Distance (m) from the handle to ``path``'s **global** closest point, whatever path
+    parameter the controller had (:func:`cobot3d.paths.tracking.true_distance`: a coarse
+    search over the whole path, then a local refine): the true position
+    (``position_true_m``) when the log has plant truth, else the estimated one
+    (``position_m``). A guide stuck on the wrong arc or in (5.1)'s period-2 cycle does not
+    make the reported error differ from the real one."""
     pos = log["position_true_m"] if log.has_truth else log["position_m"]
-    s_p = log["path_parameter_m"]
-    out = np.empty(len(log))
-    for i, ((x, y, z), s) in enumerate(zip(pos, s_p, strict=True)):
-        sc = path.closest(float(x), float(y), float(z), float(s))
-        px, py, pz = path.evaluate(sc)[:3]
-        out[i] = math.sqrt((x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2)
-    return out
+    return true_distance(path, pos)[0]
 
 
 def error_series(

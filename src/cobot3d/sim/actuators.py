@@ -6,6 +6,13 @@ limit; its velocity follows v_c through a first-order lag of time constant ``tau
 (exact discretisation) and an acceleration limit; the angle integrates the velocity.
 Encoders quantise the angle to ``resolution`` rad. ``ideal=True`` makes the wheels take
 the commanded angle exactly (the thesis's simulations).
+
+**Modulo π** (``wrap``, default True). φ and φ + π are one steering setting (the wheel
+rolls the other way; the direction estimate absorbs it), so the position error is taken
+modulo π: e = φ_cmd − φ_meas wrapped to [−π/2, π/2), and the servo aims at the
+representative φ_meas + e of the command nearest its measured angle (:meth:`aim`) — a
+held command never turns a wheel more than π/2 (plus the encoder's quantisation). With
+``wrap=False`` the loop aims at the literal command (bit for bit the former servo).
 """
 
 from __future__ import annotations
@@ -19,6 +26,18 @@ from cobot3d.params import RobotParams
 __all__ = ["MotorState", "SteeringMotors"]
 
 Vec3 = tuple[float, float, float]
+_HALF_PI = 0.5 * math.pi
+
+
+def _wrap_half_pi(e: float) -> float:
+    """``e`` modulo π in [−π/2, π/2) (NaN and infinities pass as NaN: the motor holds)."""
+    if -_HALF_PI <= e < _HALF_PI:
+        return e
+    if not math.isfinite(e):
+        return math.nan
+    e -= math.pi * math.floor((e + _HALF_PI) / math.pi)
+    # rounding can leave e a hair outside the interval
+    return e - math.pi if e >= _HALF_PI else (e + math.pi if e < -_HALF_PI else e)
 
 
 class MotorState(NamedTuple):
@@ -36,6 +55,7 @@ class SteeringMotors:
     accel_max: float = 500.0  # |φ̈| limit (rad/s²)
     kp: float = 60.0  # position-loop gain (1/s)
     resolution: float = 2 * math.pi / 4096  # steering encoder resolution (rad)
+    wrap: bool = True  # position error modulo π (module docstring)
 
     def __post_init__(self) -> None:
         for name in ("tau", "resolution"):
@@ -49,7 +69,13 @@ class SteeringMotors:
 
     @classmethod
     def from_params(
-        cls, params: RobotParams, ideal: bool = False, tau: float = 0.02, kp: float = 60.0
+        cls,
+        params: RobotParams,
+        ideal: bool = False,
+        tau: float = 0.02,
+        kp: float = 60.0,
+        *,
+        wrap: bool = True,
     ) -> SteeringMotors:
         """Servos with the robot's rate and acceleration limits and steering encoder
         resolution (one source of truth: ``RobotParams``); wheel 1's encoder sets the
@@ -61,6 +87,20 @@ class SteeringMotors:
             accel_max=params.steering_accel_max,
             kp=kp,
             resolution=2 * math.pi / params.sensors.steering_counts_per_rev[0],
+            wrap=wrap,
+        )
+
+    def aim(self, command: Vec3, measured: Vec3) -> Vec3:
+        """The angles the position loop drives toward from ``measured``: the command
+        itself (``wrap=False``), or its representative modulo π nearest the measured
+        angle, measured + wrap(command − measured) ∈ [measured − π/2, measured + π/2)."""
+        if not self.wrap:
+            return command
+        m1, m2, m3 = measured
+        return (
+            m1 + _wrap_half_pi(command[0] - m1),
+            m2 + _wrap_half_pi(command[1] - m2),
+            m3 + _wrap_half_pi(command[2] - m3),
         )
 
     def measure(self, state: MotorState) -> Vec3:
@@ -87,17 +127,25 @@ class SteeringMotors:
         (c1, c2, c3), (f1, f2, f3) = command, feedforward
         m1, m2, m3 = measured
         isfinite = math.isfinite
+        e1, e2, e3 = c1 - m1, c2 - m2, c3 - m3
+        if self.wrap:  # modulo π: untouched (bit for bit) within [−π/2, π/2)
+            if not -_HALF_PI <= e1 < _HALF_PI:
+                e1 = _wrap_half_pi(e1)
+            if not -_HALF_PI <= e2 < _HALF_PI:
+                e2 = _wrap_half_pi(e2)
+            if not -_HALF_PI <= e3 < _HALF_PI:
+                e3 = _wrap_half_pi(e3)
         # per wheel (unrolled: this runs every period): velocity command, rate limit,
         # first-order lag, acceleration limit, angle integrated at the mean velocity
-        vc = f1 + kp * (c1 - m1)
+        vc = f1 + kp * e1
         vc = 0.0 if not isfinite(vc) else (vmax if vc > vmax else (-vmax if vc < -vmax else vc))
         d = alpha * (vc - v1)
         d1 = dv_max if d > dv_max else (-dv_max if d < -dv_max else d)
-        vc = f2 + kp * (c2 - m2)
+        vc = f2 + kp * e2
         vc = 0.0 if not isfinite(vc) else (vmax if vc > vmax else (-vmax if vc < -vmax else vc))
         d = alpha * (vc - v2)
         d2 = dv_max if d > dv_max else (-dv_max if d < -dv_max else d)
-        vc = f3 + kp * (c3 - m3)
+        vc = f3 + kp * e3
         vc = 0.0 if not isfinite(vc) else (vmax if vc > vmax else (-vmax if vc < -vmax else vc))
         d = alpha * (vc - v3)
         d3 = dv_max if d > dv_max else (-dv_max if d < -dv_max else d)

@@ -6,8 +6,12 @@ pushes along the handle's direction of travel with a wandering lateral error
 run goes*, in seeded chunks — the same numbers as drawing the whole run at once) and, for
 the dynamic plant, turns that into a force through a
 :class:`~cobot3d.sim.operator.ForceOperator`. The person sees the handle (the plant's
-true state); nothing of this reaches the controller except through the sensors.
-Memory is bounded: one chunk of normals at a time.
+true state: its signed speed along its orientation); nothing of this reaches the
+controller except through the sensors. For the force, the person keeps two numbers:
+before the push starts, the handle's displacement x along its orientation since the
+grab (the run's start), integrated from the speed they see each period, for the hold;
+while pushing, the integral ∫(U − v) dt (started at the last holding force, held within
+the anti-windup bound). Memory is bounded: one chunk of normals at a time.
 """
 
 from __future__ import annotations
@@ -40,8 +44,22 @@ class Human(Protocol):
 class PushingOperator:
     """Speed profile + wandering push (+ force for the dynamic plant); see module doc."""
 
-    __slots__ = ("_a", "_b", "_buf", "_i", "_rng", "_state", "force", "period", "speed", "wander")
-    # _buf: the current chunk of standard normals, flat (x, y, z, x, y, z, …); _i: next
+    __slots__ = (
+        "_a",
+        "_b",
+        "_buf",
+        "_held",
+        "_i",
+        "_integral",
+        "_rng",
+        "_state",
+        "force",
+        "period",
+        "speed",
+        "wander",
+    )
+    # _buf: the current chunk of standard normals, flat (x, y, z, x, y, z, …); _i: next;
+    # _held: the displacement since the grab (m); _integral: ∫(U − v) dt (m)
 
     def __init__(
         self,
@@ -61,6 +79,8 @@ class PushingOperator:
         self._buf: list[float] = []
         self._i = 0
         self._state = ZERO3
+        self._held = 0.0
+        self._integral = 0.0
 
     def _lateral(self) -> Vec3:
         if self.wander.sigma == 0:
@@ -79,9 +99,24 @@ class PushingOperator:
         return self._state
 
     def input(self, t: float, speed: float, direction: Vec3) -> HumanInput:
-        """U(t), the lateral push error and (dynamic plant) the force."""
+        """U(t), the lateral push error and (dynamic plant) the force, seeing the handle
+        move at ``speed`` (m/s, signed along its orientation ``direction``)."""
         u = self.speed(t)
         lateral = self._lateral()
-        if self.force is None:
+        op = self.force
+        if op is None:
             return HumanInput(u, lateral, ZERO3)
-        return HumanInput(u, lateral, self.force.force(u, speed, direction, lateral))
+        if t <= self.speed.start:  # not pushing yet: holding the handle (or not)
+            if not op.holds:
+                return HumanInput(u, lateral, ZERO3)
+            self._held += speed * self.period
+            f = op.hold_force(self._held, speed)
+            if op.integral_gain:  # bumpless: the push starts from the weight carried
+                self._integral = f / op.integral_gain
+            return HumanInput(u, lateral, op.along(f, direction, lateral))
+        if not op.integral_gain:
+            return HumanInput(u, lateral, op.force(u, speed, direction, lateral))
+        bound = op.integral_max()
+        i = self._integral + (u - speed) * self.period
+        self._integral = i = bound if i > bound else (-bound if i < -bound else i)
+        return HumanInput(u, lateral, op.along(op.push_force(u, speed, i), direction, lateral))

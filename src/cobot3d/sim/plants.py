@@ -12,6 +12,18 @@ for the kinematic plant, a force for the dynamic one). One ``step`` advances the
 servos (:class:`~cobot3d.sim.actuators.SteeringMotors`, their position loop closed on
 their own encoder) toward the applied command, then the arm with the wheels at their new
 angles — the order of the pre-refactor simulator, so its trajectories are reproduced.
+
+Both arms keep to the reachable set (:class:`~cobot3d.kinematics.reach.Reach`: joint
+limits, the elbow stop ``elbow_margin_deg`` from full stretch and from the folded arm, the
+axis stop ``axis_margin_m`` from the base's x axis) and cap the joint-rate norm at
+``joint_rate_max`` (rad/s). :class:`PlantState` carries the elbow branch (it never
+changes) and the :class:`~cobot3d.types.Contact` bits of the last step.
+
+Direction convention: the state's ``tangent`` is an *orientation* of the allowed line,
+kept continuous step to step, and ``speed`` is signed along it (the kinematic plant's
+input ``HumanInput.speed`` is the person's signed speed along that orientation; the
+dynamic plant's v is signed along u). :meth:`truth` reports the direction of travel,
+tangent × sign(speed), and |speed|.
 """
 
 from __future__ import annotations
@@ -20,6 +32,7 @@ import math
 from typing import NamedTuple, Protocol
 
 from cobot3d.estimation.encoders import R_BL2
+from cobot3d.kinematics.reach import branch_of
 from cobot3d.params import RobotParams
 from cobot3d.sim.actuators import MotorState, SteeringMotors
 from cobot3d.sim.dynamic_plant import DynamicCobot, DynamicState
@@ -29,20 +42,23 @@ from cobot3d.types import HumanInput, RawSample, SteeringCommand, Truth, Vec3
 __all__ = ["DynamicPlant", "KinematicPlant", "Plant", "PlantState"]
 
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
+_new = tuple.__new__  # a NamedTuple without its Python-level __new__ (every step)
 
 
 class PlantState(NamedTuple):
-    """The simulated robot's state (SI)."""
+    """The simulated robot's state (SI; module docstring for the direction convention)."""
 
     theta: Vec3
     motors: MotorState
-    tangent: Vec3  # the handle's direction of travel (unit)
-    speed: float  # the handle's speed along it (m/s; signed v for the dynamic plant)
+    tangent: Vec3  # the handle's orientation on its allowed line (unit, continuous)
+    speed: float  # the handle's speed, signed along ``tangent`` (m/s)
     sigma: float  # σ estimate of the true wheels
-    stopped: bool  # at a joint limit or J_B singular
+    stopped: bool  # no motion in the last step (blocked at a stop, or J_B singular)
     force: Vec3  # the person's force on the handle, {B} (N)
-    push: float  # the person's intended speed (m/s)
+    push: float  # the person's intended speed (m/s, signed along ``tangent``)
     q: Vec3 | None = None  # dynamic plant: the allowed joint direction of the last step
+    contact: int = 0  # Contact bits of the last step: the stops that cut it, RATE
+    branch: int = 0  # the elbow branch sign(cos θ3), ±1 (0: the branch of ``theta``)
 
 
 class Plant(Protocol):
@@ -89,8 +105,21 @@ class _PlantBase:
         )
 
     def initial_state(self, theta: Vec3, steering: Vec3, tangent: Vec3) -> PlantState:
-        """At rest at ``theta`` with the wheels at ``steering``, facing ``tangent``."""
-        return PlantState(theta, MotorState(steering, ZERO3), tangent, 0.0, 0.0, False, ZERO3, 0.0)
+        """At rest at ``theta`` (on its elbow branch) with the wheels at ``steering``,
+        oriented along ``tangent``."""
+        return PlantState(
+            theta,
+            MotorState(steering, ZERO3),
+            tangent,
+            0.0,
+            0.0,
+            False,
+            ZERO3,
+            0.0,
+            None,
+            0,
+            branch_of(theta[2]),
+        )
 
     def _servo(self, x: PlantState, applied: SteeringCommand, h: float) -> MotorState:
         m = self.motors
@@ -136,23 +165,33 @@ class _PlantBase:
         return RawSample(t, seq, joints, steer, F_L2, 0)
 
     def truth(self, x: PlantState) -> Truth:
-        """The true state, for the log."""
+        """The true state, for the log: the direction of travel tangent × sign(speed)
+        and |speed|, the stops touched and the elbow branch."""
+        v = x.speed
+        if v < 0.0:
+            tx, ty, tz = x.tangent
+            tangent: Vec3 = (-tx, -ty, -tz)
+        else:
+            tangent = x.tangent
         return Truth(
             x.theta,
             self.position(x.theta),
             x.motors.angle,
-            x.tangent,
-            abs(x.speed),
+            tangent,
+            abs(v),
             x.sigma,
             x.force,
             x.push,
             x.stopped,
+            x.contact,
+            x.branch or branch_of(x.theta[2]),
         )
 
 
 class KinematicPlant(_PlantBase):
     """Servos + :class:`~cobot3d.sim.plant.KinematicCobot`: the handle goes where the
-    wheels let it, at the speed the person pushes (creep and slip as documented there)."""
+    wheels let it, at the (signed) speed the person pushes — creep, slip, the joint-rate
+    cap and the stops as documented there."""
 
     __slots__ = ("arm",)
 
@@ -162,24 +201,50 @@ class KinematicPlant(_PlantBase):
         motors: SteeringMotors,
         creep_sigma: float = 0.01,
         slip: float = 0.0,
+        *,
+        elbow_margin_deg: float = 2.0,
+        axis_margin_m: float = 0.01,
+        joint_rate_max: float = 3.0,
     ) -> None:
         super().__init__(params, motors)
-        self.arm = KinematicCobot(params, creep_sigma, slip)
+        self.arm = KinematicCobot(
+            params,
+            creep_sigma,
+            slip,
+            elbow_margin_deg=elbow_margin_deg,
+            axis_margin_m=axis_margin_m,
+            joint_rate_max=joint_rate_max,
+        )
 
     def step(
         self, x: PlantState, applied: SteeringCommand, human: HumanInput, h: float
     ) -> PlantState:
         """Servos, then the arm with the wheels at their new angles."""
         ms = self._servo(x, applied, h)
-        theta, tangent, speed, _, sigma, stopped = self.arm.step(
-            x.theta, ms.angle, human.speed, x.tangent, h, human.lateral
+        branch = x.branch or branch_of(x.theta[2])
+        a = self.arm.advance(x.theta, ms.angle, human.speed, x.tangent, h, human.lateral, branch)
+        return _new(
+            PlantState,
+            (
+                a[0],  # θ
+                ms,
+                a[1],  # T
+                a[2],  # speed
+                a[4],  # σ
+                a[5],  # stopped
+                human.force,
+                human.speed,
+                None,
+                a[6],  # contact
+                branch,
+            ),
         )
-        return PlantState(theta, ms, tangent, speed, sigma, stopped, human.force, human.speed)
 
 
 class DynamicPlant(_PlantBase):
     """Servos + :class:`~cobot3d.sim.dynamic_plant.DynamicCobot`: appendix-C dynamics
-    constrained to the wheels' one motion, driven by the person's force."""
+    constrained to the wheels' one motion, driven by the person's force (joint-rate cap,
+    stops and ``counterbalance`` as documented there)."""
 
     __slots__ = ("arm",)
 
@@ -191,19 +256,47 @@ class DynamicPlant(_PlantBase):
         lock_damping: float = 20.0,
         creep_sigma: float = 0.01,
         slip_compliance: float = 0.0,
+        *,
+        elbow_margin_deg: float = 2.0,
+        axis_margin_m: float = 0.01,
+        joint_rate_max: float = 3.0,
+        counterbalance: bool = False,
     ) -> None:
         super().__init__(params, motors)
-        self.arm = DynamicCobot(params, damping, lock_damping, creep_sigma, slip_compliance)
+        self.arm = DynamicCobot(
+            params,
+            damping,
+            lock_damping,
+            creep_sigma,
+            slip_compliance,
+            elbow_margin_deg=elbow_margin_deg,
+            axis_margin_m=axis_margin_m,
+            joint_rate_max=joint_rate_max,
+            counterbalance=counterbalance,
+        )
 
     def step(
         self, x: PlantState, applied: SteeringCommand, human: HumanInput, h: float
     ) -> PlantState:
         """Servos, then the constrained dynamics under the person's force."""
         ms = self._servo(x, applied, h)
+        branch = x.branch or branch_of(x.theta[2])
         ds, tangent, sigma = self.arm.step(
-            DynamicState(x.theta, x.speed, x.q), ms.angle, human.force, x.tangent, h
+            DynamicState(x.theta, x.speed, x.q, branch), ms.angle, human.force, x.tangent, h
         )
-        stopped = ds.q is None and ds.speed == 0.0
-        return PlantState(
-            ds.theta, ms, tangent, ds.speed, sigma, stopped, human.force, human.speed, ds.q
+        return _new(
+            PlantState,
+            (
+                ds.theta,
+                ms,
+                tangent,
+                ds.speed,
+                sigma,
+                ds.stopped,
+                human.force,
+                human.speed,
+                ds.q,
+                ds.contact,
+                branch,
+            ),
         )

@@ -18,9 +18,10 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from cobot3d.control.laws import Gains, GeneralController, TangentController
+from cobot3d.control.laws import Gains, GeneralController, Guidance, TangentController
 from cobot3d.estimation.state import EncoderEstimator, TruthEstimator
 from cobot3d.hw.sim import SimRobotIO
+from cobot3d.kinematics.reach import Reach
 from cobot3d.paths.base import Path
 from cobot3d.robot import Robot
 from cobot3d.runlog import MemoryRecorder, RunLog
@@ -53,6 +54,7 @@ class DynamicConfig:
     damping: float = 2.0  # viscous friction of the mechanism (N·s/m)
     lock_damping: float = 20.0  # resistance of wheels inconsistent by creep_sigma (N·s/m)
     slip_compliance: float = 0.0  # lateral slip (m/s per N of lateral force)
+    counterbalance: bool = False  # springs balance the arm's weight (no gravity term)
     operator: ForceOperator = field(default_factory=ForceOperator)
 
 
@@ -83,6 +85,14 @@ class Simulation:
     physics_substeps: int = 1
     #: the simulated joint encoders' counts at power-on (homing finds them)
     power_on_counts: tuple[int, int, int] = (0, 0, 0)
+    #: path parameter, tangent-law form, direction of travel, reachable set (the laws)
+    guidance: Guidance = field(default_factory=Guidance)
+    #: the arm's stops (plants and laws, :class:`~cobot3d.kinematics.reach.Reach`):
+    #: θ3 this far (deg) from full stretch / folded, the handle this far (m) from the x
+    #: axis; and the fastest a person turns the joints (rad/s)
+    elbow_margin_deg: float = 2.0
+    axis_margin: float = 0.01
+    joint_rate_max: float = 3.0
 
     def __post_init__(self) -> None:
         if self.controller not in ("general", "tangent"):
@@ -96,6 +106,10 @@ class Simulation:
     @property
     def steps(self) -> int:
         return round(self.duration / self.dt)
+
+    def reach(self) -> Reach:
+        """The arm's reachable set with this run's stops (the plant's and the laws')."""
+        return Reach(self.robot.params, self.elbow_margin_deg, self.axis_margin)
 
 
 @dataclass(frozen=True)
@@ -204,12 +218,24 @@ def build_robot_io(sim: Simulation) -> tuple[SimRobotIO, float, Vec3]:
     params = robot.params
     plant: KinematicPlant | DynamicPlant
     force = None
+    stops = {
+        "elbow_margin_deg": sim.elbow_margin_deg,
+        "axis_margin_m": sim.axis_margin,
+        "joint_rate_max": sim.joint_rate_max,
+    }
     if sim.dynamics is None:
-        plant = KinematicPlant(params, sim.motors, sim.creep_sigma, sim.slip)
+        plant = KinematicPlant(params, sim.motors, sim.creep_sigma, sim.slip, **stops)
     else:
         d = sim.dynamics
         plant = DynamicPlant(
-            params, sim.motors, d.damping, d.lock_damping, sim.creep_sigma, d.slip_compliance
+            params,
+            sim.motors,
+            d.damping,
+            d.lock_damping,
+            sim.creep_sigma,
+            d.slip_compliance,
+            **stops,
+            counterbalance=d.counterbalance,
         )
         force = d.operator
     human = PushingOperator(sim.speed, sim.wander, sim.dt, force)
@@ -221,9 +247,16 @@ def build_robot_io(sim: Simulation) -> tuple[SimRobotIO, float, Vec3]:
 def build_law(sim: Simulation) -> TangentController | GeneralController:
     """The steering law of ``sim``."""
     if sim.controller == "tangent":
-        return TangentController(sim.robot, sim.path, sim.gains, sim.dt)
+        return TangentController(sim.robot, sim.path, sim.gains, sim.dt, sim.guidance, sim.reach())
     return GeneralController(
-        sim.robot, sim.path, sim.gains, sim.dt, projection=sim.projection, integrator=sim.integrator
+        sim.robot,
+        sim.path,
+        sim.gains,
+        sim.dt,
+        projection=sim.projection,
+        integrator=sim.integrator,
+        guidance=sim.guidance,
+        reach=sim.reach(),
     )
 
 

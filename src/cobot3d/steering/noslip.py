@@ -275,14 +275,79 @@ def _start_on_set(q: tuple[float, float, float], cvt: F64) -> tuple[float, float
     return project_consistent(float(start[0]), float(start[1]), float(start[2]))
 
 
-def _nearest_one(
-    q1: float, q2: float, q3: float, cvt: F64, tol: float, max_iter: int
-) -> tuple[float, float, float]:
-    q = (q1, q2, q3)
-    candidates = [_start_on_set(q, cvt), project_consistent(q1, q2, q3)]
-    candidates = [c for c in candidates if abs(_delta_grad(*c)[0]) < 1e-12]
-    p = min(candidates, key=lambda c: math.dist(c, q))
-    dist = math.dist(p, q)
+#: Global stage of :func:`nearest_consistent`: grid nodes per angle over φ0 ± π/2.
+_GRID_N = 33
+_GRID_STEP = math.pi / (_GRID_N - 1)
+#: Cover radius of the grid: every point of the set within φ0 ± π/2 has a grid point
+#: within this distance (to first order in the step). Over the wheel pair (j, k) whose
+#: |∂δ/∂φ_i| is the largest, the set is a graph φ_i(φ_j, φ_k) of slope <= √2
+#: (|∇δ|² <= 3 (∂δ/∂φ_i)²); the node nearest (φ_j, φ_k) is within _GRID_STEP/√2, so its
+#: point is within √(1/2 + 1) _GRID_STEP. The grid's best distance overestimates the
+#: nearest point's by at most this much (observed: <= 0.03 rad, as the distance is
+#: stationary along the set at its minimum).
+_GRID_MARGIN = math.sqrt(1.5) * _GRID_STEP
+#: At most this many grid starts are descended from (best first).
+_MAX_GRID_STARTS = 6
+#: The slide stops once the tangential part of φ0 − φ is this small; Newton takes over.
+_SLIDE_TOL = 1e-6
+#: A Lagrange point whose distance has tangent curvature below this is a saddle ...
+_SADDLE_CURVATURE = -1e-9
+#: ... left along the descending direction by the first of these steps (rad) that
+#: brings φ closer to φ0, at most _MAX_ESCAPES times (each strictly decreases the
+#: distance, so no saddle is revisited).
+_ESCAPE_STEPS = (0.3, 0.1, 0.03, 0.01, 3e-3, 1e-3, 3e-4, 1e-4)
+_MAX_ESCAPES = 8
+
+Point = tuple[float, float, float]
+
+
+def _grid_starts(q: Point) -> list[tuple[float, Point]]:
+    """Consistent points that together cover the set near ``q``, as (distance, point),
+    nearest first: the local minima of the distance over three grids.
+
+    The nearest consistent point lies within π/2 of q in every angle: keeping q_j, q_k
+    and solving δ = 0 for φ_i (always possible unless δ(q) = 0) moves only φ_i, by at
+    most π/2. So for each wheel i, (φ_j, φ_k) on a grid over q ± π/2 with φ_i =
+    atan2(−c_j c_k, s_j s_k) (exactly consistent) taken nearest q_i (mod π) reaches the
+    whole candidate region; the wheel whose |∂δ/∂φ_i| is largest covers each point well.
+    """
+    n = _GRID_N
+    t = np.linspace(-0.5 * math.pi, 0.5 * math.pi, n)
+    qa = np.array(q)
+    ang = qa[:, None] + t  # (3 angles, n)
+    c, s = np.cos(ang), np.sin(ang)
+    jj, kk = [1, 0, 0], [2, 2, 1]  # the free pair for dependent wheel i = 0, 1, 2
+    cc = c[jj][:, :, None] * c[kk][:, None, :]  # (3 wheels, n, n)
+    ss = s[jj][:, :, None] * s[kk][:, None, :]
+    dep = np.arctan2(-cc, ss)
+    dep -= math.pi * np.floor((dep - qa[:, None, None]) / math.pi + 0.5)
+    t2 = t * t
+    d2 = (dep - qa[:, None, None]) ** 2 + t2[:, None] + t2[None, :]
+    pad = np.pad(d2, ((0, 0), (1, 1), (1, 1)), constant_values=np.inf)
+    local = np.ones(d2.shape, dtype=bool)
+    for a in range(3):
+        for b in range(3):
+            if a != 1 or b != 1:
+                local &= d2 <= pad[:, a : a + n, b : b + n]
+    wheel, row, col = np.nonzero(local)
+    dist = np.sqrt(d2[wheel, row, col])
+    keep = dist <= float(np.min(dist)) + _GRID_MARGIN
+    out: list[tuple[float, Point]] = []
+    for i, r, k, dd in zip(wheel[keep], row[keep], col[keep], dist[keep], strict=True):
+        p = [0.0, 0.0, 0.0]
+        p[i] = float(dep[i, r, k])
+        p[jj[i]] = float(ang[jj[i], r])
+        p[kk[i]] = float(ang[kk[i], k])
+        out.append((float(dd), (p[0], p[1], p[2])))
+    out.sort()
+    return out
+
+
+def _slide(p: Point, q: Point, dist: float, tol: float, max_iter: int) -> tuple[Point, float]:
+    """Slide along the set toward q: step by the tangential part of q − φ, re-project,
+    halve the step whenever the distance would grow. Monotone; stops where the
+    tangential part is below ``tol`` (a Lagrange point: a minimum or a saddle)."""
+    q1, q2, q3 = q
     step = 1.0
     for _ in range(max_iter):
         _, g1, g2, g3 = _delta_grad(*p)
@@ -302,15 +367,13 @@ def _nearest_one(
             step *= 0.5
         else:
             break
-    return _kkt_newton(p, q, dist, tol)
+    return p, dist
 
 
-def _kkt_newton(
-    p: tuple[float, float, float], q: tuple[float, float, float], dist: float, tol: float
-) -> tuple[float, float, float]:
-    """Polish by Newton on the Lagrange system φ − φ0 + λ∇δ = 0, δ = 0 (quadratic
+def _kkt_newton(p: Point, q: Point, tol: float) -> Point | None:
+    """Newton on the Lagrange system φ − φ0 + λ∇δ = 0, δ = 0 from p (quadratic
     convergence, also where the distance is nearly flat along the set and sliding is
-    slow). The slide's answer is kept if Newton leaves it or ends farther from φ0."""
+    slow); None where it breaks down."""
     x = np.array(p, dtype=np.float64)
     q_arr = np.array(q, dtype=np.float64)
     _, *g0 = _delta_grad(*p)
@@ -319,31 +382,105 @@ def _kkt_newton(
     for _ in range(30):
         d, *gl = _delta_grad(*x)
         g = np.array(gl)
-        Hd = _delta_hessian(x, d)
         K = np.zeros((4, 4))
-        K[:3, :3] = np.eye(3) + lam * Hd
+        K[:3, :3] = np.eye(3) + lam * _delta_hessian(x, d)
         K[:3, 3] = K[3, :3] = g
         F = np.concatenate([x - q_arr + lam * g, [d]])
         try:
             step = np.linalg.solve(K, -F)
         except np.linalg.LinAlgError:
-            break
+            return None
         x = x + step[:3]
         lam += float(step[3])
         if np.max(np.abs(step)) < tol:
             break
-    if not np.all(np.isfinite(x)) or float(np.linalg.norm(x - q_arr)) > dist + 1e-12:
-        return project_consistent(*p)
-    # second-order condition: I + λ∇²δ positive definite on the tangent plane (a minimum,
-    # not a saddle of the distance along the set)
-    d, *gl = _delta_grad(*x)
+    if not np.all(np.isfinite(x)):
+        return None
+    return project_consistent(float(x[0]), float(x[1]), float(x[2]))
+
+
+def _descent_direction(p: Point, q: Point) -> F64 | None:
+    """At a Lagrange point p (q − p ∥ ∇δ): a unit tangent direction along which the
+    distance to q decreases to second order (p is a saddle of the distance on the
+    set), or None (p is a local minimum: I + λ∇²δ, λ = (q − p)·∇δ/|∇δ|², is positive
+    semi-definite on the tangent plane to within _SADDLE_CURVATURE)."""
+    x = np.array(p, dtype=np.float64)
+    d, *gl = _delta_grad(*p)
     g = np.array(gl)
-    L = np.eye(3) + lam * _delta_hessian(x, d)
+    lam = float((np.array(q) - x) @ g / (g @ g))
     basis = np.linalg.svd(g[None, :])[2][1:]  # two unit vectors ⊥ ∇δ
-    if np.min(np.linalg.eigvalsh(basis @ L @ basis.T)) < -1e-9:
-        return project_consistent(*p)
-    out = project_consistent(float(x[0]), float(x[1]), float(x[2]))
-    return out if math.dist(out, q) <= dist + 1e-12 else project_consistent(*p)
+    curv, vec = np.linalg.eigh(basis @ (np.eye(3) + lam * _delta_hessian(x, d)) @ basis.T)
+    if curv[0] >= _SADDLE_CURVATURE:
+        return None
+    out: F64 = basis.T @ vec[:, 0]
+    return out
+
+
+def _escape(p: Point, q: Point, dist: float, e: F64) -> tuple[Point, float] | None:
+    """A consistent point nearer q than the saddle p, off it along ±e; None if none."""
+    for h in _ESCAPE_STEPS:
+        best: tuple[Point, float] | None = None
+        for sign in (h, -h):
+            trial = project_consistent(p[0] + sign * e[0], p[1] + sign * e[1], p[2] + sign * e[2])
+            trial_dist = math.dist(trial, q)
+            if trial_dist < dist and (best is None or trial_dist < best[1]):
+                best = (trial, trial_dist)
+        if best is not None:
+            return best
+    return None
+
+
+def _descend(p: Point, q: Point, tol: float, max_iter: int) -> tuple[Point, float]:
+    """A local minimum of the distance to q on the set, from the consistent point p:
+    slide, polish by Newton, and leave any saddle the two stop at.
+
+    Sliding preserves any symmetry q and p share (e.g. φ2 = φ3, where ∇δ and the
+    tangential part of q − φ are symmetric too), so from a symmetric start it ends on
+    the symmetric curve, at a point that may be a saddle of the distance on the set;
+    the second-order check finds it and the escape leaves it downhill."""
+    dist = math.dist(p, q)
+    for _ in range(_MAX_ESCAPES + 1):
+        p, dist = _slide(p, q, dist, _SLIDE_TOL, max_iter)
+        x = _kkt_newton(p, q, tol)
+        if x is None or math.dist(x, q) > dist + 1e-12:
+            # Newton went to another Lagrange point (or broke down): finish by sliding
+            return _slide(p, q, dist, tol, max_iter)
+        p, dist = x, min(dist, math.dist(x, q))
+        e = _descent_direction(p, q)
+        if e is None:
+            return p, dist
+        escaped = _escape(p, q, dist, e)
+        if escaped is None:
+            return p, dist
+        p, dist = escaped
+    return p, dist
+
+
+def _nearest_one(
+    q1: float, q2: float, q3: float, cvt: F64, tol: float, max_iter: int
+) -> tuple[float, float, float]:
+    """Descend from the Newton projection of q, the least-squares-axis start and the
+    grid's best local minima; the nearest of the local minima reached. A grid start is
+    skipped when it cannot lead closer (its distance exceeds the best found by more than
+    the cover radius) or lies within two cover radii of a start or minimum already
+    used (the same basin)."""
+    q = (q1, q2, q3)
+    near = project_consistent(q1, q2, q3)
+    local = [near, _start_on_set(q, cvt)]
+    starts = [(math.dist(p, q), p) for p in local if abs(_delta_grad(*p)[0]) < 1e-12]
+    starts += _grid_starts(q)[:_MAX_GRID_STARTS]
+    best, best_dist = near, math.inf
+    seen: list[Point] = []
+    for start_dist, start in starts:
+        if start_dist > best_dist + _GRID_MARGIN or any(
+            math.dist(start, s) < 2.0 * _GRID_MARGIN for s in seen
+        ):
+            continue
+        p, dist = _descend(start, q, tol, max_iter)
+        seen += [start, p]
+        if dist < best_dist:
+            best, best_dist = p, dist
+    return best
 
 
 def nearest_consistent(
