@@ -33,14 +33,25 @@ def cycle_speed(console: Console) -> None:
     table = Table(title="the shared cycle: simulated s per wall s (1 kHz control)")
     for col in ("run", "cobot3d median", "numpy-per-step loop median", "ratio", "target"):
         table.add_column(col, justify="right" if col != "run" else "left")
-    for name in ("thesis-5.4", "thesis-6.3"):
-        sim = load_scenario(name).simulation
+    # the thesis's forms (what the thesis-* scenarios pin), then the default guidance
+    # (safeguarded path parameter, field law, reachable set: docs/guidance.md)
+    default = {
+        "controller.path_parameter": "safeguarded",
+        "controller.law": "field",
+        "controller.direction": "follow",
+    }
+    for label, name, over in (
+        ("thesis-5.4", "thesis-5.4", {}),
+        ("thesis-6.3", "thesis-6.3", {}),
+        ("thesis-6.3, default guidance", "thesis-6.3", default),
+    ):
+        sim = load_scenario(name, over).simulation
         ours, ref = [], []
         for _ in range(5):
             ours.append(sim.duration / simulate(sim).wall_time)
             ref.append(2.0 / simulate_numpy(sim, 2.0)[1])
         o, r = statistics.median(ours), statistics.median(ref)
-        table.add_row(name, f"{o:.0f}×", f"{r:.1f}×", f"{o / r:.1f}×", "≥ 10× the loop")
+        table.add_row(label, f"{o:.0f}×", f"{r:.1f}×", f"{o / r:.1f}×", "≥ 10× the loop")
     console.print(table)
 
 

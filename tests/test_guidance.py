@@ -258,3 +258,48 @@ def test_guide_turns_a_direction_into_a_stop_along_its_boundary():
     # at the margin's edge (2° stop + 5° margin = 83°): nothing changes
     edge = (0.1, 0.2, math.radians(82.9))
     assert law.guide(edge, v, v)[0] == v
+
+
+NEAR_STRETCH = """
+name = "near-stretch"
+[path]
+type = "circle"
+centre_mm = [381.8, 0.0, 381.8]
+radius_mm = 100.0
+normal = [0.0, 1.0, 0.0]
+start = [1.0, 0.0, 1.0]
+[start]
+position_mm = [420.0, 0.0, 420.0]
+[controller]
+type = "tangent"
+G_R_per_mm2 = 0.09
+[operator]
+speed_mm_per_s = 100.0
+[run]
+duration_s = 0.2
+"""
+
+
+def test_a_path_near_a_singular_set_is_warned_about_and_refused_with_strict(tmp_path):
+    """The circle's far side is 10 mm from full stretch (|c| + r = 640 mm, L1 + L2 = 650):
+    within the default 20 mm margin."""
+    import subprocess
+    import sys
+
+    from cobot3d.errors import ConfigError
+    from cobot3d.scenario import load_scenario
+
+    f = tmp_path / "near.toml"
+    f.write_text(NEAR_STRETCH)
+    sc = load_scenario(f)
+    assert len(sc.warnings) == 1 and "full stretch" in sc.warnings[0]
+    with pytest.raises(ConfigError, match="full stretch"):
+        load_scenario(f, strict=True)
+    assert load_scenario(f, {"run.singular_margin_mm": 5.0}).warnings == []
+    cli = [sys.executable, "-m", "cobot3d", "simulate", str(f), "--out", str(tmp_path / "o")]
+    p = subprocess.run([*cli, "--strict"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "full stretch" in p.stderr and "Traceback" not in p.stderr
+    assert not (tmp_path / "o").exists()
+    p = subprocess.run(cli, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "warning: near-stretch: the path comes within" in p.stderr

@@ -165,3 +165,12 @@ def test_path_outside_workspace():
         check_in_workspace(Circle([0.5, 0.0, 0.3], 0.2, [0, 0, 1]), robot.params)
     with pytest.raises(PathError, match=r"y = z = 0"):
         check_in_workspace(Line([0.3, 0.0, 0.05], [0.3, 0.001, -0.05]), robot.params)
+
+
+def test_wrap_closed_stays_below_the_length_for_a_tiny_negative_arc_length():
+    """``-1e-20 % L`` rounds to L itself in floating point; [0, L) is the contract."""
+    from cobot3d.paths.base import wrap_closed
+
+    for L in (0.6, 2 * math.pi * 0.1, 1.0):
+        for s in (-1e-20, -1e-300, -5e-324):
+            assert 0.0 <= wrap_closed(s, L) < L

@@ -240,11 +240,12 @@ def _handles(draw, path):
 
 
 def _cycles_needed(path):
-    """K: the first update checks globally (a switch lands on the refined global point);
-    after it, the distance decreases strictly, so the local descent never travels more
-    than the path's length, at ≥ one trust radius Δ_min per cycle while far from the
-    minimum (Δ_min = min(TRUST_MAX_M, TRUST_FRACTION · ρ_min)), then converges within a
-    few Newton cycles (30 allowed; 3000 random cases needed at most 30 cycles in all)."""
+    """K: the first update checks globally (a switch lands on the refined global point).
+    Otherwise the distance decreases strictly from cycle to cycle, so the local descent
+    never travels farther than the path's length; K allows that length at the smallest
+    trust radius Δ_min = min(TRUST_MAX_M, TRUST_FRACTION · ρ_min) per cycle, plus 30
+    cycles for the Newton phase (in 3000 random cases of this test, each one that
+    reached the global distance did so with at least 33 cycles to spare)."""
     kappa = float(np.max(np.linalg.norm(path.sample(2000)[1][:, 6:9], axis=1)))
     assume(kappa < 200)  # ρ_min ≥ 5 mm
     d_min = TRUST_MAX_M if kappa == 0 else min(TRUST_MAX_M, TRUST_FRACTION / kappa)

@@ -133,7 +133,8 @@ def wrap_closed(s: float, length: float) -> float:
         return s
     if s - s != 0.0:
         bad_arc_length(s)
-    return s % length
+    s %= length
+    return s if s < length else 0.0  # a tiny negative s rounds to length itself
 
 
 def unit(v: tuple[float, float, float] | list[float], name: str) -> tuple[float, float, float]:

@@ -114,6 +114,17 @@ class Spline(Path):
         if closed:
             pts[-1] = pts[0]
         arc = CubicSpline(s, pts, bc_type=bc)
+        # in arc length the speed is 1 to ~1e-6; a chord spline that doubles back on
+        # itself (waypoints close together with a sharp turn) has a cusp: no tangent there
+        fine = np.linspace(0.0, float(s[-1]), 16 * len(s))
+        slow = np.linalg.norm(arc(fine, 1), axis=-1)
+        k = int(np.argmin(slow))
+        if not slow[k] > 0.5:
+            raise PathError(
+                f"waypoints = {np.round(P * 1e3, 1).tolist()} mm: the spline doubles back on "
+                f"itself near s = {fine[k] * 1e3:.1f} mm (a cusp, no tangent there): spread "
+                "the waypoints out or smooth the turn"
+            )
         self.length = float(s[-1])
         self.closed = closed
         self.waypoints = P
@@ -138,6 +149,8 @@ class Spline(Path):
         )
         ax, ay, az = 6 * a0 * h + 2 * b0, 6 * a1 * h + 2 * b1, 6 * a2 * h + 2 * b2
         v2 = vx * vx + vy * vy + vz * vz
+        if not v2 > 0.0:  # a cusp (refused at construction where the samples show it)
+            raise PathError(f"s = {s!r}: the spline has no tangent here (a cusp)")
         iv = 1.0 / math.sqrt(v2)
         tx, ty, tz = vx * iv, vy * iv, vz * iv
         at = ax * tx + ay * ty + az * tz
