@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cobot3d import LockedError, steering
@@ -68,9 +68,14 @@ def test_steering_from_any_sphere_rotation_is_consistent(robot, omega):
     # the sign: wheels rolling forward along (cos φ, sin φ) turn the sphere about +omega
     assert float(axis @ omega) > 0
     A = steering.axis_vectors(robot.params, phi)
-    for a in A:  # erratum 8: the pairwise axes are parallel up to sign
-        if np.all(np.isfinite(a)):
-            assert abs(abs(float(a @ omega)) - 1) < 1e-9
+    d = steering.no_slip_matrix(robot.params, phi)
+    for (i, j), a in zip(((0, 1), (1, 2), (2, 0)), A, strict=True):
+        # erratum 8: the pairwise axes are parallel up to sign. A pair of nearly parallel
+        # rows gives its axis d_i × d_j / |d_i × d_j| to rounding / |d_i × d_j| only
+        # (ω = (0, 1, 1e-12) makes |d_2 × d_3| ≈ 1e-12): the tolerance says so
+        n = float(np.linalg.norm(np.cross(d[i], d[j])))
+        if np.all(np.isfinite(a)) and n > 0:
+            assert abs(abs(float(a @ omega)) - 1) < 1e-9 + (4e-16 / n) ** 2 * 10
 
 
 def test_erratum_8_pairwise_axes_are_parallel_up_to_sign_not_equal(robot, rng):
@@ -125,26 +130,89 @@ def test_erratum_9_i_ac_is_ill_conditioned_where_delta_is_not(robot, eps):
     assert abs(float(steering.axis_check_index(phi)) + 1) > 1e-6
 
 
+def _fibonacci_axes(n: int) -> np.ndarray:
+    k = np.arange(n) + 0.5
+    z = 1 - 2 * k / n
+    r = np.sqrt(1 - z * z)
+    a = math.pi * (3 - math.sqrt(5)) * k
+    return np.stack([r * np.cos(a), r * np.sin(a), z], axis=-1)
+
+
+#: Sphere axes ~0.05 rad apart: each sets a consistent steering (steering_for_axis), an
+#: independent sample of the consistent set for a one-sided check of global optimality.
+SAMPLE_AXES = _fibonacci_axes(5000)
+
+
+def sampled_nearest_distance(params, phi0) -> float:
+    """The distance from phi0 to the nearest of the sampled consistent settings (each
+    angle taken nearest phi0 mod π): an upper bound on the true nearest distance."""
+    phi = steering.steering_for_axis(params, SAMPLE_AXES, previous=phi0)
+    assert np.max(np.abs(steering.consistency(phi))) < 1e-14
+    return float(np.min(np.linalg.norm(phi - phi0, axis=-1)))
+
+
 @settings(max_examples=300)
 @given(triples)
 def test_nearest_consistent_projection(robot, phi0):
     phi = steering.nearest_consistent(phi0)
     assert abs(float(steering.consistency(phi))) < 1e-12
     g = steering.consistency_gradient(phi)
-    assume(np.linalg.norm(g) > 1e-3)
-    # optimality: φ0 − φ is normal to the consistent set (parallel to ∇δ)
+    # |∇δ| >= 1 on the set (a smooth surface): with A, B = c1 ± s1, u, v = φ2 ∓ φ3,
+    # δ = (A cos u + B cos v)/2 and, where δ = 0, |∇δ|² = 1 + (A cos u)² (B/A − A/B)²/4
+    assert np.linalg.norm(g) >= 1 - 1e-12
+    # Tolerances from the convergence criterion: Newton on the Lagrange conditions stops
+    # once its step is below tol = 1e-12 (converging quadratically, so the residual is
+    # far smaller), then re-projection moves φ by <= |δ|/|∇δ| <= 1e-14; and the result's
+    # tangent curvature is >= −1e-9 (not a saddle). 1e-10 leaves 100× for rounding and
+    # for degenerate minima, where Newton converges only linearly.
     d = phi0 - phi
-    # (1e-6: where the nearest point is not unique — e.g. φ2 = φ3 — the distance is flat
-    # along the set and the answer is optimal in distance, not unique in φ)
-    assert np.linalg.norm(np.cross(d, g)) <= 1e-6 * (1 + np.linalg.norm(d))
-    # and no nearby consistent point (from random axes near the solution) is closer
+    # optimality: φ0 − φ is normal to the consistent set (parallel to ∇δ)
+    assert np.linalg.norm(np.cross(d, g)) <= 1e-10 * (1 + np.linalg.norm(d))
+    # a local minimum, not a saddle: no nearby consistent point (from random axes near
+    # the solution) is closer
     axis = steering.allowed_axis(robot.params, phi, tol=1e-9)
     best = np.linalg.norm(d)
     rng = np.random.default_rng(0)
     for _ in range(20):
         w = axis + 1e-3 * rng.normal(size=3)
         other = steering.steering_for_axis(robot.params, w, previous=phi)
-        assert np.linalg.norm(phi0 - other) >= best - 1e-6
+        assert np.linalg.norm(phi0 - other) >= best - 1e-10
+    # the global minimum: no consistent setting of the sample is closer (one-sided: the
+    # sample's points are consistent, so the true nearest is at most as far)
+    assert best <= sampled_nearest_distance(robot.params, phi0) + 1e-12
+
+
+@pytest.mark.parametrize(
+    ("phi0", "nearest", "saddle"),
+    [
+        ((0.25, 3.0, 3.0), 1.2177704611387712, 1.3294211702),
+        ((3.0, 0.25, 3.0), 1.2177704611387712, 1.3294211702),
+        ((3.0, 3.0, 0.25), 1.2177704611387712, 1.3294211702),
+        ((0.25, 0.0, 0.0), 1.2143455862089982, 1.3207963268),
+        ((0.25, math.pi, math.pi), 1.2143455862089982, 1.3207963268),
+        ((3.0, 0.0, 0.0), 1.2783277487842872, 1.4292036732),
+    ],
+)
+def test_nearest_consistent_leaves_the_symmetric_saddle(robot, phi0, nearest, saddle):
+    """Regression (hypothesis seeds 9, 15): from φ0 = (0.25, 3, 3) the search slid along
+    φ2 = φ3 (φ0, its Newton projection, ∇δ and the slide all keep φ2 = φ3) to
+    (1.5745, 3.0808, 3.0808), a Lagrange point at distance 1.3294212 that is a saddle of
+    the distance on the set (tangent curvature −0.32 across φ2 = φ3), and returned it.
+    The nearest consistent points are the mirror pair (0.9626, 2.3308, 3.7261) and
+    (0.9626, 3.7261, 2.3308) at 1.2177705 (independently: SLSQP from a 1601² grid of the
+    set). The other inputs are fixed by a symmetry of δ as well (a permutation, or
+    (φ2, φ3) → (−φ2, −φ3)) and had the same fault: ``saddle`` is the old answer's
+    distance."""
+    phi0 = np.array(phi0)
+    phi = steering.nearest_consistent(phi0)
+    assert abs(float(steering.consistency(phi))) < 1e-14
+    dist = float(np.linalg.norm(phi - phi0))
+    assert dist == pytest.approx(nearest, abs=1e-10)
+    assert dist < saddle - 0.1
+    assert dist <= sampled_nearest_distance(robot.params, phi0) + 1e-12
+    if tuple(phi0) == (0.25, 3.0, 3.0):
+        assert phi[0] == pytest.approx(0.9626451966, abs=1e-9)
+        np.testing.assert_allclose(sorted(phi[1:]), [2.3308027644, 3.7261382648], atol=1e-9)
 
 
 def test_steering_for_tangent_continuity_and_singular_wheel(robot):

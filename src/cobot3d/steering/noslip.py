@@ -289,7 +289,7 @@ _GRID_MARGIN = math.sqrt(1.5) * _GRID_STEP
 #: At most this many grid starts are descended from (best first).
 _MAX_GRID_STARTS = 6
 #: The slide stops once the tangential part of φ0 − φ is this small; Newton takes over.
-_SLIDE_TOL = 1e-6
+_SLIDE_TOL = 1e-3
 #: A Lagrange point whose distance has tangent curvature below this is a saddle ...
 _SADDLE_CURVATURE = -1e-9
 #: ... left along the descending direction by the first of these steps (rad) that
@@ -437,17 +437,25 @@ def _descend(p: Point, q: Point, tol: float, max_iter: int) -> tuple[Point, floa
     Sliding preserves any symmetry q and p share (e.g. φ2 = φ3, where ∇δ and the
     tangential part of q − φ are symmetric too), so from a symmetric start it ends on
     the symmetric curve, at a point that may be a saddle of the distance on the set;
-    the second-order check finds it and the escape leaves it downhill."""
+    the second-order check finds it and the escape leaves it downhill. Where the slide
+    has stopped just past a saddle, Newton goes back up to it: p is left along the
+    saddle's descending direction instead. (Sliding alone cannot settle a minimum to
+    better than ~1e-8 rad: the distance it must decrease changes by ~1e-16 there.)"""
     dist = math.dist(p, q)
     for _ in range(_MAX_ESCAPES + 1):
         p, dist = _slide(p, q, dist, _SLIDE_TOL, max_iter)
         x = _kkt_newton(p, q, tol)
-        if x is None or math.dist(x, q) > dist + 1e-12:
-            # Newton went to another Lagrange point (or broke down): finish by sliding
-            return _slide(p, q, dist, tol, max_iter)
-        p, dist = x, min(dist, math.dist(x, q))
-        e = _descent_direction(p, q)
-        if e is None:
+        if x is not None and math.dist(x, q) <= dist + 1e-12:
+            p, dist = x, math.dist(x, q)  # the Lagrange point p was sliding toward
+            e = _descent_direction(p, q)
+            if e is None:
+                return p, dist
+        elif x is None or (e := _descent_direction(x, q)) is None:
+            # Newton broke down or went to a farther minimum: slide on, polish again
+            p, dist = _slide(p, q, dist, tol, max_iter)
+            x = _kkt_newton(p, q, tol)
+            if x is not None and math.dist(x, q) <= dist + 1e-12:
+                return x, math.dist(x, q)
             return p, dist
         escaped = _escape(p, q, dist, e)
         if escaped is None:
@@ -491,17 +499,29 @@ def nearest_consistent(
 ) -> F64:
     """The consistent steering (δ = 0) nearest to ``steering`` in the Euclidean metric on φ.
 
-    Starts from the wheels set for N's least-squares axis (always consistent), then
-    slides along the set toward the input (the tangential part of φ0 − φ, re-projected,
-    step halved whenever the distance would grow), then polishes by Newton on the
-    Lagrange conditions until φ0 − φ is normal to the set: a local closest point,
-    reached from any start. Where the closest point is not unique (symmetric inputs such
-    as φ2 = φ3 can sit where the distance is flat along the set) the distance is optimal
-    to ~1e-7 rad but φ is not unique. Batched inputs are projected one triple at a time
-    (not a per-step function; see :func:`project_consistent` for that).
+    The set δ = 0 is a smooth surface (|∇δ| >= 1 on it) and the distance to φ0 along it
+    has several local minima and saddles, so a local search alone is not enough:
+
+    1. global stage: the set within φ0 ± π/2 (where the nearest point lies) is covered
+       by grids over each wheel pair, the third angle solved exactly; the grid's local
+       minima within its cover radius of the best are starts, with the Newton
+       projection of φ0 and the wheels set for N's least-squares axis;
+    2. from each start: slide along the set toward φ0 (the tangential part of φ0 − φ,
+       re-projected, step halved whenever the distance would grow), polish by Newton on
+       the Lagrange conditions (φ0 − φ normal to the set, to ``tol``), and where that
+       point is a saddle of the distance on the set (a negative tangent curvature: e.g.
+       φ0 with φ2 = φ3, where sliding keeps φ2 = φ3) step off it downhill and repeat;
+    3. the nearest of the local minima reached.
+
+    The result is a Lagrange point (φ0 − φ ∥ ∇δ to ~``tol``) at which the tangent
+    curvature of the distance is >= −1e-9: a local minimum, and the global one unless two
+    basins are narrower than the grid step (π/32). Where the nearest point is not unique
+    (symmetric inputs, e.g. φ2 = φ3, have mirror-image minima) one of them is returned.
+    Batched inputs are projected one triple at a time (~1 ms each: not a per-step
+    function; see :func:`project_consistent` for that).
 
     δ = c1c2c3 + s1s2s3 is the thesis layout's consistency measure; ``params`` (default:
-    the thesis's CVT rotations) only supplies the starting axis.
+    the thesis's CVT rotations) only supplies the least-squares-axis start.
     """
     phi0 = _angles(steering)
     cvt = np.asarray(THESIS_CVT if params is None else params.cvt, dtype=np.float64)
