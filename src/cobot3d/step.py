@@ -261,7 +261,11 @@ class ControlCycle:
                 self._ls = ls
                 mode = Mode.PATH
                 # the guide's bookkeeping (direction, near stops, re-acquisitions): events
-                if ls[-2:] != prev[-2:] or ls.track.reacquired != prev.track.reacquired:
+                if (
+                    ls.direction != prev.direction
+                    or ls.near != prev.near
+                    or ls.track.reacquired != prev.track.reacquired
+                ):
                     self._guide_events(t, prev, ls)
             else:  # never sent: the robot locks instead
                 self.rejected += 1

@@ -204,6 +204,7 @@ class _PathFollower:
     __slots__ = (
         "L1",
         "L2",
+        "_clear",
         "_follow",
         "_gr",
         "_gt",
@@ -248,8 +249,17 @@ class _PathFollower:
         #: the reachable set the law guides within (its stops: the plant's); None when
         #: the guidance margin is 0
         self.reach: Reach | None = None
+        #: a box of θ (and the least y² + z²) well inside the set: nothing is near there,
+        #: so the per-cycle check is six comparisons (None: always ask ``reach.near``)
+        self._clear: tuple[float, ...] | None = None
         if self._margin > 0:
             self.reach = Reach(robot.params) if reach is None else reach
+            box, m = self.reach.home_box, self._margin
+            if box is not None:
+                l1, h1, l2, h2, l3, h3 = box
+                # near() looks at w below axis_margin + margin (L1 + 2 L2): stay above
+                w = self.reach.axis_margin + m * (self.L1 + 2.0 * self.L2)
+                self._clear = (l1 + m, h1 - m, l2 + m, h2 - m, l3 + m, h3 - m, w * w)
 
     def start_track(self, s_p: float) -> TrackState:
         """The tracker's state at ``s_p``."""
@@ -272,6 +282,18 @@ class _PathFollower:
             elif d > DIRECTION_THRESHOLD:
                 direction = 1
         return track, ev, direction
+
+    def clear(self, t1: float, t2: float, t3: float, y: float, z: float) -> bool:
+        """θ (and the handle's y, z) well inside the reachable set: no stop within the
+        guidance margin (a sufficient test; False only means "ask :meth:`guide`")."""
+        c = self._clear
+        return (
+            c is not None
+            and c[0] <= t1 <= c[1]
+            and c[2] <= t2 <= c[3]
+            and c[4] <= t3 <= c[5]
+            and y * y + z * z >= c[6]
+        )
 
     def guide(self, theta: Vec3, v: Vec3, travel: Vec3) -> tuple[Vec3, int, bool]:
         """Turn the commanded direction ``v`` (unit) along the boundary of the reachable
@@ -426,7 +448,7 @@ class TangentController(_PathFollower):
         t1, t2, t3 = meas.theta
         near = 0
         p1, p2, p3 = state.steering
-        if self.reach is not None:
+        if self.reach is not None and not self.clear(t1, t2, t3, y, z):
             v, near, hold = self.guide(meas.theta, v, meas.tangent)
             if hold:
                 return (
@@ -502,7 +524,7 @@ class GeneralController(_PathFollower):
         cz = kz - (gr * (z - pz) + gt * (Tz - tz))
         t1, t2, t3 = meas.theta
         near = 0
-        if self.reach is not None:
+        if self.reach is not None and not self.clear(t1, t2, t3, y, z):
             # the tangent one period ahead, turned along any stop it approaches: the
             # curvature that reaches it instead
             h = max(meas.speed, 1e-3) * dt
