@@ -32,7 +32,7 @@ The ranges (:class:`Ranges`, docs/robustness.md):
 * **push**: ``speed_mm_per_s`` drawn uniform in 30–300 mm/s, from t = 0, cosine ramp
   0.3–1.0 s, no variation, no wander, no slip (a perfect operator: the bounds model no
   human). With lagging servos a path is redrawn while its peak steering demand at that
-  push, U max|φ̇/U| (:func:`steering_demand`), exceeds ``demand_fraction`` (0.4) of the
+  push, U max|φ̇/U| (:func:`steering_demand`), exceeds ``demand_fraction`` (0.3) of the
   rate limit, and after every ``redraws_per_speed`` (10) such redraws the push is lowered
   by ``speed_step`` (× 0.85, not below 30 mm/s): most random paths cannot be followed at
   300 mm/s by a 10–20 rad/s servo (their peak demand is 50–300 rad per metre travelled),
@@ -130,7 +130,7 @@ class Ranges:
     #: non-ideal servos: a path is redrawn while its peak steering demand at the drawn
     #: push exceeds this fraction of the rate limit (U max|φ̇/U| > f r_max); after
     #: ``redraws_per_speed`` such redraws the push is lowered by ``speed_step``
-    demand_fraction: float = 0.4
+    demand_fraction: float = 0.3
     redraws_per_speed: int = 10
     speed_step: float = 0.85
     ramp_s: tuple[float, float] = (0.3, 1.0)
