@@ -96,6 +96,7 @@ class Measurement(NamedTuple):
     tangent: tuple[float, float, float]  # the handle's own unit tangent
     speed: float  # handle speed U (m/s)
     moving: bool = True  # False: at rest (the tangent is the last valid one)
+    sigma: float = 0.0  # σ_min(N) estimate of the measured steering (0: consistent)
 
 
 #: What the laws read: a :class:`Measurement`, or a :class:`cobot3d.types.Estimate`
@@ -196,6 +197,9 @@ def update_path_parameter(path: Path, s_p: float, x: float, y: float, z: float) 
 #: |T̂ · T_p| above which the direction of travel along the path is decided (hysteresis:
 #: a handle crossing the path at a steep angle keeps the direction it had)
 DIRECTION_THRESHOLD = 0.3
+#: ... and only while the measured wheels are consistent to this σ_min(N) estimate (the
+#: creep model's σ_c: beyond it a ball creeps at under half the pushed speed)
+DIRECTION_SIGMA = 0.01
 
 
 class _PathFollower:
@@ -266,21 +270,31 @@ class _PathFollower:
         return self.tracker.start(self.path.wrap(s_p))
 
     def reference(
-        self, track: TrackState | None, s_p: float, direction: int, meas: Measured
+        self,
+        track: TrackState | None,
+        s_p: float,
+        direction: int,
+        meas: Measured,
+        commanded: Vec3,
     ) -> tuple[TrackState, tuple[float, ...], int]:
         """(the tracker's state updated, the path evaluated at its s_p, the direction of
-        travel along the path)."""
+        travel along the path). The direction changes only when the handle moves on
+        consistent wheels that have reached the last command ``commanded`` (the handle's
+        direction is then the commanded one, ±; while the wheels slew the creeping
+        handle's direction says nothing about where the person pushes)."""
         x, y, z = meas.position
         if track is None:
             track = self.start_track(s_p)
         track, ev = self.tracker.update(track, x, y, z)
-        if self._follow and meas.moving:
+        # decided only from a trustworthy estimate: the handle moving on consistent
+        # wheels (while the wheels slew, σ is large, the handle creeps and the sign of
+        # its tiny velocity along the momentary axis says nothing about the person)
+        if self._follow and meas.moving and meas.sigma < DIRECTION_SIGMA:
             Tx, Ty, Tz = meas.tangent
             d = Tx * ev[3] + Ty * ev[4] + Tz * ev[5]
-            if d < -DIRECTION_THRESHOLD:
-                direction = -1
-            elif d > DIRECTION_THRESHOLD:
-                direction = 1
+            new = -1 if d < -DIRECTION_THRESHOLD else 1 if d > DIRECTION_THRESHOLD else direction
+            if new != direction and _arrived(meas.steering, commanded):
+                direction = new
         return track, ev, direction
 
     def clear(self, t1: float, t2: float, t3: float, y: float, z: float) -> bool:
@@ -341,6 +355,21 @@ class _PathFollower:
         if n < 0.1:
             return v, bits, True
         return (vx / n, vy / n, vz / n), bits, False
+
+
+#: the wheels have reached a command when each is within this of it, modulo π (rad)
+ARRIVED = 0.05
+
+
+def _arrived(measured: Vec3, commanded: Vec3) -> bool:
+    """Every wheel within :data:`ARRIVED` of its command, modulo π."""
+    pi, floor = math.pi, math.floor
+    for m, c in zip(measured, commanded, strict=True):
+        e = m - c
+        e -= pi * floor(e / pi + 0.5)
+        if abs(e) > ARRIVED:
+            return False
+    return True
 
 
 def _jr_inverse_transpose(
@@ -419,7 +448,7 @@ class TangentController(_PathFollower):
         (default: the nominal one)."""
         if dt is None:
             dt = self.dt
-        track, ev, D = self.reference(state.track, state.s_p, state.direction, meas)
+        track, ev, D = self.reference(state.track, state.s_p, state.direction, meas, state.steering)
         px, py, pz, tx, ty, tz, kx, ky, kz = ev
         x, y, z = meas.position
         ex, ey, ez = x - px, y - py, z - pz
@@ -512,7 +541,7 @@ class GeneralController(_PathFollower):
         φ += φ̇ Δt. ``dt``: the measured period (default: the nominal one)."""
         if dt is None:
             dt = self.dt
-        track, ev, D = self.reference(state.track, state.s_p, state.direction, meas)
+        track, ev, D = self.reference(state.track, state.s_p, state.direction, meas, state.steering)
         px, py, pz, tx, ty, tz, kx, ky, kz = ev
         if D < 0:
             tx, ty, tz = -tx, -ty, -tz
