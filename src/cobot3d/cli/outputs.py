@@ -177,7 +177,8 @@ def complete_runs(out: Path) -> list[tuple[Path, dict[str, Any]]]:
     for d in sorted(out.iterdir()):
         if d.is_dir() and not d.name.startswith(".") and not d.name.endswith(INCOMPLETE):
             m = verify_run(d)
-            if m is not None:
+            # a simulated run's folder (a robustness report folder has "kind" set)
+            if m is not None and m.get("kind", "run") == "run":
                 runs.append((d, m))
     return sorted(runs, key=lambda r: (not r[0].name.startswith("thesis-"), r[0].name))
 

@@ -20,11 +20,14 @@ Two implementations of the same law live here, written once against a numeric ba
       φ̇_i = U (Ω × Ω′)·z_i / (|Ω|² − (z_i·Ω)²)
 
   (the rate of the angle of Ω projected onto wheel i's plane). ~110 flops, 6 trig calls.
+  Legend of the code's names: ``q1..q3`` = θ′, ``p1..p3`` = θ″, ``W1..W3`` = Ω,
+  ``V1..V3`` = Ω′ (all in the arm's frames as above), ``K`` = kN.
 
 Wheel singularity: when |j_wi T_B| / r_ball < ``WHEEL_TOL`` (the rotation axis passes
 through contact i) that wheel's contact does not move, its steering angle is free, and
 its rate is reported as exactly 0 (the steering is held). Elsewhere the rate grows like
-1/|j_wi T_B|² as it should.
+1/|j_wi T_B| as it should (the denominator vanishes as its square, the numerator with
+one power: ``test_wheel_singularity_rate_is_zero_and_flagged`` measures it).
 """
 
 from __future__ import annotations
