@@ -272,3 +272,27 @@ def test_dynamic_scenario_follows_the_path_and_the_wanted_speed():
     late = res.t > 9.0  # a proportional "person" leaves a speed shortfall
     assert 0.05 < np.mean(res.speed[late]) < 0.12
     assert res.force is not None and np.max(np.linalg.norm(res.force, axis=1)) <= 40.0 + 1e-9
+
+
+def test_the_robot_files_steering_limits_are_the_default(tmp_path):
+    """One source of truth: without [actuators] rate/accel keys the servos take the robot
+    file's [limits]; with them, the scenario's values."""
+    from cobot3d.scenario import scenario_dir
+
+    robot = (Path(__file__).resolve().parents[1] / "robots" / "prototype.toml").read_text()
+    robot = robot.replace("steering_rate_max_rad_per_s = 20.0", "steering_rate_max_rad_per_s = 5.0")
+    robot = robot.replace(
+        "steering_accel_max_rad_per_s2 = 500.0", "steering_accel_max_rad_per_s2 = 123.0"
+    )
+    (tmp_path / "robot.toml").write_text(robot)
+    text = (
+        (scenario_dir() / "line.toml")
+        .read_text()
+        .replace('name = "line"', 'name = "line"\nrobot = "robot.toml"')
+    )
+    (tmp_path / "s.toml").write_text(text)
+    sim = load_scenario(tmp_path / "s.toml").simulation
+    assert (sim.motors.rate_max, sim.motors.accel_max) == (5.0, 123.0)
+    assert sim.robot.params.steering_rate_max == 5.0
+    over = load_scenario(tmp_path / "s.toml", {"actuators.rate_max_rad_per_s": 9.0}).simulation
+    assert over.motors.rate_max == 9.0 and over.motors.accel_max == 123.0

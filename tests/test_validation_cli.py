@@ -415,3 +415,19 @@ def test_reproduce_one_run_wording_and_elapsed_time(tmp_path):
     assert "(1 of 1 run," in text and "runs" not in text
     # the time column has tenths: a sub-second run no longer reads 0:00:00
     assert re.search(r"100\.0% \d+\.\d s", text), text
+
+
+def test_kinematics_out_errors_are_one_line(tmp_path):
+    """`cobot3d kinematics --out` goes through the same checks as the runs' --out."""
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    blocked = tmp_path / "kk" / "kinematics.md"
+    blocked.mkdir(parents=True)
+    for out, words in (
+        (afile, "is a file, not a folder"),
+        (afile / "sub", "cannot create the folder"),
+        (tmp_path / "kk", "kinematics.md: cannot write"),
+    ):
+        p = run("kinematics", "--out", str(out))
+        assert p.returncode == 2, p.stderr
+        assert words in p.stderr and "Traceback" not in p.stderr

@@ -142,8 +142,8 @@ class _Operator(_Strict):
 class _Actuators(_Strict):
     ideal: bool = True
     tau_s: NonNeg = 0.02
-    rate_max_rad_per_s: Pos = 20.0
-    accel_max_rad_per_s2: Pos = 500.0
+    rate_max_rad_per_s: Pos | None = None  # default: the robot file's [limits]
+    accel_max_rad_per_s2: Pos | None = None
     kp_per_s: Pos = 60.0
     encoder_counts: Annotated[int, Field(ge=4, le=2**30)] | None = None  # default: robot file
     wrap_pi: bool = True  # servo error modulo π (φ and φ + π are one steering setting)
@@ -392,8 +392,12 @@ def _build(
     robot = Robot(
         dataclasses.replace(
             robot.params,
-            steering_rate_max=a.rate_max_rad_per_s,
-            steering_accel_max=a.accel_max_rad_per_s2,
+            steering_rate_max=robot.params.steering_rate_max
+            if a.rate_max_rad_per_s is None
+            else a.rate_max_rad_per_s,
+            steering_accel_max=robot.params.steering_accel_max
+            if a.accel_max_rad_per_s2 is None
+            else a.accel_max_rad_per_s2,
             sensors=sensors,
         )
     )

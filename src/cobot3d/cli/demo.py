@@ -15,6 +15,8 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
+from cobot3d.cli.outputs import prepare_out
+from cobot3d.errors import ConfigError
 from cobot3d.robot import Robot
 
 __all__ = ["run_demo"]
@@ -22,6 +24,7 @@ __all__ = ["run_demo"]
 
 def run_demo(robot: Robot, out: Path, speed: float = 0.075, samples: int = 13) -> Path:
     """Print the kinematics at home and along the thesis's XY circle; write kinematics.md."""
+    prepare_out(out)  # a bad --out is one line, before anything runs
     console = Console(width=150)
     lines: list[str] = [f"# cobot3d demo — {robot.params.name}", ""]
 
@@ -77,9 +80,13 @@ def run_demo(robot: Robot, out: Path, speed: float = 0.075, samples: int = 13) -
         "rounding level show the three wheels share one rotation axis all the way round.",
         "",
     ]
-    out.mkdir(parents=True, exist_ok=True)
     report = out / "kinematics.md"
-    report.write_text("\n".join(lines), encoding="utf-8")
+    tmp = out / ".kinematics.md.tmp"
+    try:  # atomic: a reader never sees half a report
+        tmp.write_text("\n".join(lines), encoding="utf-8")
+        tmp.replace(report)
+    except OSError as exc:
+        raise ConfigError(f"{report}: cannot write ({exc.strerror})") from None
     console.print(f"wrote {report}")
     return report
 

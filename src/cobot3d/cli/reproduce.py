@@ -279,7 +279,8 @@ def _report(sections: list[dict[str, Any]], total: float) -> str:
         "",
         "Every number and figure below was produced by `cobot3d reproduce` running the "
         "scenario files in `scenarios/` (kinematic plant, 1 kHz control). Definitions of "
-        "the metrics: `cobot3d.record.metrics`. Thesis values are quoted from SPEC §6.",
+        "the metrics: `cobot3d.record.metrics`. Thesis values are quoted from the "
+        "dissertation (chapters 5 and 6).",
         "",
         f"Total wall time: {total:.1f} s.",
         "",
