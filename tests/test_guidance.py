@@ -224,7 +224,8 @@ def test_guide_turns_a_direction_into_a_stop_along_its_boundary():
     """At the elbow stop (θ3 = 88°, on it) a commanded direction straight outward is
     turned so that it no longer enters the stop; at the margin's edge it is untouched;
     straight into the stop with nothing else left, the law holds."""
-    from cobot3d.control.laws import Gains, TangentController, _jr_inverse_transpose
+    from cobot3d.control.laws import Gains, TangentController
+    from cobot3d.kinematics.joint import ik_jacobian
     from cobot3d.kinematics.reach import Reach, branch_of
     from cobot3d.paths import Line
     from cobot3d.robot import Robot
@@ -237,8 +238,7 @@ def test_guide_turns_a_direction_into_a_stop_along_its_boundary():
 
     def grad_R(theta, j):
         g = reach.gradients(*theta, branch_of(theta[2]))[j]
-        inv = _jr_inverse_transpose(L1, L2, *theta)
-        return np.array(inv) @ np.array(g)
+        return ik_jacobian(L1, L2, np.array(theta)).T @ np.array(g)  # J_Jᵀ ∇_θ c
 
     on_stop = (0.1, 0.2, math.radians(88.0))
     out = -grad_R(on_stop, 6)  # ∇c of the stretch stop points inward: −∇ points out

@@ -35,6 +35,7 @@ from typing import NamedTuple
 
 from cobot3d._backend import MATH
 from cobot3d.kinematics.chain import constants, rates_core, steering_core
+from cobot3d.kinematics.joint import ik_derivatives_core
 from cobot3d.kinematics.reach import Reach, branch_of
 from cobot3d.paths.base import Path
 from cobot3d.paths.tracking import PathTracker, TrackState
@@ -327,18 +328,18 @@ class _PathFollower:
         sgn = 1.0 if vx * travel[0] + vy * travel[1] + vz * travel[2] >= 0 else -1.0
         bits = 0
         changed = False
-        inv = _jr_inverse_transpose(self.L1, self.L2, t1, t2, t3)
-        if inv is None:
+        try:  # J_J = J_R⁻¹ (row-major); singular only at full stretch or on the x axis
+            a, b, c, d, e, f, p, q, r = ik_derivatives_core(
+                MATH, self.L1, self.L2, t1, t2, t3, hessians=False
+            )
+        except ZeroDivisionError:
             return v, 0, False
         for bit, value, margin, (g1, g2, g3) in near:
             bits |= bit
-            # ∇_R c = J_R⁻ᵀ ∇_θ c
-            (a, b, c), (d, e, f), (p, q, r) = inv
-            gx, gy, gz = (
-                a * g1 + b * g2 + c * g3,
-                d * g1 + e * g2 + f * g3,
-                p * g1 + q * g2 + r * g3,
-            )
+            # ∇_R c = J_Jᵀ ∇_θ c
+            gx = a * g1 + d * g2 + p * g3
+            gy = b * g1 + e * g2 + q * g3
+            gz = c * g1 + f * g2 + r * g3
             gn = gx * gx + gy * gy + gz * gz
             if gn <= 0.0:
                 continue
@@ -370,36 +371,6 @@ def _arrived(measured: Vec3, commanded: Vec3) -> bool:
         if abs(e) > ARRIVED:
             return False
     return True
-
-
-def _jr_inverse_transpose(
-    L1: float, L2: float, t1: float, t2: float, t3: float
-) -> tuple[Vec3, Vec3, Vec3] | None:
-    """J_R(θ)⁻ᵀ (rows), J_R = ∂R/∂θ of FK (4.5), by cofactors; None where J_R is singular
-    (full stretch / folded: cos θ3 = 0; the x axis: w = 0)."""
-    s1, c1, s2, c2 = math.sin(t1), math.cos(t1), math.sin(t2), math.cos(t2)
-    s23, c23 = math.sin(t2 + t3), math.cos(t2 + t3)
-    w = L2 * s23 + L1 * c2
-    dx2, dx3 = -L2 * s23 - L1 * c2, -L2 * s23
-    dw2, dw3 = L2 * c23 - L1 * s2, L2 * c23
-    # columns of J_R: ∂R/∂θ1 = (0, c1 w, −s1 w), ∂R/∂θj = (dx_j, s1 dw_j, c1 dw_j)
-    a = (0.0, c1 * w, -s1 * w)
-    b = (dx2, s1 * dw2, c1 * dw2)
-    c = (dx3, s1 * dw3, c1 * dw3)
-    det = a[0] * (b[1] * c[2] - b[2] * c[1]) - b[0] * (a[1] * c[2] - a[2] * c[1])
-    det += c[0] * (a[1] * b[2] - a[2] * b[1])
-    if abs(det) < 1e-12:
-        return None
-    # rows of J⁻¹ are (b×c, c×a, a×b)/det, so J⁻ᵀ has those as columns
-    bc = ((b[1] * c[2] - b[2] * c[1]), (b[2] * c[0] - b[0] * c[2]), (b[0] * c[1] - b[1] * c[0]))
-    ca = ((c[1] * a[2] - c[2] * a[1]), (c[2] * a[0] - c[0] * a[2]), (c[0] * a[1] - c[1] * a[0]))
-    ab = ((a[1] * b[2] - a[2] * b[1]), (a[2] * b[0] - a[0] * b[2]), (a[0] * b[1] - a[1] * b[0]))
-    inv = 1.0 / det
-    return (
-        (bc[0] * inv, ca[0] * inv, ab[0] * inv),
-        (bc[1] * inv, ca[1] * inv, ab[1] * inv),
-        (bc[2] * inv, ca[2] * inv, ab[2] * inv),
-    )
 
 
 class TangentController(_PathFollower):
