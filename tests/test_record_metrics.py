@@ -68,7 +68,11 @@ def test_simulated_log_metrics_have_the_contract_keys(run):
         assert set(m[key]) == {"20mm", "5mm", "1mm"}
     assert set(m["error_after_convergence_mm"]) == {"min", "p5", "median", "p95", "max", "rms"}
     assert set(m["guide_error_mm"]) == {"min", "p5", "median", "p95", "max", "rms"}
-    assert m["by_mode"] == {"PATH": {"rows": 8000, "seconds": pytest.approx(8.0)}}
+    assert set(m["by_mode"]) == {"PATH"}
+    path = m["by_mode"]["PATH"]
+    assert path["rows"] == 8000 and path["seconds"] == pytest.approx(8.0)
+    # a path-only run: the path mode's guide error is the run's
+    assert path["guide_error_mm"] == m["guide_error_mm"]
     assert m["events"]["START"] == 1 and m["events"]["WATCHDOG"] == 0
     assert {"steering_cmd", "steering_meas", "steering_true"} <= set(m)
     json.dumps(m)  # JSON-ready
@@ -178,9 +182,9 @@ def test_events_counted_by_name_and_time_by_mode():
     assert m["events"]["START"] == 1 and m["events"]["WATCHDOG"] == 2
     assert m["events"]["SAFE_STATE"] == 1 and m["events"]["kind_99"] == 1
     assert m["events"]["PATH_END"] == 0 and set(k.name for k in EventKind) <= set(m["events"])
-    assert m["by_mode"] == {
-        "PATH": {"rows": 7, "seconds": pytest.approx(0.7)},
-        "SAFE": {"rows": 3, "seconds": pytest.approx(0.3)},
+    assert {k: (v["rows"], v["seconds"]) for k, v in m["by_mode"].items()} == {
+        "PATH": (7, pytest.approx(0.7)),
+        "SAFE": (3, pytest.approx(0.3)),
     }
 
 

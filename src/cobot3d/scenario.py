@@ -28,7 +28,22 @@ from cobot3d.paths.workspace import check_in_workspace, singular_distances
 from cobot3d.robot import Robot
 from cobot3d.sim.actuators import SteeringMotors
 from cobot3d.sim.operator import ForceOperator, PushWander, SpeedProfile
+from cobot3d.control.modes import ModeSpec
+from cobot3d.paths.surfaces import (
+    Ball,
+    Box,
+    Cylinder,
+    HalfSpaces,
+    ImplicitSurface,
+    Plane,
+    Region,
+    SampledSurface,
+    SphereSurface,
+    Surface,
+)
+from cobot3d.sim.person import PRESETS, ArmImpedance, Person
 from cobot3d.sim.runner import DynamicConfig, Simulation
+from cobot3d.sim.sensors import ForceSensor
 
 __all__ = [
     "Scenario",
@@ -181,6 +196,113 @@ class _Thesis(_Strict):
     iac_near_minus_one: str | None = None
 
 
+class _Human(_Strict):
+    """The person at the handle (``cobot3d.sim.person``): a preset and overrides."""
+
+    preset: Literal["gentle", "firm", "careless"] = "firm"
+    intent: Literal["guide", "goal", "waypoints"] = "guide"
+    points_mm: list[Vec] = []  # the goal (one point) or the waypoints
+    speed_mm_per_s: Pos | None = None  # default: the preset's
+    mass_kg: NonNeg | None = None
+    damping_n_s_per_m: Pos | None = None
+    stiffness_n_per_m: Pos | None = None
+    reaction_delay_s: Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)] | None = None
+    force_noise_n: NonNeg | None = None
+    sideways: NonNeg | None = None  # σ of the sideways push (relative to the wanted speed)
+    force_max_n: Pos | None = None
+    seed: int | None = None  # default: operator.seed
+
+
+class _ForceSensor(_Strict):
+    """The handle's force sensor (``cobot3d.sim.sensors``) and the estimator's filter."""
+
+    bias_n: Vec = [0.0, 0.0, 0.0]
+    drift_n_per_s: Vec = [0.0, 0.0, 0.0]
+    noise_n: NonNeg = 0.0
+    saturation_n: Pos | None = None
+    rate_hz: Pos = 1000.0
+    seed: int = 0
+    filter_hz: NonNeg = 0.0  # the estimator's first-order filter (0: none)
+
+
+class _PlaneSurface(_Strict):
+    type: Literal["plane"]
+    point_mm: Vec
+    normal: Vec
+
+
+class _SphereSurface(_Strict):
+    type: Literal["sphere"]
+    centre_mm: Vec
+    radius_mm: Pos
+
+
+class _CylinderSurface(_Strict):
+    type: Literal["cylinder"]
+    point_mm: Vec
+    axis: Vec
+    radius_mm: Pos
+
+
+class _ImplicitSurface(_Strict):
+    type: Literal["implicit"]
+    expression: str  # f(x, y, z) with x, y, z in mm; the surface is f = 0
+
+
+class _SampledSurface(_Strict):
+    type: Literal["sampled"]
+    file: str  # .npz with ``values`` (nx, ny, nz), ``origin_mm`` (3), ``spacing_mm``
+
+
+_AnySurface = Annotated[
+    _PlaneSurface | _SphereSurface | _CylinderSurface | _ImplicitSurface | _SampledSurface,
+    Field(discriminator="type"),
+]
+
+
+class _BoxRegion(_Strict):
+    type: Literal["box"]
+    low_mm: Vec
+    high_mm: Vec
+
+
+class _BallRegion(_Strict):
+    type: Literal["ball"]
+    centre_mm: Vec
+    radius_mm: Pos
+
+
+class _HalfSpace(_Strict):
+    point_mm: Vec
+    normal: Vec  # outward
+
+
+class _HalfSpacesRegion(_Strict):
+    type: Literal["halfspaces"]
+    planes: Annotated[list[_HalfSpace], Field(min_length=1)]
+
+
+_AnyRegion = Annotated[
+    _BoxRegion | _BallRegion | _HalfSpacesRegion, Field(discriminator="type")
+]
+
+
+class _ModeEntry(_Strict):
+    """One entry of ``[[modes]]`` (``cobot3d.control.modes``)."""
+
+    mode: Literal["path", "free", "surface", "wall", "lock"]
+    name: str = ""
+    at_s: NonNeg | None = None
+    on_guide_mm: NonNeg | None = None
+    force_above_n: NonNeg | None = None
+    path_end: bool = False
+    caster_length_mm: Pos | None = None
+    apparent_mass_kg: Pos | None = None
+    surface: _AnySurface | None = None
+    region: _AnyRegion | None = None
+    wall_margin_mm: Pos = 10.0
+
+
 def _run_name(v: str) -> str:
     if not re.match(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$", v) or v.endswith(".incomplete"):
         raise ValueError(
@@ -202,6 +324,9 @@ class _ScenarioFile(_Strict):
     plant: _Plant = _Plant()
     run: _Run
     thesis: _Thesis = _Thesis()
+    human: _Human | None = None
+    force_sensor: _ForceSensor | None = None
+    modes: list[_ModeEntry] = []
 
 
 class Scenario:
@@ -476,11 +601,140 @@ def _build(
         )
     except ValueError as exc:
         raise ConfigError(f"{path}: {exc}") from None
+    extras = _build_extras(raw, where, path)
+    if extras:
+        sim = dataclasses.replace(sim, **extras)
     sc = Scenario(raw.name, raw.title, sim, raw.thesis.model_dump(), path)
     sc.resolved = resolved
     sc.robot_toml = robot_toml
     sc.warnings = warnings
     return sc
+
+
+def _build_person(h: _Human, o: _Operator) -> Person:
+    """The [human] section: its preset, with the run's push timing and the overrides."""
+    base = PRESETS[h.preset]
+    imp = base.impedance
+    return dataclasses.replace(
+        base,
+        speed=SpeedProfile(
+            base.speed.speed if h.speed_mm_per_s is None else h.speed_mm_per_s * 1e-3,
+            o.start_s,
+            o.ramp_s,
+            base.speed.variation,
+            base.speed.period,
+        ),
+        intent=h.intent,
+        points=tuple(_mm(q) for q in h.points_mm),
+        impedance=ArmImpedance(
+            imp.mass if h.mass_kg is None else h.mass_kg,
+            imp.damping if h.damping_n_s_per_m is None else h.damping_n_s_per_m,
+            imp.stiffness if h.stiffness_n_per_m is None else h.stiffness_n_per_m,
+        ),
+        reaction_delay=base.reaction_delay if h.reaction_delay_s is None else h.reaction_delay_s,
+        force_noise=base.force_noise if h.force_noise_n is None else h.force_noise_n,
+        sideways=dataclasses.replace(
+            base.sideways,
+            sigma=base.sideways.sigma if h.sideways is None else h.sideways,
+            seed=o.seed,
+        ),
+        force_max=base.force_max if h.force_max_n is None else h.force_max_n,
+        seed=o.seed if h.seed is None else h.seed,
+    )
+
+
+def _build_surface(g: Any, source: FilePath | None) -> Surface:
+    if g.type == "plane":
+        return Plane(_mm(g.point_mm), g.normal)
+    if g.type == "sphere":
+        return SphereSurface(_mm(g.centre_mm), g.radius_mm * 1e-3)
+    if g.type == "cylinder":
+        return Cylinder(_mm(g.point_mm), g.axis, g.radius_mm * 1e-3)
+    if g.type == "implicit":
+        return ImplicitSurface(g.expression)
+    import numpy as np
+
+    f = FilePath(g.file)
+    if not f.is_absolute() and source is not None:
+        f = source.parent / f
+    try:
+        with np.load(f) as data:
+            values, origin, spacing = data["values"], data["origin_mm"], data["spacing_mm"]
+            spacing_mm: Any = spacing.tolist() if spacing.ndim else float(spacing)
+            return SampledSurface(values, origin.tolist(), spacing_mm)
+    except (OSError, KeyError, ValueError) as exc:
+        raise ValueError(
+            f"file = {g.file!r}: cannot read a sampled field from {f} ({exc}; it needs "
+            "arrays values (nx, ny, nz), origin_mm (3) and spacing_mm)"
+        ) from None
+
+
+def _build_region(g: Any) -> Region:
+    if g.type == "box":
+        return Box(_mm(g.low_mm), _mm(g.high_mm))
+    if g.type == "ball":
+        return Ball(_mm(g.centre_mm), g.radius_mm * 1e-3)
+    return HalfSpaces([(_mm(q.point_mm), q.normal) for q in g.planes])
+
+
+def _build_extras(
+    raw: _ScenarioFile, where: Callable[[str], str], source: FilePath | None
+) -> dict[str, Any]:
+    """The [human], [force_sensor] and [[modes]] sections as Simulation fields."""
+    out: dict[str, Any] = {}
+    key = "human"
+    try:
+        if raw.human is not None:
+            out["person"] = _build_person(raw.human, raw.operator)
+        key = "force_sensor"
+        fs = raw.force_sensor
+        if fs is not None:
+            out["force_sensor"] = ForceSensor(
+                (fs.bias_n[0], fs.bias_n[1], fs.bias_n[2]),
+                (fs.drift_n_per_s[0], fs.drift_n_per_s[1], fs.drift_n_per_s[2]),
+                fs.noise_n,
+                math.inf if fs.saturation_n is None else fs.saturation_n,
+                fs.rate_hz,
+                fs.seed,
+            )
+            out["force_filter_hz"] = fs.filter_hz
+        specs = []
+        for i, m in enumerate(raw.modes):
+            key = f"modes[{i}]"
+            if m.mode == "surface" and m.surface is None:
+                raise ValueError("mode = 'surface' needs a surface = {type = ...} table")
+            if m.mode == "wall" and m.region is None:
+                raise ValueError("mode = 'wall' needs a region = {type = ...} table")
+            if i and sum(
+                x is not None for x in (m.at_s, m.on_guide_mm, m.force_above_n)
+            ) + bool(m.path_end) != 1:
+                raise ValueError(
+                    "give exactly one trigger: at_s, on_guide_mm, force_above_n or path_end"
+                )
+            if i == 0 and (m.at_s or m.on_guide_mm or m.force_above_n or m.path_end):
+                raise ValueError("the first mode starts the run: it takes no trigger")
+            if m.caster_length_mm is not None and m.apparent_mass_kg is not None:
+                raise ValueError("give caster_length_mm or apparent_mass_kg, not both")
+            specs.append(
+                ModeSpec(
+                    m.mode,
+                    m.name,
+                    m.at_s,
+                    None if m.on_guide_mm is None else m.on_guide_mm * 1e-3,
+                    m.force_above_n,
+                    m.path_end,
+                    None if m.caster_length_mm is None else m.caster_length_mm * 1e-3,
+                    m.apparent_mass_kg,
+                    None if m.surface is None else _build_surface(m.surface, source),
+                    None if m.region is None else _build_region(m.region),
+                    m.wall_margin_mm * 1e-3,
+                )
+            )
+        if specs:
+            out["modes"] = tuple(specs)
+    except ValueError as exc:  # InputError too
+        raise ConfigError(f"{where(key)}: {key}: {exc}", key) from None
+    return out
 
 
 _SINGULAR_SETS = {

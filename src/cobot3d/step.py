@@ -92,6 +92,8 @@ class ControlCycle:
         self._contact_truth = 0
         self._branch_truth: int | None = None
         self._append = recorder.append
+        #: the law is a :class:`~cobot3d.control.modes.ModeSwitcher` (a schedule of modes)
+        self._switching = hasattr(law, "entries")
         self.last_sample: RawSample | None = None
         self.last_applied: SteeringCommand | None = None
         self.cycles = 0  #: periods elapsed (the last period's index + 1; missed ones count)
@@ -136,7 +138,10 @@ class ControlCycle:
         if self.watchdog is not None:
             self.watchdog.rearm()
         est = self._last_est
-        if est is not None:
+        if est is not None and self._switching:  # the active mode starts afresh
+            ls = self._ls
+            self._ls = self.law.enter(ls.entry, est, est.steering, ls.s_p, t)
+        elif est is not None:
             x, y, z = est.position
             path = getattr(self.law, "path", None)
             s_p = self._ls.s_p if path is None else path.closest(x, y, z, self._ls.s_p)
@@ -202,6 +207,24 @@ class ControlCycle:
             kind = EventKind.JOINT_LIMIT if new == Contact.JOINT else EventKind.SINGULAR_APPROACH
             rec.event(t, kind, f"guiding along the stop: {names.lower()} (within the margin)")
 
+    def _mode_event(self, t: float, ls: Any) -> None:
+        """A switch to another entry of the mode schedule."""
+        e = self.law.entries[ls.entry]
+        name = Mode(ls.mode).name.lower()
+        label = f" ({e.name})" if e.name and e.name != name else ""
+        self.recorder.event(t, EventKind.MODE, f"mode {ls.entry}: {name}{label}")
+
+    def request_mode(self, mode: Any) -> int:
+        """Switch to ``mode`` (a :class:`Mode`, its number or name, or a schedule entry's
+        name) at the next period; a run without a mode schedule has only PATH. Returns
+        the schedule entry's index (ValueError: not in the schedule)."""
+        if not self._switching:
+            if (isinstance(mode, str) and mode.upper() == "PATH") or mode == Mode.PATH:
+                return 0
+            raise ValueError(f"mode {mode!r}: this run has no mode schedule (only PATH)")
+        index: int = self.law.request(mode)
+        return index
+
     def _truth_events(self, t: float, truth: Truth) -> None:
         """Events from the simulated arm: a stop touched or left, an elbow branch change."""
         rec = self.recorder
@@ -259,7 +282,7 @@ class ControlCycle:
             if math.isfinite(a1 + a2 + a3 + r1 + r2 + r3):
                 prev = self._ls
                 self._ls = ls
-                mode = Mode.PATH
+                mode = ls.mode
                 # the guide's bookkeeping (direction, near stops, re-acquisitions): events
                 if (
                     ls.direction != prev.direction
@@ -267,6 +290,8 @@ class ControlCycle:
                     or ls.track.reacquired != prev.track.reacquired
                 ):
                     self._guide_events(t, prev, ls)
+                if self._switching and ls.entry != prev.entry:
+                    self._mode_event(t, ls)
             else:  # never sent: the robot locks instead
                 self.rejected += 1
                 why = f"non_finite: the law's command {cmd.steering}, rates {cmd.rates}"

@@ -153,10 +153,14 @@ class WatchdogState(IntEnum):
 
 
 class Mode(IntEnum):
-    """The guidance mode in force (logged every period; more come with the modes issue)."""
+    """The guidance mode in force (logged every period; :mod:`cobot3d.control.modes`)."""
 
-    PATH = 0
-    SAFE = 1
+    PATH = 0  #: follow a path (5.14 / 5.2)
+    SAFE = 1  #: the robot's safe state (the law is not run)
+    FREE = 2  #: free motion: the virtual caster follows the person's force
+    SURFACE = 3  #: glide within a virtual surface
+    WALL = 4  #: free inside a region, guided along its boundary
+    LOCK = 5  #: brake: the wheels maximally inconsistent
 
 
 class EventKind(IntEnum):

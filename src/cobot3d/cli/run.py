@@ -38,8 +38,17 @@ __all__ = ["RunOutcome", "StatusHook", "run_robot", "serve_plant", "watchdog_con
 #: increments its own word, so no later command can hide it.
 _SLOT = struct.Struct("<QQQ")
 _CODES = {"stop": 1, "rearm": 2, "mode": 3, "estop": 4}
-_MODES = ("PATH", "SAFE")
 _WATCHDOG = ("ARMED", "TRIPPED", "DISARMED")
+
+
+def _mode_name(value: float) -> str:
+    """The logged mode's name (``cobot3d.types.Mode``)."""
+    from cobot3d.types import Mode
+
+    try:
+        return Mode(int(value)).name
+    except ValueError:
+        return str(int(value))
 
 #: lateness of the rows the writer process saw last (filled by :class:`_TappedRecorder` in
 #: that process, read by :class:`StatusHook` there): a rolling p99 for the status line
@@ -135,7 +144,7 @@ class StatusHook:
             return
         self._t_status = now
         wd = _WATCHDOG[int(row[ix["watchdog"]]) % 3].lower()
-        mode = _MODES[int(row[ix["mode"]]) % 2].lower()
+        mode = _mode_name(row[ix["mode"]]).lower()
         sys.stderr.write(
             f"\rt {row[ix['t_s']]:7.2f} s  rate {self._rate:6.0f} Hz  "
             f"p99 late {_p99(_LATENESS) * 1e6:6.0f} µs  mode {mode:4s}  "
@@ -154,7 +163,7 @@ class StatusHook:
         state: dict[str, Any] = {
             k: row[i] for i, k in enumerate(self.names) if not k.startswith("sample")
         }
-        state["mode_name"] = _MODES[int(row[ix["mode"]]) % 2]
+        state["mode_name"] = _mode_name(row[ix["mode"]])
         state["watchdog_name"] = _WATCHDOG[int(row[ix["watchdog"]]) % 3]
         state["rate_hz"] = self._rate
         state["lateness_p99_s"] = _p99(_LATENESS)
@@ -164,6 +173,8 @@ class StatusHook:
             code = _CODES.get(cmd.kind, 0)
             if not code or buf is None:
                 continue
+            if cmd.kind == "mode" and cmd.mode is not None:
+                code |= int(cmd.mode) << 8  # the mode rides above the command's code
             if cmd.kind == "estop":
                 self._estops += 1
                 struct.pack_into("<Q", buf, 0, self._estops)
@@ -361,7 +372,7 @@ def _run(
     law = build_law(sim)
     watchdog = Watchdog(watchdog_cfg)
     path = sim.path
-    end = None if path.closed else path.length - 1e-9
+    end = None if path.closed or sim.modes else path.length - 1e-9
 
     def cleanup_slot() -> None:
         nonlocal slot_buf
@@ -412,7 +423,9 @@ def _run(
     try:
         io.activate()
         offsets = io.home()
-        est = EncoderEstimator(params, offsets, period=period)
+        est = EncoderEstimator(
+            params, offsets, period=period, force_cutoff_hz=sim.force_filter_hz
+        )
         cycle = ControlCycle(
             law,
             est,
@@ -461,6 +474,11 @@ def _run(
                             return False
                         if c == _CODES["rearm"]:
                             cycle.rearm(t)
+                        if c & 0xFF == _CODES["mode"]:
+                            try:
+                                cycle.request_mode(c >> 8)
+                            except ValueError as exc:
+                                recorder.event(t, EventKind.MODE, f"mode request refused: {exc}")
             return True
 
         loop.run(body, duration=duration, should_stop=lambda: bool(signals))

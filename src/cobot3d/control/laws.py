@@ -1,4 +1,4 @@
-"""The controllers of chapter 5 (SPEC §5). Pure: state in, (state, command) out.
+"""The controllers of chapter 5 (docs/controllers.md). Pure: state in, (state, command) out.
 
 Both controllers read the *measured* state — joint angles θ from the encoders, the
 handle's own unit tangent T and speed U — and a virtual path R_p(s), T_p(s), kN_p(s).
@@ -44,12 +44,14 @@ from cobot3d.steering.noslip import project_consistent
 from cobot3d.types import Estimate, Vec3
 
 __all__ = [
+    "ARRIVED",
     "Command",
     "Gains",
     "GeneralController",
     "GeneralState",
     "Guidance",
     "Measurement",
+    "Steering",
     "TangentController",
     "TangentState",
     "update_path_parameter",
@@ -61,7 +63,7 @@ class Gains:
     """Path-following gains in SI: G_R (1/m²) on position error, G_T (1/m) on tangent error.
 
     The thesis prints them without units; mm⁻² and mm⁻¹ follow from dimensions
-    (SPEC §5). Linearised, (5.2) is e'' + G_T e' + G_R e = 0 in arc length.
+    (docs/controllers.md). Linearised, (5.2) is e'' + G_T e' + G_R e = 0 in arc length.
     """
 
     G_R: float
@@ -170,6 +172,7 @@ class TangentState(NamedTuple):
     track: TrackState | None = None  # the path tracker's state
     direction: int = 1  # +1: the handle travels toward increasing s, −1: backward
     near: int = 0  # Contact bits of the stops within the guidance margin
+    mode: int = 0  # Mode.PATH (the field every mode's state has, for the log)
 
 
 class GeneralState(NamedTuple):
@@ -180,6 +183,7 @@ class GeneralState(NamedTuple):
     track: TrackState | None = None
     direction: int = 1
     near: int = 0
+    mode: int = 0  # Mode.PATH
 
 
 def update_path_parameter(path: Path, s_p: float, x: float, y: float, z: float) -> float:
@@ -203,54 +207,27 @@ DIRECTION_THRESHOLD = 0.3
 DIRECTION_SIGMA = 0.01
 
 
-class _PathFollower:
-    """Common part: gains, path, tracker, the robot's scalar kernel, the control period."""
+class Steering:
+    """What every guidance law shares: the robot's scalar chain kernel (the direction →
+    steering map of Fig. 5.6), the control period, and the reachable set it guides within
+    (:meth:`guide`, the arm's stops within ``limit_margin_deg``). The path laws and the
+    cobot modes (:mod:`cobot3d.control.modes`) build on it."""
 
-    __slots__ = (
-        "L1",
-        "L2",
-        "_clear",
-        "_follow",
-        "_gr",
-        "_gt",
-        "_margin",
-        "_rates",
-        "_steer",
-        "dt",
-        "gains",
-        "guidance",
-        "kernel",
-        "path",
-        "reach",
-        "tracker",
-    )
+    __slots__ = ("L1", "L2", "_clear", "_margin", "_rates", "_steer", "dt", "kernel", "reach")
 
     def __init__(
-        self,
-        robot: Robot,
-        path: Path,
-        gains: Gains,
-        dt: float,
-        guidance: Guidance | None = None,
-        reach: Reach | None = None,
+        self, robot: Robot, dt: float, limit_margin_deg: float = 5.0, reach: Reach | None = None
     ) -> None:
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt = {dt!r}: the control period must be > 0 s")
-        g = Guidance() if guidance is None else guidance
         self.kernel: ChainKernel = robot.kernel
-        self.path = path
-        self.gains = gains
-        self.guidance = g
-        self._gr, self._gt = gains.G_R, gains.G_T
         self.dt = dt
         self.L1, self.L2 = robot.params.L1, robot.params.L2
         k = constants(robot.params)
         # the scalar cores bound to this robot (functools.partial: no wrapper overhead)
         self._steer = partial(steering_core, MATH, k)
         self._rates = partial(rates_core, MATH, k)
-        self.tracker = PathTracker(path, g.path_parameter, g.reacquire_distance)
-        self._follow = g.direction == "follow"
-        self._margin = math.radians(g.limit_margin_deg)
+        self._margin = math.radians(limit_margin_deg)
         #: the reachable set the law guides within (its stops: the plant's); None when
         #: the guidance margin is 0
         self.reach: Reach | None = None
@@ -265,38 +242,6 @@ class _PathFollower:
                 # near() looks at w below axis_margin + margin (L1 + 2 L2): stay above
                 w = self.reach.axis_margin + m * (self.L1 + 2.0 * self.L2)
                 self._clear = (l1 + m, h1 - m, l2 + m, h2 - m, l3 + m, h3 - m, w * w)
-
-    def start_track(self, s_p: float) -> TrackState:
-        """The tracker's state at ``s_p``."""
-        return self.tracker.start(self.path.wrap(s_p))
-
-    def reference(
-        self,
-        track: TrackState | None,
-        s_p: float,
-        direction: int,
-        meas: Measured,
-        commanded: Vec3,
-    ) -> tuple[TrackState, tuple[float, ...], int]:
-        """(the tracker's state updated, the path evaluated at its s_p, the direction of
-        travel along the path). The direction changes only when the handle moves on
-        consistent wheels that have reached the last command ``commanded`` (the handle's
-        direction is then the commanded one, ±; while the wheels slew the creeping
-        handle's direction says nothing about where the person pushes)."""
-        x, y, z = meas.position
-        if track is None:
-            track = self.start_track(s_p)
-        track, ev = self.tracker.update(track, x, y, z)
-        # decided only from a trustworthy estimate: the handle moving on consistent
-        # wheels (while the wheels slew, σ is large, the handle creeps and the sign of
-        # its tiny velocity along the momentary axis says nothing about the person)
-        if self._follow and meas.moving and meas.sigma < DIRECTION_SIGMA:
-            Tx, Ty, Tz = meas.tangent
-            d = Tx * ev[3] + Ty * ev[4] + Tz * ev[5]
-            new = -1 if d < -DIRECTION_THRESHOLD else 1 if d > DIRECTION_THRESHOLD else direction
-            if new != direction and _arrived(meas.steering, commanded):
-                direction = new
-        return track, ev, direction
 
     def clear(self, t1: float, t2: float, t3: float, y: float, z: float) -> bool:
         """θ (and the handle's y, z) well inside the reachable set: no stop within the
@@ -356,6 +301,62 @@ class _PathFollower:
         if n < 0.1:
             return v, bits, True
         return (vx / n, vy / n, vz / n), bits, False
+
+
+class _PathFollower(Steering):
+    """Common part of the path laws: gains, path, tracker, direction of travel."""
+
+    __slots__ = ("_follow", "_gr", "_gt", "gains", "guidance", "path", "tracker")
+
+    def __init__(
+        self,
+        robot: Robot,
+        path: Path,
+        gains: Gains,
+        dt: float,
+        guidance: Guidance | None = None,
+        reach: Reach | None = None,
+    ) -> None:
+        g = Guidance() if guidance is None else guidance
+        super().__init__(robot, dt, g.limit_margin_deg, reach)
+        self.path = path
+        self.gains = gains
+        self.guidance = g
+        self._gr, self._gt = gains.G_R, gains.G_T
+        self.tracker = PathTracker(path, g.path_parameter, g.reacquire_distance)
+        self._follow = g.direction == "follow"
+
+    def start_track(self, s_p: float) -> TrackState:
+        """The tracker's state at ``s_p``."""
+        return self.tracker.start(self.path.wrap(s_p))
+
+    def reference(
+        self,
+        track: TrackState | None,
+        s_p: float,
+        direction: int,
+        meas: Measured,
+        commanded: Vec3,
+    ) -> tuple[TrackState, tuple[float, ...], int]:
+        """(the tracker's state updated, the path evaluated at its s_p, the direction of
+        travel along the path). The direction changes only when the handle moves on
+        consistent wheels that have reached the last command ``commanded`` (the handle's
+        direction is then the commanded one, ±; while the wheels slew the creeping
+        handle's direction says nothing about where the person pushes)."""
+        x, y, z = meas.position
+        if track is None:
+            track = self.start_track(s_p)
+        track, ev = self.tracker.update(track, x, y, z)
+        # decided only from a trustworthy estimate: the handle moving on consistent
+        # wheels (while the wheels slew, σ is large, the handle creeps and the sign of
+        # its tiny velocity along the momentary axis says nothing about the person)
+        if self._follow and meas.moving and meas.sigma < DIRECTION_SIGMA:
+            Tx, Ty, Tz = meas.tangent
+            d = Tx * ev[3] + Ty * ev[4] + Tz * ev[5]
+            new = -1 if d < -DIRECTION_THRESHOLD else 1 if d > DIRECTION_THRESHOLD else direction
+            if new != direction and _arrived(meas.steering, commanded):
+                direction = new
+        return track, ev, direction
 
 
 #: the wheels have reached a command when each is within this of it, modulo π (rad)
@@ -497,7 +498,8 @@ class GeneralController(_PathFollower):
         self.integrator = integrator
 
     def initial_state(self, meas: Measured, s_p: float) -> GeneralState:
-        """Start at ``s_p`` with the wheels aligned to the path tangent there (SPEC §6)."""
+        """Start at ``s_p`` with the wheels aligned to the path tangent there (thesis §6.3;
+        docs/controllers.md)."""
         s_p = self.path.wrap(s_p)
         tx, ty, tz = self.path.evaluate(s_p)[3:6]
         t1, t2, t3 = meas.theta

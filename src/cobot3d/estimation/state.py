@@ -45,6 +45,7 @@ class EstimatorState(NamedTuple):
     velocity: Vec3  # low-passed handle velocity V̂ (m/s)
     tangent: Vec3  # last valid unit tangent
     t: float = math.nan  # the previous sample's timestamp (s)
+    force: Vec3 | None = None  # the low-passed handle force in {B} (N; None: not yet)
 
 
 class EncoderEstimator:
@@ -55,6 +56,7 @@ class EncoderEstimator:
         "L1",
         "L2",
         "_dt_a",
+        "_fa",
         "_jc",
         "_jd",
         "_jo",
@@ -65,6 +67,7 @@ class EncoderEstimator:
         "_so",
         "_sq",
         "_tare",
+        "force_cutoff_hz",
         "params",
         "rest_speed",
         "tau_v",
@@ -77,9 +80,16 @@ class EncoderEstimator:
         tau_v: float = 0.005,
         rest_speed: float | None = None,
         period: float = 1e-3,
+        force_cutoff_hz: float = 0.0,
     ) -> None:
         if not (math.isfinite(tau_v) and tau_v > 0):
             raise ValueError(f"tau_v = {tau_v!r}: must be > 0 s")
+        if not (math.isfinite(force_cutoff_hz) and force_cutoff_hz >= 0):
+            raise ValueError(f"force_cutoff_hz = {force_cutoff_hz!r}: must be >= 0 (0: no filter)")
+        #: the force filter: first order, cutoff f_c; its gain 1 − exp(−2π f_c T) at the
+        #: nominal period (0: the reading unfiltered)
+        self.force_cutoff_hz = force_cutoff_hz
+        self._fa = 1.0 - math.exp(-2.0 * math.pi * force_cutoff_hz * period)
         se = params.sensors
         self.params = params
         self.L1, self.L2 = params.L1, params.L2
@@ -175,6 +185,17 @@ class EncoderEstimator:
             if fx != 0.0 or fy != 0.0 or fz != 0.0
             else (0.0, 0.0, 0.0)
         )
+        fa = self._fa
+        if fa:  # the sensor's filter, in {B}
+            pf = state.force
+            if pf is not None:
+                force = (
+                    pf[0] + fa * (force[0] - pf[0]),
+                    pf[1] + fa * (force[1] - pf[1]),
+                    pf[2] + fa * (force[2] - pf[2]),
+                )
+            est = Estimate(sample.t, theta, R, phi, tangent, speed, moving, force, m.sigma, -m.det)
+            return EstimatorState(R, (vx, vy, vz), tangent, sample.t, force), est
         est = Estimate(sample.t, theta, R, phi, tangent, speed, moving, force, m.sigma, -m.det)
         return EstimatorState(R, (vx, vy, vz), tangent, sample.t), est
 

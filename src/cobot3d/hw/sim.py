@@ -54,8 +54,15 @@ class SimRobotIO:
         steering0: Vec3,
         tangent0: Vec3,
         power_on_counts: tuple[int, int, int] = (0, 0, 0),
+        force_sensor: Any = None,
     ) -> None:
         self.plant, self.human, self.timing = plant, human, timing
+        #: the force sensor's model (``cobot3d.sim.sensors.ForceSensorModel``: bias,
+        #: drift, noise, saturation, rate) or None (the plant's exact reading)
+        self.force_sensor = force_sensor
+        #: the person sees the whole handle (``act(t, truth, orientation)``, e.g.
+        #: ``cobot3d.sim.person.HumanModel``) rather than its speed alone
+        self._sees = hasattr(human, "act")
         self.theta0, self.steering0, self.tangent0 = theta0, steering0, tangent0
         self.power_on_counts = power_on_counts
         p = plant.params
@@ -78,6 +85,8 @@ class SimRobotIO:
         self._safe = SafeState.NONE
         self._last = SteeringCommand(self.steering0, ZERO3)
         self.human.reset()
+        if self.force_sensor is not None:
+            self.force_sensor.reset()
 
     def activate(self) -> None:
         """Enable the (simulated) steering drives."""
@@ -105,6 +114,9 @@ class SimRobotIO:
         s: RawSample = self.plant.observe(
             x, self._cycles * self.timing.control_period, self._cycles, self.power_on_counts
         )
+        fs = self.force_sensor
+        if fs is not None:
+            s = s._replace(force_L2=fs.read(s.t, s.force_L2))
         status = 0 if self._safe == SafeState.NONE else int(SampleStatus.SAFE_STATE)
         if not self._homed:
             status |= int(SampleStatus.NOT_HOMED)
@@ -156,7 +168,11 @@ class SimRobotIO:
         self._last = applied
         x = self._x
         t = self._cycles * self.timing.control_period
-        human: HumanInput = self.human.input(t, x.speed, x.tangent)
+        human: HumanInput = (
+            self.human.act(t, self.plant.truth(x), x.tangent)
+            if self._sees
+            else self.human.input(t, x.speed, x.tangent)
+        )
         n, h, step = self.timing.physics_substeps, self.timing.physics_step, self.plant.step
         if n == 1:
             x = step(x, applied, human, h)

@@ -25,10 +25,15 @@ Definitions (all from the logged run, none assumed):
   mm for §6.3, 11 mm for §6.4), or 5 mm where the thesis reports none; ``on_path_s`` is
   the first such time after the operator starts pushing;
 * error band after convergence: statistics of e over [on_path_s + 1 s, end] (from
-  on_path_s if the run ends within that second); ``guide_error_mm`` are the same
+  on_path_s if the run ends within that second); ``guide_error_mm``: the distance to
+  the guide in force (the path's global distance, a surface's, a wall's penetration) over
+  the rows in guided modes (path, surface, wall) from each guided stretch's first row
+  within the threshold on — null for a run without guided time. Formerly: the same
   statistics of ``guide_error_m`` over the same window (None without the column or the
   window);
-* ``by_mode``: rows and seconds spent in each :class:`cobot3d.types.Mode` (by name);
+* ``by_mode``: rows and seconds spent in each :class:`cobot3d.types.Mode` (by name),
+  with each guided mode's own ``guide_error_mm``, free mode's ``apparent_mass_kg``
+  (qᵀ M q, q = J_J T) and lock's ``holding_force_n`` (:func:`holding_forces`);
   ``events``: how many of each :class:`cobot3d.types.EventKind` the log holds (by name,
   every kind listed);
 * i_ac: fraction of samples with |i_ac + 1| ≤ 0.05 (the thesis's "i_ac ≈ −1"), for the
@@ -47,8 +52,9 @@ from __future__ import annotations
 import functools
 import math
 import os
+import re
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path as FilePath
 from typing import Any
@@ -305,6 +311,155 @@ def _by_mode(log: RunLog, dt: float) -> dict[str, dict[str, float | int]]:
     return out
 
 
+#: the modes whose guide error counts (a wall's is its penetration)
+GUIDED = (Mode.PATH, Mode.SURFACE, Mode.WALL)
+_MODE_EVENT = re.compile(r"^mode (\d+): ")
+
+
+def mode_entries(log: RunLog) -> NDArray[np.int64]:
+    """The schedule entry in force at each row, from the log's MODE events ("mode i: …";
+    entry 0 from the start)."""
+    t = np.asarray(log["t_s"], dtype=np.float64)
+    entry = np.zeros(t.size, dtype=np.int64)
+    for ev in log.events:
+        m = _MODE_EVENT.match(ev.message) if ev.kind == EventKind.MODE else None
+        if m:
+            entry[t >= ev.t_s - 1e-12] = int(m.group(1))
+    return entry
+
+
+def _positions(log: RunLog) -> F64:
+    key = "position_true_m" if "position_true_m" in log else "position_m"
+    return np.asarray(log[key], dtype=np.float64)
+
+
+def guide_error_series(
+    log: RunLog, path: Path | None, modes: Sequence[Any] | None, path_error_m: F64 | None
+) -> F64:
+    """The distance (m) to the guide in force at each row — the path's global distance, a
+    surface's |d|, a wall's penetration — and NaN in free and lock modes and in a safe
+    state. ``modes``: the run's schedule (objects with ``mode`` and ``guide``; None: the
+    path alone); ``path_error_m`` the path error series if already computed."""
+    mode = np.asarray(log["mode"]).astype(np.int64) if "mode" in log else None
+    n = len(log)
+    e = np.full(n, np.nan)
+    if not modes:
+        if path_error_m is not None:
+            e[:] = path_error_m
+        elif path is not None:
+            e[:] = path_error(log, path)
+        elif "guide_error_m" in log:
+            e[:] = np.asarray(log["guide_error_m"])
+        if mode is not None:
+            e[mode != Mode.PATH] = np.nan
+        return e
+    entry = mode_entries(log)
+    pos = _positions(log)
+    for i, spec in enumerate(modes):
+        rows = entry == i
+        if not rows.any():
+            continue
+        if spec.mode == "path":
+            if path_error_m is not None:
+                e[rows] = path_error_m[rows]
+            elif path is not None:
+                e[rows] = true_distance(path, pos[rows])[0]
+        elif spec.mode == "surface":
+            e[rows] = spec.guide.distances(pos[rows])
+        elif spec.mode == "wall":
+            e[rows] = spec.guide.penetrations(pos[rows])
+    if mode is not None:
+        e[mode == Mode.SAFE] = np.nan
+    return e
+
+
+def _converged(t: F64, e: F64, segment: NDArray[np.bool_], threshold: float) -> NDArray[np.bool_]:
+    """The rows of each contiguous segment from its first row with e ≤ threshold (m) on."""
+    out = np.zeros(t.size, dtype=bool)
+    idx = np.flatnonzero(segment)
+    if idx.size == 0:
+        return out
+    breaks = np.flatnonzero(np.diff(idx) > 1) + 1
+    for run in np.split(idx, breaks):
+        ok = np.flatnonzero(e[run] <= threshold)
+        if ok.size:
+            out[run[ok[0] :]] = True
+    return out
+
+
+def _apparent_mass(params: RobotParams, theta: F64, tangent: F64) -> F64:
+    """qᵀ M(θ) q with q = J_J T: the mass (kg) the person feels along the motion
+    (Worsnopp, Peshkin, Colgate & Lynch 2006)."""
+    from cobot3d.dynamics.lagrange import mass_matrix
+    from cobot3d.kinematics.joint import ik_jacobian
+
+    J = ik_jacobian(params.L1, params.L2, theta)  # (n, 3, 3)
+    q = np.einsum("nij,nj->ni", J, tangent)
+    M = mass_matrix(params, theta)
+    return np.asarray(np.einsum("ni,nij,nj->n", q, M, q), dtype=np.float64)
+
+
+def holding_forces(params: RobotParams, theta: F64, steering: F64, force: F64) -> F64:
+    """The largest lateral force (N) a wheel's contact must carry to hold the handle
+    force ``force`` still: the joint torques Q = J_Rᵀ F, the sphere's torque
+    τ = J_B⁻ᵀ Q, carried by the three contacts' lateral forces f with τ = r_ball Nᵀ f
+    (N's rows the rolling directions d_i: a lateral force at wheel i turns the ball about
+    d_i) — so f = N⁻ᵀ τ / r_ball, large when N is near-singular (σ_min small)."""
+    from cobot3d.kinematics.joint import ik_jacobian
+    from cobot3d.kinematics.sphere import sphere_jacobian
+    from cobot3d.steering.noslip import no_slip_matrix
+
+    JJ = ik_jacobian(params.L1, params.L2, theta)
+    Q = np.linalg.solve(np.transpose(JJ, (0, 2, 1)), force[..., None])  # J_Rᵀ F = J_J⁻ᵀ F
+    JB = sphere_jacobian(params.rho, theta)
+    tau = np.linalg.solve(np.transpose(JB, (0, 2, 1)), Q)
+    N = no_slip_matrix(params, steering)
+    f = np.linalg.solve(np.transpose(N, (0, 2, 1)), tau)[..., 0] / params.r_ball
+    return np.asarray(np.max(np.abs(f), axis=-1), dtype=np.float64)
+
+
+def _by_mode_stats(
+    log: RunLog,
+    dt: float,
+    e_guide: F64,
+    converged: NDArray[np.bool_],
+    params: RobotParams,
+) -> dict[str, dict[str, Any]]:
+    """Per mode: rows, seconds, its guide error after convergence (guided modes), the
+    apparent mass (free), the holding force and the largest speed (lock)."""
+    out: dict[str, dict[str, Any]] = _by_mode(log, dt)
+    if "mode" not in log:
+        return out
+    mode = np.asarray(log["mode"]).astype(np.int64)
+    truth = log.has_truth
+    for key in list(out):
+        try:
+            m = Mode[key]
+        except KeyError:
+            continue
+        rows = mode == m
+        d = out[key]
+        if m in GUIDED:
+            d["guide_error_mm"] = _stats(e_guide[rows & converged] * 1e3) or None
+        if m == Mode.FREE and truth and rows.any():
+            th = np.asarray(log["theta_true_rad"])[rows]
+            T = np.asarray(log["tangent_true"])[rows]
+            d["apparent_mass_kg"] = _stats(_apparent_mass(params, th, T))
+        if m == Mode.LOCK and truth and rows.any():
+            # once the wheels are locked (σ_min(N) ≥ 0.5): while they slew to it N is
+            # near-singular and the contacts cannot hold (the handle still moves)
+            held = rows & (np.asarray(log["sigma_min_estimate"]) >= 0.5)
+            th = np.asarray(log["theta_true_rad"])[held]
+            phi = np.asarray(log["steering_true_rad"])[held]
+            F = np.asarray(log["handle_force_true_n"])[held]
+            d["holding_force_n"] = (
+                _stats(holding_forces(params, th, phi, F)) if held.any() else None
+            )
+            d["handle_force_n"] = _stats(np.linalg.norm(F, axis=1))
+            d["speed_max_mm_per_s"] = float(np.max(log["handle_speed_m_per_s"][rows]) * 1e3)
+    return out
+
+
 def _steering_stats(c: dict[str, F64]) -> dict[str, float]:
     iac_ok = np.abs(c["iac"] + 1) <= IAC_BAND
     return {
@@ -322,6 +477,7 @@ def run_metrics(
     thesis: Mapping[str, Any] | None = None,
     error_m: F64 | None = None,
     params: RobotParams | None = None,
+    modes: Sequence[Any] | None = None,
 ) -> dict[str, Any]:
     """The metrics of one run as a JSON-ready dict (see module docstring).
 
@@ -332,6 +488,7 @@ def run_metrics(
     instead of a log (its path, robot and wall time are then the defaults), and, as
     before, its thesis mapping as the second argument: ``run_metrics(result, thesis)``.
     """
+    log_arg = log
     if isinstance(path, Mapping):  # the pre-RunLog call run_metrics(result, thesis)
         thesis, path = (path if thesis is None else thesis), None
     if _is_result(log):
@@ -358,11 +515,15 @@ def run_metrics(
     window = t >= on_path + 1.0 if on_path is not None else np.zeros(t.size, dtype=bool)
     if on_path is not None and not window.any():  # a short run: from reaching the path on
         window = t >= on_path
-    guide = (
-        _stats(np.asarray(log["guide_error_m"])[window] * 1e3) or None
-        if "guide_error_m" in log
-        else None
+    if modes is None and _is_result(log_arg):
+        modes = getattr(getattr(log_arg, "sim", None), "modes", None) or None
+    e_guide = guide_error_series(log, path, modes, e_m)
+    mode_col = (
+        np.asarray(log["mode"]).astype(np.int64) if "mode" in log else np.zeros(t.size, np.int64)
     )
+    guided = np.isin(mode_col, [int(m) for m in GUIDED]) & np.isfinite(e_guide) & pushing
+    converged = _converged(t, e_guide, guided, threshold * 1e-3)
+    guide = _stats(e_guide[converged] * 1e3) or None
     dt, wall = facts.dt, facts.wall_time_s
     kinds = {ev.kind for ev in log.events}
     out: dict[str, Any] = {
@@ -395,7 +556,7 @@ def run_metrics(
         "on_path_s": on_path,
         "error_after_convergence_mm": _stats(e_mm[window]),
         "guide_error_mm": guide,
-        "by_mode": _by_mode(log, dt),
+        "by_mode": _by_mode_stats(log, dt, e_guide, converged, params),
         "events": _event_counts(log),
     }
     for which in ("cmd", "meas", "true"):

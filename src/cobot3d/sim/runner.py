@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from cobot3d.control.laws import Gains, GeneralController, Guidance, TangentController
+from cobot3d.control.modes import ModeSpec, ModeSwitcher, build_switcher
 from cobot3d.estimation.state import EncoderEstimator, TruthEstimator
 from cobot3d.hw.sim import SimRobotIO
 from cobot3d.kinematics.reach import Reach
@@ -30,7 +31,9 @@ from cobot3d.runtime.loop import DeadlineLoop
 from cobot3d.sim.actuators import SteeringMotors
 from cobot3d.sim.human import PushingOperator
 from cobot3d.sim.operator import ForceOperator, PushWander, SpeedProfile
+from cobot3d.sim.person import HumanModel, Person
 from cobot3d.sim.plants import DynamicPlant, KinematicPlant
+from cobot3d.sim.sensors import ForceSensor, ForceSensorModel
 from cobot3d.step import ControlCycle, columns
 from cobot3d.types import EventKind, Recorder, Timing, Vec3
 
@@ -93,6 +96,15 @@ class Simulation:
     elbow_margin_deg: float = 2.0
     axis_margin: float = 0.01
     joint_rate_max: float = 3.0
+    #: a schedule of cobot modes (:mod:`cobot3d.control.modes`); empty: the path alone
+    modes: tuple[ModeSpec, ...] = ()
+    #: the person at the handle (:class:`~cobot3d.sim.person.Person`, seeing the handle
+    #: and pushing through an arm impedance); None: today's speed-profile operator
+    person: Person | None = None
+    #: the handle force sensor's imperfections (None: the exact force) and the
+    #: estimator's filter on it (Hz, 0: none)
+    force_sensor: ForceSensor | None = None
+    force_filter_hz: float = 0.0
 
     def __post_init__(self) -> None:
         if self.controller not in ("general", "tangent"):
@@ -213,7 +225,7 @@ def build_robot_io(sim: Simulation) -> tuple[SimRobotIO, float, Vec3]:
     theta0 = robot.inverse_kinematics(np.asarray(sim.start))
     theta = (float(theta0[0]), float(theta0[1]), float(theta0[2]))
     s_p, tangent = start_reference(sim)
-    # initial wheels: aligned with the path tangent at the start (SPEC §6)
+    # initial wheels: aligned with the path tangent at the start (docs/controllers.md)
     phi0 = robot.kernel.steering_for_tangent(*theta, *tangent, has_previous=False)
     params = robot.params
     plant: KinematicPlant | DynamicPlant
@@ -238,14 +250,28 @@ def build_robot_io(sim: Simulation) -> tuple[SimRobotIO, float, Vec3]:
             counterbalance=d.counterbalance,
         )
         force = d.operator
-    human = PushingOperator(sim.speed, sim.wander, sim.dt, force)
+    human: PushingOperator | HumanModel = (
+        PushingOperator(sim.speed, sim.wander, sim.dt, force)
+        if sim.person is None
+        else HumanModel(sim.person, sim.dt, tangent)
+    )
     timing = Timing(sim.dt, sim.physics_substeps)
-    io = SimRobotIO(plant, human, timing, theta, phi0, tangent, sim.power_on_counts)
+    sensor = None if sim.force_sensor is None else ForceSensorModel(sim.force_sensor)
+    io = SimRobotIO(plant, human, timing, theta, phi0, tangent, sim.power_on_counts, sensor)
     return io, s_p, tangent
 
 
-def build_law(sim: Simulation) -> TangentController | GeneralController:
-    """The steering law of ``sim``."""
+def build_law(sim: Simulation) -> TangentController | GeneralController | ModeSwitcher:
+    """The steering law of ``sim``: its path law, or the schedule of modes built on it."""
+    law = _path_law(sim)
+    if not sim.modes:
+        return law
+    return build_switcher(
+        sim.modes, sim.robot, sim.dt, law, sim.robot.params.steering_rate_max, sim.reach()
+    )
+
+
+def _path_law(sim: Simulation) -> TangentController | GeneralController:
     if sim.controller == "tangent":
         return TangentController(sim.robot, sim.path, sim.gains, sim.dt, sim.guidance, sim.reach())
     return GeneralController(
@@ -285,12 +311,15 @@ def simulate(
     if estimator == "truth":
         est = TruthEstimator(params, io.truth, sim.speed)
     elif estimator == "encoders":
-        est = EncoderEstimator(params, offsets, period=sim.dt)
+        est = EncoderEstimator(
+            params, offsets, period=sim.dt, force_cutoff_hz=sim.force_filter_hz
+        )
     else:
         raise ValueError(f"estimator = {estimator!r}: must be 'encoders' or 'truth'")
     rec: Recorder = MemoryRecorder() if recorder is None else recorder
     path = sim.path
-    end = None if path.closed else path.length - 1e-9
+    # an open path's end stops the run, unless a schedule of modes goes on from there
+    end = None if path.closed or sim.modes else path.length - 1e-9
     run_meta = {
         "robot": params.name,
         "scenario_name": sim.name,

@@ -1,0 +1,717 @@
+"""The cobot modes of the literature behind one interface, and switching between them.
+
+Every mode turns the estimate into a direction of motion v (unit, in {B}) and steers the
+wheels so that v is the handle's one allowed direction (Fig. 5.6's steering_for_tangent),
+within the arm's reachable set (:meth:`~cobot3d.control.laws.Steering.guide`):
+
+* :class:`FreeMode` — the *virtual caster* (Peshkin & Colgate's scooter): the allowed
+  line turns toward the measured force F. ``caster_length`` L: the angle α between the
+  line and F decays as dα/dt = −(U/L) sin α — a caster of trail L, so tan(α/2) ∝
+  exp(−U t / L) at speed U; or ``apparent_mass`` m: the path bends with curvature
+  F sin α / (m U²), as an unconstrained point mass m would (dα/dt = −F sin α / (m U)).
+  At rest the wheels turn freely, so the line is set along F at once.
+* :class:`SurfaceMode` — glide within a virtual surface (:mod:`cobot3d.paths.surfaces`):
+  the caster acts on F's part in the tangent plane, the curvature of the surface along
+  the motion is fed forward, and the distance d to the surface is corrected as the field
+  law corrects a path's: the heading leans toward the surface by atan(k d), k = G_R U_ref
+  Δt, capped at ``max_approach_deg`` — so d decays per metre travelled as
+  dd/ds = −sin atan(k d), the path law's rate (docs/guidance.md).
+* :class:`WallMode` — free inside a region (a caster); within ``margin`` of the wall the
+  part of v that leads out is removed, weighted from 0 at the margin's edge to 1 at the
+  wall, so the handle slides along it; a handle beyond the wall is led back as a surface
+  is (the same k).
+* :class:`LockMode` — brake: the wheels go to the maximally inconsistent setting nearest
+  them (:func:`cobot3d.safety.lock_setting`, |δ| = 1, σ_min(N) largest).
+* :class:`PathMode` — a path law (5.14 / 5.2) as a mode.
+
+:class:`ModeSwitcher` runs a schedule of modes (:class:`ModeEntry`: each starts at a time
+``at_s``, or when the guide error falls below ``on_guide`` (m), or the force exceeds
+``force_above`` (N), or the path mode reaches its open path's end) and takes requests at
+run time (:meth:`ModeSwitcher.request`: from Python, and from the runtime's telemetry
+port). After a switch each wheel's command moves by at most the steering rate limit × Δt
+a period until the new mode's command is reached: no jump in the steering.
+
+Pure and scalar like the laws: state in, (state, command) out; floats and small tuples.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple, Protocol
+
+from cobot3d.control.laws import Command, GeneralController, Steering, TangentController
+from cobot3d.kinematics.reach import Reach
+from cobot3d.paths.surfaces import Region, Surface
+from cobot3d.paths.tracking import TrackState
+from cobot3d.robot import Robot
+from cobot3d.safety import lock_setting
+from cobot3d.types import Estimate, Mode, Vec3
+
+__all__ = [
+    "FreeMode",
+    "LockMode",
+    "ModeEntry",
+    "ModeState",
+    "ModeSwitcher",
+    "PathMode",
+    "SurfaceMode",
+    "SwitchState",
+    "WallMode",
+]
+
+ZERO3: Vec3 = (0.0, 0.0, 0.0)
+#: the tracker state a mode without a path reports (never re-acquires)
+NO_TRACK = TrackState(math.nan, 0.0, 0, 0)
+#: a force below this (N) steers nothing: the line is kept (sensor noise, a resting hand)
+FORCE_DEADBAND = 1.0
+#: the speed below which a caster turns as at this speed (m/s): a handle just starting
+#: to move still turns toward the push
+CASTER_MIN_SPEED = 0.01
+
+
+class ModeState(NamedTuple):
+    """A non-path mode's state (the fields the cycle logs are those of the path laws)."""
+
+    s_p: float  # the path parameter last known (logged; unchanged outside path modes)
+    steering: Vec3  # the last command (for the mod-π choice)
+    error: float = 0.0  # distance to the guide (m): surface |d|, wall penetration, 0 free
+    track: TrackState = NO_TRACK
+    direction: int = 1
+    near: int = 0  # Contact bits of the stops within the guidance margin
+    mode: int = Mode.FREE
+    v: Vec3 = (1.0, 0.0, 0.0)  # the allowed line's direction (free, surface, wall)
+
+
+class ModeLike(Protocol):
+    """What :class:`ModeSwitcher` asks of a mode."""
+
+    kind: Mode
+
+    def start(self, est: Estimate, steering: Vec3, s_p: float) -> Any:
+        """The mode's state when it takes over, with the wheels at ``steering`` and the
+        last known path parameter ``s_p``."""
+
+    def step(self, state: Any, est: Estimate, dt: float) -> tuple[Any, Command]:
+        """One control period."""
+
+
+def _rotate_toward(v: Vec3, f: Vec3, turn: float) -> Vec3:
+    """v turned toward the unit vector f by ``turn`` (rad) in their plane (at most onto f)."""
+    vx, vy, vz = v
+    fx, fy, fz = f
+    c = vx * fx + vy * fy + vz * fz
+    wx, wy, wz = fx - c * vx, fy - c * vy, fz - c * vz
+    wn = math.sqrt(wx * wx + wy * wy + wz * wz)
+    if wn < 1e-12:
+        return v
+    angle = math.atan2(wn, c)
+    if turn >= angle:
+        return f
+    cs, sn = math.cos(turn), math.sin(turn)
+    return (cs * vx + sn * wx / wn, cs * vy + sn * wy / wn, cs * vz + sn * wz / wn)
+
+
+class _Caster:
+    """The virtual caster's turning rule, shared by the free, surface and wall modes."""
+
+    __slots__ = ("inv_length", "inv_mass")
+
+    def __init__(self, caster_length: float | None, apparent_mass: float | None) -> None:
+        if (caster_length is None) == (apparent_mass is None):
+            raise ValueError("give one of caster_length (m) and apparent_mass (kg)")
+        for name, v in (("caster_length", caster_length), ("apparent_mass", apparent_mass)):
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} = {v!r}: must be finite and > 0")
+        self.inv_length = 0.0 if caster_length is None else 1.0 / caster_length
+        self.inv_mass = 0.0 if apparent_mass is None else 1.0 / apparent_mass
+
+    def turn(self, v: Vec3, F: Vec3, speed: float, moving: bool, dt: float) -> Vec3:
+        """The line v (either sense) turned toward the force F over one period."""
+        fx, fy, fz = F
+        f = math.sqrt(fx * fx + fy * fy + fz * fz)
+        if f < FORCE_DEADBAND:
+            return v
+        fh = (fx / f, fy / f, fz / f)
+        vx, vy, vz = v
+        if vx * fh[0] + vy * fh[1] + vz * fh[2] < 0.0:  # a line: the sense nearest F
+            vx, vy, vz = -vx, -vy, -vz
+        if not moving:  # at rest every steering is consistent: along F at once
+            return fh
+        c = min(1.0, vx * fh[0] + vy * fh[1] + vz * fh[2])
+        sin_a = math.sqrt(max(0.0, 1.0 - c * c))
+        u = max(speed, CASTER_MIN_SPEED)
+        rate = (u * self.inv_length + f * self.inv_mass / u) * sin_a  # dα/dt
+        return _rotate_toward((vx, vy, vz), fh, rate * dt)
+
+
+def _steer_to(
+    base: Steering, state_steering: Vec3, est: Estimate, v: Vec3, dt: float
+) -> tuple[Vec3, Command, int, bool]:
+    """The steering that makes v the allowed direction (within the reachable set):
+    (v used, command, Contact bits near, hold)."""
+    t1, t2, t3 = est.theta
+    near = 0
+    _, y, z = est.position
+    if base.reach is not None and not base.clear(t1, t2, t3, y, z):
+        v, near, hold = base.guide(est.theta, v, est.tangent)
+        if hold:
+            return v, Command(state_steering, ZERO3), near, True
+    p1, p2, p3 = state_steering
+    phi = base._steer(t1, t2, t3, v[0], v[1], v[2], p1, p2, p3, 1.0)
+    inv = 1.0 / dt
+    return (
+        v,
+        Command(phi, ((phi[0] - p1) * inv, (phi[1] - p2) * inv, (phi[2] - p3) * inv)),
+        near,
+        False,
+    )
+
+
+class FreeMode(Steering):
+    """Free motion, the virtual caster (module docstring)."""
+
+    __slots__ = ("caster",)
+    kind = Mode.FREE
+
+    def __init__(
+        self,
+        robot: Robot,
+        dt: float,
+        caster_length: float | None = 0.05,
+        apparent_mass: float | None = None,
+        limit_margin_deg: float = 5.0,
+        reach: Reach | None = None,
+    ) -> None:
+        super().__init__(robot, dt, limit_margin_deg, reach)
+        self.caster = _Caster(caster_length, apparent_mass)
+
+    def start(self, est: Estimate, steering: Vec3, s_p: float) -> ModeState:
+        """From the handle's current direction of travel."""
+        return ModeState(s_p, steering, 0.0, NO_TRACK, 1, 0, Mode.FREE, est.tangent)
+
+    def step(self, state: ModeState, est: Estimate, dt: float) -> tuple[ModeState, Command]:
+        """Turn the line toward the force, steer along it."""
+        v = self.caster.turn(state.v, est.force, est.speed, est.moving, dt)
+        v, cmd, near, _ = _steer_to(self, state.steering, est, v, dt)
+        return ModeState(state.s_p, cmd.steering, 0.0, NO_TRACK, 1, near, Mode.FREE, v), cmd
+
+
+class _Guided(Steering):
+    """Caster + the field-law correction toward a guide (surface and wall modes)."""
+
+    __slots__ = ("_k", "_tanmax", "caster")
+
+    def __init__(
+        self,
+        robot: Robot,
+        dt: float,
+        G_R: float,
+        reference_speed: float,
+        max_approach_deg: float,
+        caster_length: float | None,
+        apparent_mass: float | None,
+        limit_margin_deg: float,
+        reach: Reach | None,
+    ) -> None:
+        super().__init__(robot, dt, limit_margin_deg, reach)
+        if not (math.isfinite(G_R) and G_R > 0):
+            raise ValueError(f"G_R = {G_R!r}: must be finite and > 0 (1/m²)")
+        if not (math.isfinite(reference_speed) and reference_speed > 0):
+            raise ValueError(f"reference_speed = {reference_speed!r}: must be > 0 m/s")
+        if not (0 < max_approach_deg <= 90):
+            raise ValueError(f"max_approach_deg = {max_approach_deg!r}: must be in (0, 90]")
+        self.caster = _Caster(caster_length, apparent_mass)
+        self._k = G_R * reference_speed * dt  # 1/m, as the field law's
+        self._tanmax = (
+            math.tan(math.radians(max_approach_deg)) if max_approach_deg < 90 else math.inf
+        )
+
+    def _lean(self, d: float) -> float:
+        """The heading's lean toward the guide, tan of the approach angle, for distance d."""
+        c = self._k * d
+        tm = self._tanmax
+        return tm if c > tm else (-tm if c < -tm else c)
+
+
+def _travel_sign(v: Vec3, est: Estimate) -> float:
+    """+1 if the handle is pushed (or moves) along +v, −1 along −v."""
+    fx, fy, fz = est.force
+    s = v[0] * fx + v[1] * fy + v[2] * fz
+    if abs(s) < FORCE_DEADBAND * 0.5:
+        tx, ty, tz = est.tangent
+        s = v[0] * tx + v[1] * ty + v[2] * tz
+    return 1.0 if s >= 0.0 else -1.0
+
+
+class SurfaceMode(_Guided):
+    """Glide within a virtual surface (module docstring)."""
+
+    __slots__ = ("surface",)
+    kind = Mode.SURFACE
+
+    def __init__(
+        self,
+        robot: Robot,
+        dt: float,
+        surface: Surface,
+        G_R: float,
+        reference_speed: float = 0.1,
+        max_approach_deg: float = 60.0,
+        caster_length: float | None = 0.05,
+        apparent_mass: float | None = None,
+        limit_margin_deg: float = 5.0,
+        reach: Reach | None = None,
+    ) -> None:
+        super().__init__(
+            robot,
+            dt,
+            G_R,
+            reference_speed,
+            max_approach_deg,
+            caster_length,
+            apparent_mass,
+            limit_margin_deg,
+            reach,
+        )
+        self.surface = surface
+
+    def start(self, est: Estimate, steering: Vec3, s_p: float) -> ModeState:
+        """From the handle's direction of travel (projected onto the surface next step)."""
+        x, y, z = est.position
+        d = self.surface.distance(x, y, z)[0]
+        return ModeState(s_p, steering, abs(d), NO_TRACK, 1, 0, Mode.SURFACE, est.tangent)
+
+    def step(self, state: ModeState, est: Estimate, dt: float) -> tuple[ModeState, Command]:
+        """Caster in the tangent plane, curvature fed forward, distance corrected."""
+        x, y, z = est.position
+        d, nx, ny, nz = self.surface.distance(x, y, z)
+        # the line carried into the tangent plane
+        ux, uy, uz = state.v
+        s = ux * nx + uy * ny + uz * nz
+        ux, uy, uz = ux - s * nx, uy - s * ny, uz - s * nz
+        un = math.sqrt(ux * ux + uy * uy + uz * uz)
+        if un < 1e-6:  # the line along the normal: any tangent (the force's, next)
+            ax, ay, az = (1.0, 0.0, 0.0) if abs(nx) < 0.9 else (0.0, 1.0, 0.0)
+            s = ax * nx + ay * ny + az * nz
+            ux, uy, uz = ax - s * nx, ay - s * ny, az - s * nz
+            un = math.sqrt(ux * ux + uy * uy + uz * uz)
+        u: Vec3 = (ux / un, uy / un, uz / un)
+        fx, fy, fz = est.force
+        s = fx * nx + fy * ny + fz * nz
+        u = self.caster.turn(u, (fx - s * nx, fy - s * ny, fz - s * nz), est.speed, est.moving, dt)
+        sg = _travel_sign(u, est)
+        tx, ty, tz = sg * u[0], sg * u[1], sg * u[2]
+        # the heading: along the surface, bent with it (κ_n fed forward), leaning back
+        kn = self.surface.curvature(x, y, z, tx, ty, tz) * est.speed * dt
+        c = -self._lean(d) - kn
+        vx, vy, vz = tx + c * nx, ty + c * ny, tz + c * nz
+        n = math.sqrt(vx * vx + vy * vy + vz * vz)
+        v: Vec3 = (vx / n, vy / n, vz / n)
+        v, cmd, near, _ = _steer_to(self, state.steering, est, v, dt)
+        return ModeState(state.s_p, cmd.steering, abs(d), NO_TRACK, 1, near, Mode.SURFACE, u), cmd
+
+
+class WallMode(_Guided):
+    """Free inside a region, guided along its boundary (module docstring)."""
+
+    __slots__ = ("margin", "region")
+    kind = Mode.WALL
+
+    def __init__(
+        self,
+        robot: Robot,
+        dt: float,
+        region: Region,
+        G_R: float,
+        margin: float = 0.01,
+        reference_speed: float = 0.1,
+        max_approach_deg: float = 60.0,
+        caster_length: float | None = 0.05,
+        apparent_mass: float | None = None,
+        limit_margin_deg: float = 5.0,
+        reach: Reach | None = None,
+    ) -> None:
+        super().__init__(
+            robot,
+            dt,
+            G_R,
+            reference_speed,
+            max_approach_deg,
+            caster_length,
+            apparent_mass,
+            limit_margin_deg,
+            reach,
+        )
+        if not (math.isfinite(margin) and margin > 0):
+            raise ValueError(f"margin = {margin!r}: must be > 0 m")
+        self.region, self.margin = region, margin
+
+    def start(self, est: Estimate, steering: Vec3, s_p: float) -> ModeState:
+        """From the handle's direction of travel."""
+        x, y, z = est.position
+        d = self.region.distance(x, y, z)[0]
+        return ModeState(s_p, steering, max(0.0, d), NO_TRACK, 1, 0, Mode.WALL, est.tangent)
+
+    def step(self, state: ModeState, est: Estimate, dt: float) -> tuple[ModeState, Command]:
+        """Caster inside; along the wall where the push leads out."""
+        u = self.caster.turn(state.v, est.force, est.speed, est.moving, dt)
+        x, y, z = est.position
+        sg = _travel_sign(u, est)
+        tx, ty, tz = sg * u[0], sg * u[1], sg * u[2]  # where the handle goes
+        m = -self.margin
+        faces = [f for f in self.region.faces(x, y, z) if f[0] > m]
+        for _ in range(2 if len(faces) > 1 else 1):  # a corner: each face, twice
+            for d, nx, ny, nz in faces:
+                out = tx * nx + ty * ny + tz * nz
+                if out > 0.0:
+                    w = min(1.0, 1.0 + d / self.margin)
+                    tx, ty, tz = tx - w * out * nx, ty - w * out * ny, tz - w * out * nz
+        for d, nx, ny, nz in faces:
+            if d > 0.0:  # beyond the wall: lean back in
+                c = -self._lean(d)
+                tx, ty, tz = tx + c * nx, ty + c * ny, tz + c * nz
+        n = math.sqrt(tx * tx + ty * ty + tz * tz)
+        pen = max(0.0, self.region.distance(x, y, z)[0])
+        if n < 0.1:  # pushed straight into the wall (or a corner): a line along it
+            tx, ty, tz = state.v
+            for _ in range(2):  # the last line with every near face's normal part removed
+                for _d, nx, ny, nz in faces:
+                    k = tx * nx + ty * ny + tz * nz
+                    tx, ty, tz = tx - k * nx, ty - k * ny, tz - k * nz
+            n = math.sqrt(tx * tx + ty * ty + tz * tz)
+            if n < 0.1 and len(faces) >= 2:  # a corner: along the edge of two faces
+                (_, ax, ay, az), (_, bx, by, bz) = faces[0], faces[1]
+                tx, ty, tz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+                n = math.sqrt(tx * tx + ty * ty + tz * tz)
+            if n < 0.1:
+                return (
+                    ModeState(state.s_p, state.steering, pen, NO_TRACK, 1, 0, Mode.WALL, u),
+                    Command(state.steering, ZERO3),
+                )
+            u = (tx / n, ty / n, tz / n)
+        v: Vec3 = (tx / n, ty / n, tz / n)
+        v, cmd, near, _ = _steer_to(self, state.steering, est, v, dt)
+        return ModeState(state.s_p, cmd.steering, pen, NO_TRACK, 1, near, Mode.WALL, u), cmd
+
+
+class LockMode:
+    """Brake (module docstring): the lock setting nearest the wheels when it starts."""
+
+    __slots__ = ()
+    kind = Mode.LOCK
+
+    def start(self, est: Estimate, steering: Vec3, s_p: float) -> ModeState:
+        """The target: the lock setting nearest the measured wheels."""
+        return ModeState(s_p, lock_setting(est.steering), 0.0, NO_TRACK, 1, 0, Mode.LOCK, ZERO3)
+
+    def step(self, state: ModeState, est: Estimate, dt: float) -> tuple[ModeState, Command]:
+        """Hold the lock setting."""
+        return state, Command(state.steering, ZERO3)
+
+
+class PathMode:
+    """A path law (5.14 / 5.2) as a mode: it starts from the path's global closest point."""
+
+    __slots__ = ("law",)
+    kind = Mode.PATH
+
+    def __init__(self, law: TangentController | GeneralController) -> None:
+        self.law = law
+
+    def start(self, est: Estimate, steering: Vec3, s_p: float) -> Any:
+        """The law's state at the closest point of the path to the handle."""
+        x, y, z = est.position
+        s = self.law.path.closest(x, y, z)
+        return self.law.initial_state(est, s)
+
+    def step(self, state: Any, est: Estimate, dt: float) -> tuple[Any, Command]:
+        """The law's step."""
+        return self.law.step(state, est, dt)
+
+
+@dataclass(frozen=True)
+class ModeEntry:
+    """One mode of a schedule and when it starts (the first entry starts the run).
+
+    Exactly one trigger for every entry but the first: ``at_s`` (controller time, s),
+    ``on_guide`` (the previous mode's guide error below this, m), ``force_above`` (the
+    estimated handle force above this, N) or ``path_end`` (the previous path mode reached
+    its open path's end)."""
+
+    mode: Any
+    name: str = ""
+    at_s: float | None = None
+    on_guide: float | None = None
+    force_above: float | None = None
+    path_end: bool = False
+
+    def __post_init__(self) -> None:
+        for key in ("at_s", "on_guide", "force_above"):
+            v = getattr(self, key)
+            if v is not None and not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{key} = {v!r}: must be finite and >= 0")
+
+    @property
+    def triggers(self) -> int:
+        """How many triggers the entry names."""
+        return sum(x is not None for x in (self.at_s, self.on_guide, self.force_above)) + bool(
+            self.path_end
+        )
+
+
+class SwitchState(NamedTuple):
+    """The switcher's state: the logged fields of the active mode's state, plus where in
+    the schedule it is."""
+
+    s_p: float
+    steering: Vec3  # the command last sent
+    error: float
+    track: TrackState
+    direction: int
+    near: int
+    mode: int  # the active mode's Mode
+    entry: int  # the active schedule entry's index
+    inner: Any  # the active mode's own state
+    blending: bool  # after a switch, until the new mode's command is reached
+    since: float  # controller time the entry started (s)
+
+
+@dataclass
+class ModeSwitcher:
+    """Runs a schedule of :class:`ModeEntry` (module docstring). ``rate_max``: the
+    steering rate limit (rad/s) the command moves at after a switch; ``path_length``:
+    the open path's length (m) for ``path_end`` triggers (None: a closed path)."""
+
+    entries: tuple[ModeEntry, ...]
+    rate_max: float
+    dt: float
+    path_length: float | None = None
+    _request: int | None = field(default=None, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if not self.entries:
+            raise ValueError("modes: at least one mode is needed")
+        for i, e in enumerate(self.entries[1:], start=1):
+            if e.triggers != 1:
+                raise ValueError(
+                    f"modes[{i}]: give exactly one of at_s, on_guide, force_above, path_end "
+                    f"(it has {e.triggers})"
+                )
+        if not (math.isfinite(self.rate_max) and self.rate_max > 0):
+            raise ValueError(f"rate_max = {self.rate_max!r}: must be > 0 rad/s")
+
+    # requests from outside the cycle (Python, telemetry) --------------------------------
+    def request(self, mode: Mode | int | str) -> int:
+        """Switch, at the next period, to the first schedule entry of ``mode`` (a
+        :class:`Mode`, its number or name, or an entry's name); returns the entry's
+        index. An unknown mode is a ValueError naming the ones available."""
+        for i, e in enumerate(self.entries):
+            if (
+                isinstance(mode, str) and mode.lower() in (e.name.lower(), e.mode.kind.name.lower())
+            ) or (not isinstance(mode, str) and int(mode) == int(e.mode.kind)):
+                self._request = i
+                return i
+        names = ", ".join(
+            sorted(
+                {e.mode.kind.name for e in self.entries} | {e.name for e in self.entries if e.name}
+            )
+        )
+        raise ValueError(f"mode {mode!r}: not in this run's schedule (available: {names})")
+
+    # the law's interface ----------------------------------------------------------------
+    def initial_state(self, est: Estimate, s_p0: float) -> SwitchState:
+        """The first entry, started from the estimate."""
+        return self.enter(0, est, est.steering, s_p0, est.t, blending=False)
+
+    def enter(
+        self, i: int, est: Estimate, steering: Vec3, s_p: float, t: float, blending: bool = True
+    ) -> SwitchState:
+        """Entry ``i`` taking over now (the command from ``steering`` on)."""
+        m = self.entries[i].mode
+        inner = m.start(est, steering, s_p)
+        return SwitchState(
+            inner.s_p,
+            steering,
+            inner.error,
+            inner.track if inner.track is not None else NO_TRACK,
+            inner.direction,
+            inner.near,
+            int(m.kind),
+            i,
+            inner,
+            blending,
+            t,
+        )
+
+    def _next_due(self, s: SwitchState, est: Estimate) -> bool:
+        i = s.entry + 1
+        if i >= len(self.entries):
+            return False
+        e = self.entries[i]
+        if e.at_s is not None:
+            return est.t >= e.at_s
+        if e.on_guide is not None:
+            return est.t > s.since and s.error <= e.on_guide
+        if e.force_above is not None:
+            fx, fy, fz = est.force
+            return fx * fx + fy * fy + fz * fz > e.force_above * e.force_above
+        if e.path_end:
+            end = self.path_length
+            return (
+                end is not None
+                and s.mode == Mode.PATH
+                and (s.s_p >= end - 1e-9 or (s.s_p <= 0.0 and s.direction < 0))
+            )
+        return False
+
+    def step(self, s: SwitchState, est: Estimate, dt: float) -> tuple[SwitchState, Command]:
+        """One period: switch if due (or requested), the active mode's step, the command
+        moved by at most rate_max × dt per wheel while blending after a switch."""
+        req = self._request
+        if req is not None:
+            self._request = None
+            s = self.enter(req, est, s.steering, s.s_p, est.t, blending=True)
+        elif self._next_due(s, est):
+            s = self.enter(s.entry + 1, est, s.steering, s.s_p, est.t, blending=True)
+        m = self.entries[s.entry].mode
+        inner, cmd = m.step(s.inner, est, dt)
+        blending = s.blending
+        if blending:
+            step = self.rate_max * dt
+            (p1, p2, p3), (c1, c2, c3) = s.steering, cmd.steering
+            d1, d2, d3 = c1 - p1, c2 - p2, c3 - p3
+            if abs(d1) > step or abs(d2) > step or abs(d3) > step:
+                inv = 1.0 / dt
+                a1 = p1 + max(-step, min(step, d1))
+                a2 = p2 + max(-step, min(step, d2))
+                a3 = p3 + max(-step, min(step, d3))
+                cmd = Command((a1, a2, a3), ((a1 - p1) * inv, (a2 - p2) * inv, (a3 - p3) * inv))
+                # the mode goes on from the wheels' command actually sent
+                if hasattr(inner, "_replace") and m.kind != Mode.LOCK:
+                    inner = inner._replace(steering=cmd.steering)
+            else:
+                blending = False
+        track = inner.track
+        return (
+            SwitchState(
+                inner.s_p,
+                cmd.steering,
+                inner.error,
+                NO_TRACK if track is None else track,
+                inner.direction,
+                inner.near,
+                s.mode,
+                s.entry,
+                inner,
+                blending,
+                s.since,
+            ),
+            cmd,
+        )
+
+    @property
+    def path(self) -> Any:
+        """The first path mode's path (what re-arming and the metrics use), or None."""
+        for e in self.entries:
+            if isinstance(e.mode, PathMode):
+                return e.mode.law.path
+        return None
+
+
+@dataclass(frozen=True)
+class ModeSpec:
+    """A mode of a schedule as a scenario names it (SI; built by :func:`build_switcher`).
+
+    ``mode``: ``"path"``, ``"free"``, ``"surface"``, ``"wall"`` or ``"lock"``; the
+    triggers as :class:`ModeEntry`'s; ``caster_length`` (m) or ``apparent_mass`` (kg)
+    for the caster (default a 50 mm caster); ``surface`` / ``region`` the guide of a
+    surface / wall mode; ``wall_margin`` (m) where a wall starts to guide."""
+
+    mode: str
+    name: str = ""
+    at_s: float | None = None
+    on_guide: float | None = None
+    force_above: float | None = None
+    path_end: bool = False
+    caster_length: float | None = None
+    apparent_mass: float | None = None
+    surface: Surface | None = None
+    region: Region | None = None
+    wall_margin: float = 0.01
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("path", "free", "surface", "wall", "lock"):
+            raise ValueError(
+                f"mode = {self.mode!r}: must be one of 'path', 'free', 'surface', 'wall', 'lock'"
+            )
+        if self.mode == "surface" and self.surface is None:
+            raise ValueError("mode = 'surface': needs a surface")
+        if self.mode == "wall" and self.region is None:
+            raise ValueError("mode = 'wall': needs a region")
+
+    @property
+    def guide(self) -> Any:
+        """The geometry the mode guides along (None for free and lock; the path mode's
+        path is the run's)."""
+        return self.surface if self.mode == "surface" else self.region
+
+
+def build_switcher(
+    specs: tuple[ModeSpec, ...],
+    robot: Robot,
+    dt: float,
+    path_law: TangentController | GeneralController,
+    rate_max: float,
+    reach: Reach | None = None,
+) -> ModeSwitcher:
+    """The :class:`ModeSwitcher` of ``specs``: the path modes share ``path_law``; the
+    others take its gain G_R, reference speed, approach cap and guidance margin."""
+    g = path_law.guidance
+    G_R = path_law.gains.G_R
+    entries: list[ModeEntry] = []
+    for s in specs:
+        caster = (
+            (s.caster_length, s.apparent_mass)
+            if s.caster_length is not None or s.apparent_mass is not None
+            else (0.05, None)
+        )
+        common: dict[str, Any] = {
+            "caster_length": caster[0],
+            "apparent_mass": caster[1],
+            "limit_margin_deg": g.limit_margin_deg,
+            "reach": reach,
+        }
+        m: Any
+        if s.mode == "path":
+            m = PathMode(path_law)
+        elif s.mode == "free":
+            m = FreeMode(robot, dt, **common)
+        elif s.mode == "surface":
+            assert s.surface is not None
+            m = SurfaceMode(
+                robot,
+                dt,
+                s.surface,
+                G_R,
+                g.reference_speed,
+                g.max_approach_deg,
+                **common,
+            )
+        elif s.mode == "wall":
+            assert s.region is not None
+            m = WallMode(
+                robot,
+                dt,
+                s.region,
+                G_R,
+                s.wall_margin,
+                g.reference_speed,
+                g.max_approach_deg,
+                **common,
+            )
+        else:
+            m = LockMode()
+        entries.append(ModeEntry(m, s.name, s.at_s, s.on_guide, s.force_above, s.path_end))
+    path = path_law.path
+    return ModeSwitcher(tuple(entries), rate_max, dt, None if path.closed else path.length)

@@ -1,0 +1,345 @@
+"""A person at the handle who wants something and pushes for it through an arm impedance.
+
+The model (per control period Δt, the person sees the plant's true handle):
+
+* **intent** — a wanted hand velocity v_ref = U(t) d: ``"guide"`` pushes at the speed
+  U(t) of a :class:`~cobot3d.sim.operator.SpeedProfile` along the direction the handle
+  goes (whatever guide the cobot imposes; before it moves, along ``direction0``);
+  ``"goal"`` toward a point, and ``"waypoints"`` through points in turn, slowing to
+  |goal − R| / 0.5 s near each. A sideways push is added to d: an Ornstein–Uhlenbeck
+  lateral error (:class:`~cobot3d.sim.operator.PushWander`), ⊥ d.
+* **reaction delay** — the voluntary part (the direction d, the goal's distance) works
+  on what was seen ``reaction_delay`` seconds ago; the arm's
+  impedance acts at once (muscle and tendon are springs and dampers).
+* **arm impedance** — the hand follows a virtual trajectory x_h (the equilibrium point
+  of Flash & Hogan 1985), x_h' = v_ref, through a mass–spring–damper:
+  F = K (x_h − R) + B (v_ref − v) − m a + F_l, with a the handle's acceleration and F_l
+  a force the person learns, F_l' = (K / τ_l)(x_h − R) while holding (the weight
+  carried) and its part along d while pushing (a drag, a slope), τ_l = ``learn_time``, |F_l| ≤ F_max / 2. The hand leads the handle by at most what it
+  covers in a reaction time, |x_h − R| ≤ U τ_r (and F_max / K): a person whose push is
+  blocked pushes harder through F_l, but does not run ahead; |F| ≤ ``force_max``.
+* **force noise** — an OU force (σ ``force_noise``, 50 ms correlation time).
+* **holding** — before U(t) starts, x_h is where the handle was grabbed and v_ref = 0:
+  the person holds the arm (against its weight, through F_l).
+
+For the kinematic plant (massless handle, HumanInput.speed its speed along the allowed
+line o), the speed is the one at which the force along o vanishes:
+v·o = v_ref·o + (K / B)(x_h − R)·o; the force sensor then reads the sideways part.
+
+Presets (:data:`PRESETS`: ``gentle``, ``firm``, ``careless``). The impedance values lie
+within the ranges measured for the human hand holding a posture and moving: stiffness
+≈ 100–1000 N/m (Mussa-Ivaldi, Hogan & Bizzi 1985, J. Neurosci. 5:2732; Tsuji, Morasso,
+Goto & Ito 1995, Biol. Cybern. 72:475), damping ≈ 5–40 N s/m and endpoint mass ≈ 0.5–2
+kg (Tsuji et al. 1995; Dolan, Friedman & Nagurka 1993, IEEE Trans. SMC 23:698); the
+reaction delays within the 0.1–0.25 s of visually guided corrections (Miall, Weir, Wolpert
+& Stein 1993, J. Motor Behavior 25:203); the speeds are the thesis's 50–100 mm/s pushes
+and a hurried 200 mm/s. They are plausible people, not measured ones.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal
+
+import numpy as np
+
+from cobot3d.sim.operator import PushWander, SpeedProfile
+from cobot3d.types import HumanInput, Truth, Vec3
+
+__all__ = ["PRESETS", "ArmImpedance", "HumanModel", "Person"]
+
+ZERO3: Vec3 = (0.0, 0.0, 0.0)
+_CHUNK = 4096
+#: correlation time of the force noise (s)
+NOISE_TAU = 0.05
+#: the goal is reached within this (m); the approach slows over this time (s)
+GOAL_RADIUS = 0.01
+GOAL_SLOWDOWN = 0.5
+
+
+@dataclass(frozen=True, slots=True)
+class ArmImpedance:
+    """The hand's endpoint impedance along the motion: mass (kg), damping (N s/m),
+    stiffness (N/m)."""
+
+    mass: float
+    damping: float
+    stiffness: float
+
+    def __post_init__(self) -> None:
+        for name in ("mass", "damping", "stiffness"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} = {v!r}: must be finite and >= 0")
+        if self.damping <= 0 or self.stiffness <= 0:
+            raise ValueError("damping and stiffness must be > 0 (a limp arm pushes nothing)")
+
+
+@dataclass(frozen=True)
+class Person:
+    """What a person wants and how they push (module docstring). SI units."""
+
+    speed: SpeedProfile = field(default_factory=lambda: SpeedProfile(0.1))
+    intent: Literal["guide", "goal", "waypoints"] = "guide"
+    #: goal (intent "goal") or waypoints (intent "waypoints"), m in {B}
+    points: tuple[Vec3, ...] = ()
+    impedance: ArmImpedance = field(default_factory=lambda: ArmImpedance(1.0, 15.0, 300.0))
+    reaction_delay: float = 0.2
+    force_noise: float = 0.5
+    sideways: PushWander = field(default_factory=lambda: PushWander(0.05, 0.5, 0))
+    force_max: float = 60.0
+    learn_time: float = 0.5
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.intent not in ("guide", "goal", "waypoints"):
+            raise ValueError(f"intent = {self.intent!r}: must be 'guide', 'goal' or 'waypoints'")
+        if self.intent != "guide" and not self.points:
+            raise ValueError(f"intent = {self.intent!r}: needs points (the goal or waypoints)")
+        if self.intent == "goal" and len(self.points) != 1:
+            raise ValueError(f"intent = 'goal': one point, not {len(self.points)}")
+        for name, ok, rule in (
+            ("reaction_delay", 0 <= self.reaction_delay <= 1, "in [0, 1] s"),
+            ("force_noise", self.force_noise >= 0, ">= 0 N"),
+            ("force_max", self.force_max > 0, "> 0 N"),
+            ("learn_time", self.learn_time > 0, "> 0 s"),
+        ):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and ok):
+                raise ValueError(f"{name} = {v!r}: must be {rule}")
+
+    def preset(self, name: str) -> Person:
+        """This person's intent and speed timing with the preset ``name``'s arm and habits."""
+        base = PRESETS[name]
+        return replace(
+            base,
+            speed=replace(base.speed, start=self.speed.start, reverse_at=self.speed.reverse_at),
+            intent=self.intent,
+            points=self.points,
+            seed=self.seed,
+        )
+
+
+#: the presets: a gentle, a firm and a careless person (module docstring for the sources)
+PRESETS: dict[str, Person] = {
+    "gentle": Person(
+        speed=SpeedProfile(0.05),
+        impedance=ArmImpedance(mass=1.0, damping=10.0, stiffness=200.0),
+        reaction_delay=0.2,
+        force_noise=0.3,
+        sideways=PushWander(0.03, 0.5, 0),
+        force_max=40.0,
+    ),
+    "firm": Person(
+        speed=SpeedProfile(0.1),
+        impedance=ArmImpedance(mass=1.5, damping=25.0, stiffness=600.0),
+        reaction_delay=0.15,
+        force_noise=0.5,
+        sideways=PushWander(0.05, 0.5, 0),
+        force_max=80.0,
+    ),
+    "careless": Person(
+        speed=SpeedProfile(0.2, variation=0.2, period=2.0),
+        impedance=ArmImpedance(mass=1.2, damping=12.0, stiffness=300.0),
+        reaction_delay=0.25,
+        force_noise=1.5,
+        sideways=PushWander(0.25, 0.3, 0),
+        force_max=60.0,
+    ),
+}
+
+
+class HumanModel:
+    """The :class:`Person` as a stream of :class:`~cobot3d.types.HumanInput`, one per
+    period, seeing the plant's truth (:meth:`act`). ``direction0``: where a "guide"
+    person pushes before the handle moves (the guide's start tangent)."""
+
+    __slots__ = (
+        "_F",
+        "_a",
+        "_b",
+        "_buf",
+        "_d",
+        "_delay",
+        "_fa",
+        "_fb",
+        "_i",
+        "_learned",
+        "_noise",
+        "_prev_v",
+        "_rng",
+        "_seen",
+        "_side",
+        "_target",
+        "_xh",
+        "direction0",
+        "period",
+        "person",
+    )
+
+    def __init__(self, person: Person, period: float, direction0: Vec3) -> None:
+        self.person, self.period, self.direction0 = person, period, direction0
+        w = person.sideways
+        self._a = math.exp(-period / w.tau)
+        self._b = w.sigma * math.sqrt(1.0 - self._a * self._a)
+        self._fa = math.exp(-period / NOISE_TAU)
+        self._fb = person.force_noise * math.sqrt(1.0 - self._fa * self._fa)
+        self._delay = max(1, round(person.reaction_delay / period))
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the start (same seed, same person)."""
+        self._rng = np.random.default_rng([self.person.seed, self.person.sideways.seed])
+        self._buf: list[float] = []
+        self._i = 0
+        self._side = ZERO3
+        self._noise = ZERO3
+        self._xh: Vec3 | None = None
+        self._learned = ZERO3
+        self._prev_v: Vec3 | None = None
+        self._seen: deque[tuple[Vec3, Vec3]] = deque(maxlen=self._delay)
+        self._d = self.direction0
+        self._target = 0
+        self._F = ZERO3
+
+    def _normals(self) -> tuple[float, float, float, float, float, float]:
+        i = self._i
+        if i + 6 > len(self._buf):
+            self._buf = self._rng.standard_normal(_CHUNK * 6).tolist()
+            i = 0
+        b = self._buf
+        self._i = i + 6
+        return (b[i], b[i + 1], b[i + 2], b[i + 3], b[i + 4], b[i + 5])
+
+    def input(self, t: float, speed: float, direction: Vec3) -> HumanInput:
+        """The :class:`~cobot3d.sim.human.Human` protocol without a view of the position
+        (not enough for this person): use :meth:`act`."""
+        raise TypeError("HumanModel needs the handle's state: call act(t, truth, orientation)")
+
+    def _wanted(self, t: float, R: Vec3, v_seen: Vec3, R_seen: Vec3) -> tuple[Vec3, float]:
+        """(the wanted direction d, the wanted speed) from what was seen."""
+        p = self.person
+        u = p.speed(t)
+        if p.intent == "guide":
+            vx, vy, vz = v_seen
+            s = math.sqrt(vx * vx + vy * vy + vz * vz)
+            if s > 0.005:
+                self._d = (vx / s, vy / s, vz / s)
+            return self._d, u
+        pts = p.points
+        gx, gy, gz = pts[min(self._target, len(pts) - 1)]
+        dx, dy, dz = gx - R_seen[0], gy - R_seen[1], gz - R_seen[2]
+        dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if dist < GOAL_RADIUS and self._target < len(pts) - 1:
+            self._target += 1
+        if dist < 1e-9:
+            return self._d, 0.0
+        self._d = (dx / dist, dy / dist, dz / dist)
+        return self._d, min(u, dist / GOAL_SLOWDOWN)
+
+    def act(self, t: float, truth: Truth, orientation: Vec3) -> HumanInput:
+        """The push for the period starting at ``t``, seeing the handle's truth;
+        ``orientation``: the kinematic plant's allowed line (its speed's sign)."""
+        p, dt = self.person, self.period
+        imp = p.impedance
+        R = truth.position
+        Tx, Ty, Tz = truth.tangent
+        s = truth.speed
+        v: Vec3 = (Tx * s, Ty * s, Tz * s)
+        seen = self._seen
+        seen.append((R, v))
+        R_seen, v_seen = seen[0]
+        if self._xh is None:
+            self._xh = R
+        a = (
+            (0.0, 0.0, 0.0)
+            if self._prev_v is None
+            else tuple((v[k] - self._prev_v[k]) / dt for k in range(3))
+        )
+        self._prev_v = v
+        n1, n2, n3, m1, m2, m3 = self._normals()
+        # the sideways push (OU, ⊥ d) and the force noise (OU)
+        ca, cb = self._a, self._b
+        sx, sy, sz = self._side
+        self._side = (ca * sx + cb * n1, ca * sy + cb * n2, ca * sz + cb * n3)
+        fa, fb = self._fa, self._fb
+        ex, ey, ez = self._noise
+        self._noise = (fa * ex + fb * m1, fa * ey + fb * m2, fa * ez + fb * m3)
+        if t <= p.speed.start:  # holding where the handle was grabbed
+            vr: Vec3 = ZERO3
+            lateral = ZERO3
+        else:
+            d, u = self._wanted(t, R, v_seen, R_seen)
+            lx, ly, lz = self._side
+            k = lx * d[0] + ly * d[1] + lz * d[2]
+            lateral = (lx - k * d[0], ly - k * d[1], lz - k * d[2])
+            wx, wy, wz = d[0] + lateral[0], d[1] + lateral[1], d[2] + lateral[2]
+            wn = math.sqrt(wx * wx + wy * wy + wz * wz)
+            vr = (u * wx / wn, u * wy / wn, u * wz / wn)
+        K, B, M = imp.stiffness, imp.damping, imp.mass
+        # the virtual trajectory, within the arm's stretch of the handle
+        xh = self._xh
+        xh = (xh[0] + vr[0] * dt, xh[1] + vr[1] * dt, xh[2] + vr[2] * dt)
+        ox, oy, oz = xh[0] - R[0], xh[1] - R[1], xh[2] - R[2]
+        off = math.sqrt(ox * ox + oy * oy + oz * oz)
+        # the hand leads the handle by at most what it covers in a reaction time (a
+        # person blocked pushes harder, but does not run ahead of the handle)
+        lim = min(p.force_max / K, max(p.speed.speed, 0.02) * max(p.reaction_delay, 0.05))
+        if off > lim:
+            f = lim / off
+            ox, oy, oz = ox * f, oy * f, oz * f
+            xh = (R[0] + ox, R[1] + oy, R[2] + oz)
+        self._xh = xh
+        # the learned force: while holding, the whole deflection (the weight carried);
+        # while pushing, only its part along the wanted direction (a drag, a slope) — a
+        # sideways deflection is the guide's doing, not a load to learn
+        g = K / p.learn_time * dt
+        lf = self._learned
+        if vr is ZERO3:
+            lf = (lf[0] + g * ox, lf[1] + g * oy, lf[2] + g * oz)
+        else:
+            ux, uy, uz = self._d
+            k = g * (ox * ux + oy * uy + oz * uz)
+            lf = (lf[0] + k * ux, lf[1] + k * uy, lf[2] + k * uz)
+        ln = math.sqrt(lf[0] ** 2 + lf[1] ** 2 + lf[2] ** 2)
+        lmax = 0.5 * p.force_max
+        if ln > lmax:
+            lf = (lf[0] * lmax / ln, lf[1] * lmax / ln, lf[2] * lmax / ln)
+        self._learned = lf
+        nx, ny, nz = self._noise
+        F = (
+            K * ox + B * (vr[0] - v[0]) - M * a[0] + lf[0] + nx,
+            K * oy + B * (vr[1] - v[1]) - M * a[1] + lf[1] + ny,
+            K * oz + B * (vr[2] - v[2]) - M * a[2] + lf[2] + nz,
+        )
+        fn = math.sqrt(F[0] ** 2 + F[1] ** 2 + F[2] ** 2)
+        if fn > p.force_max:
+            F = (F[0] * p.force_max / fn, F[1] * p.force_max / fn, F[2] * p.force_max / fn)
+        self._F = F
+        # the kinematic plant: the speed along o at which the push along o vanishes
+        o1, o2, o3 = orientation
+        push = (vr[0] + K / B * ox) * o1 + (vr[1] + K / B * oy) * o2 + (vr[2] + K / B * oz) * o3
+        return HumanInput(push, lateral, F)
+
+    @property
+    def force(self) -> Vec3:
+        """The last force on the handle (N, {B})."""
+        return self._F
+
+    def describe(self) -> dict[str, Any]:
+        """The person's parameters (for a run's metadata)."""
+        p = self.person
+        return {
+            "intent": p.intent,
+            "speed_mm_per_s": p.speed.speed * 1e3,
+            "impedance": {
+                "mass_kg": p.impedance.mass,
+                "damping_n_s_per_m": p.impedance.damping,
+                "stiffness_n_per_m": p.impedance.stiffness,
+            },
+            "reaction_delay_s": p.reaction_delay,
+            "force_noise_n": p.force_noise,
+            "force_max_n": p.force_max,
+        }
