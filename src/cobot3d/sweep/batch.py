@@ -1,0 +1,750 @@
+"""The batched lockstep engine: many runs of one scenario structure, one period at a time.
+
+Each control period is one set of numpy operations across all runs of a batch — the
+same cycle as :class:`cobot3d.step.ControlCycle` against
+:class:`cobot3d.hw.sim.SimRobotIO` (read → estimate → law → write → row), the same
+formulas in the same order on arrays of shape (runs,) instead of floats: the chain's
+``steering_core`` on the :data:`~cobot3d._backend.NUMPY` backend, the numpy twins below
+of :func:`cobot3d.steering.motion.allowed_motion`, the servos
+(:class:`~cobot3d.sim.actuators.SteeringMotors`), the kinematic arm
+(:meth:`cobot3d.sim.plant.KinematicCobot.advance`: creep, slip, the joint-rate cap), the
+encoders and the estimator (:class:`~cobot3d.estimation.state.EncoderEstimator`), the
+person (:class:`~cobot3d.sim.human.PushingOperator`: the same seeded chunks of normals)
+and the thesis's path parameter (5.1) and tangent law (5.14). Equal to the scalar cycle
+run by run to rounding (``tests/test_sweep_batch.py``: ≤ 1e-9 m on the positions of whole
+thesis-6.3 runs; ``numpy.arctan2`` and ``math.atan2`` differ in the last bit).
+
+What it batches (:func:`why_not_batched` names the first thing missing): the kinematic
+plant with one physics step per period, the tangent controller with the thesis's forms
+(``path_parameter = "thesis"``, ``law = "thesis"``, ``direction = "forward"``) on a
+closed circle, no steering-angle limits, no reversal of the push, the home elbow branch.
+What it does not (a run that meets one is *flagged* and rerun by the scalar cycle,
+:func:`cobot3d.sim.runner.simulate`): the reachable-set guidance near a stop (the law's
+clear box left), a plant step that meets a stop (the step cut at the boundary), a
+singular allowed motion, a non-finite command. The batch runs on; only the flagged runs
+are redone.
+
+The rows are not kept: per block of periods the engine stores what the metrics need —
+the error to the path (the global distance to the circle, in closed form), the guide's
+error, and running statistics of the commanded, measured and true steering (δ, i_ac,
+σ_min(N): σ_min by SVD only where its cheap upper bound |det N| / max |d_i × d_j| could
+raise the running maximum) — and :func:`batch_metrics` gives each run the dict of
+:func:`cobot3d.record.metrics.run_metrics`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cobot3d._backend import NUMPY
+from cobot3d.kinematics.chain import constants as chain_constants
+from cobot3d.kinematics.chain import steering_core
+from cobot3d.steering.motion import motion_constants
+
+__all__ = [
+    "BatchOutcome",
+    "RunSetup",
+    "allowed_motion_np",
+    "prepare",
+    "run_batch",
+    "why_not_batched",
+]
+
+F64 = NDArray[np.float64]
+_HALF_PI = 0.5 * math.pi
+_PI = math.pi
+_CHUNK = 4096  # the person's chunk of normals (cobot3d.sim.human._CHUNK)
+_RATE = 8  # Contact.RATE
+BLOCK = 256  # periods per block of recorded rows
+
+
+def why_not_batched(sim: Any) -> str | None:
+    """Why the batched engine cannot run ``sim`` (None: it can)."""
+    from cobot3d.paths.shapes import Arc
+
+    g = sim.guidance
+    checks = (
+        (sim.dynamics is None, "the dynamic plant"),
+        (not getattr(sim, "modes", ()), "a schedule of modes"),
+        (getattr(sim, "person", None) is None, "the human model (sim.person)"),
+        (getattr(sim, "force_sensor", None) is None, "the force-sensor model"),
+        (sim.controller == "tangent", "the general controller (5.2)"),
+        (g.path_parameter == "thesis", f"path_parameter = {g.path_parameter!r}"),
+        (g.law == "thesis", f"the tangent law {g.law!r}"),
+        (g.direction == "forward", f"direction = {g.direction!r}"),
+        (isinstance(sim.path, Arc) and sim.path.closed, f"a {type(sim.path).__name__} path"),
+        (sim.physics_substeps == 1, "physics_substeps > 1"),
+        (sim.speed.reverse_at is None, "operator.reverse_at_s"),
+        (
+            all(math.isinf(v) for v in sim.robot.params.steering_limits),
+            "steering-angle limits",
+        ),
+        (math.isfinite(sim.dt) and sim.dt > 0, "the control period"),
+    )
+    for ok, why in checks:
+        if not ok:
+            return why
+    return None
+
+
+def allowed_motion_np(
+    k: tuple[Any, ...],
+    t1: F64,
+    t2: F64,
+    t3: F64,
+    p1: F64,
+    p2: F64,
+    p3: F64,
+    trig: tuple[F64, ...] | None = None,
+) -> tuple[F64, ...]:
+    """:func:`cobot3d.steering.motion.allowed_motion` on arrays, the same operations in the
+    same order: (q1, q2, q3, vx, vy, vz, nv, det, sigma, singular). ``trig``: sin, cos of
+    θ1, θ2 and θ2 + θ3 (``_trig``) if already computed."""
+    (L1, L2, rho, a1, a2, a3, b1, b2, b3, e1, e2, e3, f1, f2, f3, g1, g2, g3, h1, h2, h3) = k
+    cos, sin, sqrt, where = np.cos, np.sin, np.sqrt, np.where
+    c, s = cos(p1), sin(p1)
+    u1, u2, u3 = c * a1 + s * b1, c * a2 + s * b2, c * a3 + s * b3
+    c, s = cos(p2), sin(p2)
+    v1, v2, v3 = c * e1 + s * f1, c * e2 + s * f2, c * e3 + s * f3
+    c, s = cos(p3), sin(p3)
+    r1, r2, r3 = c * g1 + s * h1, c * g2 + s * h2, c * g3 + s * h3
+    x12, y12, z12 = u2 * v3 - u3 * v2, u3 * v1 - u1 * v3, u1 * v2 - u2 * v1
+    x23, y23, z23 = v2 * r3 - v3 * r2, v3 * r1 - v1 * r3, v1 * r2 - v2 * r1
+    x31, y31, z31 = r2 * u3 - r3 * u2, r3 * u1 - r1 * u3, r1 * u2 - r2 * u1
+    n12 = x12 * x12 + y12 * y12 + z12 * z12
+    n23 = x23 * x23 + y23 * y23 + z23 * z23
+    n31 = x31 * x31 + y31 * y31 + z31 * z31
+    first = (n12 >= n23) & (n12 >= n31)
+    second = ~first & (n23 >= n31)
+    n = where(first, n12, where(second, n23, n31))
+    w1 = where(first, x12, where(second, x23, x31))
+    w2 = where(first, y12, where(second, y23, y31))
+    w3 = where(first, z12, where(second, z23, z31))
+    n = sqrt(n)
+    w1, w2, w3 = w1 / n, w2 / n, w3 / n
+    det = u1 * x23 + u2 * y23 + u3 * z23
+    sigma = np.abs(det) / n
+    s1, c1, s2, c2, s23, c23 = _trig(t1, t2, t3) if trig is None else trig
+    bad = np.abs(c2) < 1e-6
+    c2s = where(bad, 1.0, c2)
+    q2 = -(c1 * w2 - s1 * w3)
+    q3 = -(s1 * w2 + c1 * w3) / (rho * c2s)
+    q1 = -w1 + rho * s2 * q3
+    x = L2 * c23 - L1 * s2
+    w = L2 * s23 + L1 * c2
+    vx = -w * q2 - L2 * s23 * q3
+    vw = x * q2 + L2 * c23 * q3
+    vl = w * q1
+    vy = s1 * vw + c1 * vl
+    vz = c1 * vw - s1 * vl
+    nv = sqrt(vx * vx + vy * vy + vz * vz)
+    singular = bad | (nv < 1e-12)
+    return q1, q2, q3, vx, vy, vz, nv, det, sigma, singular
+
+
+def _trig(t1: F64, t2: F64, t3: F64) -> tuple[F64, ...]:
+    """sin, cos of θ1, θ2 and θ2 + θ3."""
+    t23 = t2 + t3
+    return np.sin(t1), np.cos(t1), np.sin(t2), np.cos(t2), np.sin(t23), np.cos(t23)
+
+
+def _fk(L1: Any, L2: Any, trig: tuple[F64, ...]) -> tuple[F64, F64, F64]:
+    """FK (4.5) from ``_trig``'s values, as ``_PlantBase.position`` computes it."""
+    s1, c1, s2, c2, s23, c23 = trig
+    w = L2 * s23 + L1 * c2
+    return (L2 * c23 - L1 * s2, s1 * w, c1 * w)
+
+
+@dataclass
+class RunSetup:
+    """One run's scalars, as the scalar objects built from its :class:`Simulation` hold
+    them (so both engines start from the same numbers)."""
+
+    sim: Any
+    theta0: tuple[float, float, float]
+    phi0: tuple[float, float, float]
+    tangent0: tuple[float, float, float]
+    s_p0: float
+    why: str | None  # not batchable (None: batchable)
+    values: dict[str, Any]
+
+
+def prepare(sim: Any) -> RunSetup:
+    """Build the run's scalar objects (the same builders as ``simulate``) and read the
+    numbers the batch needs from them."""
+    from cobot3d.estimation.state import EncoderEstimator
+    from cobot3d.sim.runner import build_law, build_robot_io
+
+    why = why_not_batched(sim)
+    io, s_p, tangent = build_robot_io(sim)
+    law: Any = build_law(sim)
+    arm, motors = io.plant.arm, io.plant.motors
+    params = sim.robot.params
+    est = EncoderEstimator(params, io.power_on_counts, period=sim.dt)
+    from cobot3d.kinematics.reach import branch_of
+
+    if why is None and (branch_of(io.theta0[2]) < 0 or arm.reach.home_box is None):
+        why = "the elbow's other branch"
+    se = params.sensors
+    w = sim.wander
+    v: dict[str, Any] = {
+        "mk": motion_constants(params),
+        "ck": chain_constants(params),
+        "L1": params.L1,
+        "L2": params.L2,
+        "jq": tuple(2.0 * math.pi / n for n in se.joint_counts_per_rev),
+        "jd": se.joint_direction,
+        "jo": io.power_on_counts,
+        "sq": tuple(2.0 * math.pi / n for n in se.steering_counts_per_rev),
+        "sd": se.steering_direction,
+        "so": se.steering_offset_counts,
+        "est_a": 1.0 - math.exp(-sim.dt / est.tau_v),
+        "rest": est.rest_speed,
+        "tau_v": est.tau_v,
+        "gr": law._gr,
+        "gt": law._gt,
+        "clear": law._clear if law.reach is not None else None,
+        "guided": law.reach is not None,
+        "centre": sim.path.centre,
+        "radius": sim.path.radius,
+        "e1": sim.path.e1,
+        "e2": sim.path.e2,
+        "normal": sim.path.normal,
+        "length": sim.path.length,
+        "ideal": motors.ideal,
+        "res": motors.resolution,
+        "alpha": (1.0 - math.exp(-sim.dt / motors.tau) if motors.tau > 0 else 1.0),
+        "dv_max": motors.accel_max * sim.dt,
+        "vmax": motors.rate_max,
+        "kp": motors.kp,
+        "wrap": motors.wrap,
+        "creep": arm.creep_sigma,
+        "slip": arm.slip,
+        "cap": arm._cap * sim.dt,
+        "box": arm.reach.home_box,
+        "axis": arm.reach.axis_margin,
+        "u_speed": sim.speed.speed,
+        "u_start": sim.speed.start,
+        "u_ramp": sim.speed.ramp,
+        "u_var": sim.speed.variation,
+        "u_period": sim.speed.period,
+        "ou_a": io.human._a,
+        "ou_b": io.human._b,
+        "wander": w.sigma,
+        "seed": w.seed,
+    }
+    return RunSetup(sim, io.theta0, io.steering0, tangent, s_p, why, v)
+
+
+@dataclass
+class BatchOutcome:
+    """What :func:`run_batch` gives per run (index order of the setups)."""
+
+    error_m: F64  # (steps, runs): distance of the true handle to the path
+    guide_error_m: F64  # (steps, runs)
+    steering: dict[str, dict[str, F64]]  # source -> statistic -> (runs,)
+    joint_limit_events: NDArray[np.int64]  # (runs,) JOINT_LIMIT events (rate-cap changes)
+    flagged: list[str | None]  # per run: why it must be rerun by the scalar cycle
+    steps: int
+    dt: float
+    wall_s: float
+    positions: F64 | None = None  # (steps, runs, 3) true positions, if asked for
+
+
+def _col(setups: list[RunSetup], key: str, i: int | None = None) -> F64:
+    vals = [s.values[key] if i is None else s.values[key][i] for s in setups]
+    return np.asarray(vals, dtype=np.float64)
+
+
+def _consts(setups: list[RunSetup], key: str) -> tuple[Any, ...]:
+    """A constants tuple, each element a scalar when all runs agree, else an array."""
+    n = len(setups[0].values[key])
+    out: list[Any] = []
+    for i in range(n):
+        col = _col(setups, key, i)
+        out.append(float(col[0]) if np.all(col == col[0]) else col)
+    return tuple(out)
+
+
+class _SteeringStats:
+    """Running δ, i_ac and σ_min(N) statistics of one steering source (the definitions of
+    :func:`cobot3d.record.metrics._steering_stats`)."""
+
+    def __init__(self, cvt: F64, runs: int) -> None:
+        self.cvt = cvt  # (runs, 3 wheels, 2 rows, 3) or (3, 2, 3)
+        self.n = 0
+        self.iac_ok = np.zeros(runs)
+        self.dmax = np.zeros(runs)
+        self.d2 = np.zeros(runs)
+        self.consistent = np.zeros(runs)
+        self.smax = np.full(runs, -np.inf)
+
+    def add(self, phi: F64) -> None:
+        """``phi`` (3 wheels, block, runs)."""
+        c, s = np.cos(phi), np.sin(phi)
+        delta = c[0] * c[1] * c[2] + s[0] * s[1] * s[2]
+        with np.errstate(all="ignore"):
+            tn = np.tan(phi)
+            iac = tn[0] * tn[1] * tn[2]
+        self.iac_ok += np.sum(np.abs(iac + 1) <= 0.05, axis=0)
+        ad = np.abs(delta)
+        self.dmax = np.maximum(self.dmax, np.max(ad, axis=0))
+        self.d2 += np.sum(delta * delta, axis=0)
+        self.consistent += np.sum(ad <= 1e-3, axis=0)
+        self.n += phi.shape[1]
+        self.smax = np.maximum(self.smax, np.max(_sigma_min(c, s, self.cvt), axis=0))
+
+    def result(self) -> dict[str, F64]:
+        n = max(self.n, 1)
+        return {
+            "iac_near_minus_one_fraction": self.iac_ok / n,
+            "delta_abs_max": self.dmax,
+            "delta_rms": np.sqrt(self.d2 / n),
+            "consistent_fraction": self.consistent / n,
+            "sigma_min_max": self.smax,
+        }
+
+
+def _sigma_min(c: F64, s: F64, cvt: F64) -> F64:
+    """σ_min(N) (block, runs) of N's rows d_i = cos φ_i x_i + sin φ_i y_i in closed form:
+    the two largest eigenvalues λ1 ≥ λ2 of NᵀN by the trigonometric solution of its
+    characteristic cubic, then σ_min = |det N| / √(λ1 λ2) (det N² = λ1 λ2 λ3: no
+    cancellation when σ_min is small). ``c``, ``s``: (3 wheels, block, runs); ``cvt``: (3, 2, 3)
+    or (runs, 3, 2, 3). Equal to the SVD's to ~1e-15 (absolute)."""
+    X: list[list[Any]]
+    if cvt.ndim == 3:
+        X = [[float(cvt[i, r, j]) for j in range(3)] for i in range(3) for r in range(2)]
+    else:
+        X = [[cvt[:, i, r, j] for j in range(3)] for i in range(3) for r in range(2)]
+    d = [[c[i] * X[2 * i][j] + s[i] * X[2 * i + 1][j] for j in range(3)] for i in range(3)]
+    (u1, u2, u3), (v1, v2, v3), (r1, r2, r3) = d
+    det = u1 * (v2 * r3 - v3 * r2) + u2 * (v3 * r1 - v1 * r3) + u3 * (v1 * r2 - v2 * r1)
+    a00 = u1 * u1 + v1 * v1 + r1 * r1
+    a11 = u2 * u2 + v2 * v2 + r2 * r2
+    a22 = u3 * u3 + v3 * v3 + r3 * r3
+    a01 = u1 * u2 + v1 * v2 + r1 * r2
+    a02 = u1 * u3 + v1 * v3 + r1 * r3
+    a12 = u2 * u3 + v2 * v3 + r2 * r3
+    q = (a00 + a11 + a22) / 3.0
+    p1 = a01 * a01 + a02 * a02 + a12 * a12
+    b00, b11, b22 = a00 - q, a11 - q, a22 - q
+    p = np.sqrt((b00 * b00 + b11 * b11 + b22 * b22 + 2.0 * p1) / 6.0)
+    ps = np.where(p > 0, p, 1.0)
+    detB = (
+        b00 * (b11 * b22 - a12 * a12)
+        - a01 * (a01 * b22 - a12 * a02)
+        + a02 * (a01 * a12 - b11 * a02)
+    ) / (ps * ps * ps)
+    phi = np.arccos(np.clip(0.5 * detB, -1.0, 1.0)) / 3.0
+    l1 = q + 2.0 * p * np.cos(phi)
+    l3 = q + 2.0 * p * np.cos(phi + 2.0 * math.pi / 3.0)
+    prod = l1 * (3.0 * q - l1 - l3)
+    ok = prod > 0
+    out = np.where(ok, np.abs(det) / np.sqrt(np.where(ok, prod, 1.0)), 0.0)
+    return np.asarray(np.where(p > 0, out, np.sqrt(np.maximum(q, 0.0))), dtype=np.float64)
+
+
+def _draw(rngs: list[Any], chunk: F64) -> None:
+    """The next chunk of (4096, 3) standard normals of each run's person, drawn as
+    :class:`~cobot3d.sim.human.PushingOperator` draws them (zeros without wander)."""
+    for i, rng in enumerate(rngs):
+        if rng is not None:
+            chunk[:, :, i] = rng.standard_normal((_CHUNK, 3))
+
+
+def run_batch(setups: list[RunSetup], keep_positions: bool = False) -> BatchOutcome:
+    """Run ``setups`` (all batchable, one control period and one length) in lockstep."""
+    t_wall = time.perf_counter()
+    B = len(setups)
+    sim0 = setups[0].sim
+    P = sim0.dt
+    steps = sim0.steps
+    for s in setups:
+        if s.why is not None:
+            raise ValueError(f"run {s.sim.name!r} cannot be batched: {s.why}")
+        if s.sim.dt != P or s.sim.steps != steps:
+            raise ValueError("a batch's runs share one control period and one length")
+    V = {k: _col(setups, k) for k in _SCALARS}
+    mk = _consts(setups, "mk")
+    ck = _consts(setups, "ck")
+    L1, L2 = V["L1"], V["L2"]
+    jq = [_col(setups, "jq", i) for i in range(3)]
+    jd = [_col(setups, "jd", i) for i in range(3)]
+    sq = [_col(setups, "sq", i) for i in range(3)]
+    sd = [_col(setups, "sd", i) for i in range(3)]
+    so = [_col(setups, "so", i) for i in range(3)]
+    ctr = [_col(setups, "centre", i) for i in range(3)]
+    pe1 = [_col(setups, "e1", i) for i in range(3)]
+    pe2 = [_col(setups, "e2", i) for i in range(3)]
+    nrm = [_col(setups, "normal", i) for i in range(3)]
+    box = [_col(setups, "box", i) for i in range(6)]
+    guided = np.asarray([s.values["guided"] for s in setups])
+    clear = [
+        np.asarray([s.values["clear"][i] if s.values["clear"] else 0.0 for s in setups])
+        for i in range(7)
+    ]
+    if np.any(guided & np.asarray([s.values["clear"] is None for s in setups])):
+        clear_none = np.asarray([s.values["clear"] is None for s in setups]) & guided
+    else:
+        clear_none = np.zeros(B, dtype=bool)
+    ideal = np.asarray([bool(s.values["ideal"]) for s in setups])
+    wrap = np.asarray([bool(s.values["wrap"]) for s in setups])
+    radius, length = V["radius"], V["length"]
+    kcurv = -1.0 / radius
+    flagged = np.zeros(B, dtype=bool)
+    reasons: list[str | None] = [None] * B
+
+    def flag(mask: Any, why: str) -> None:
+        new = mask & ~flagged
+        if new.any():
+            for i in np.flatnonzero(new):
+                reasons[i] = why
+            flagged[new] = True
+
+    # the plant's state at the start (SimRobotIO.configure)
+    th1, th2, th3 = (np.asarray([s.theta0[i] for s in setups]) for i in range(3))
+    ma = [np.asarray([s.phi0[i] for s in setups]) for i in range(3)]  # true wheel angles
+    mv = [np.zeros(B) for _ in range(3)]  # wheel rates
+    T = [np.asarray([s.tangent0[i] for s in setups]) for i in range(3)]  # plant orientation
+    c_state = np.zeros(B, dtype=np.int64)  # the plant's contact bits of the current row
+    c_logged = np.zeros(B, dtype=np.int64)  # the cycle's last logged contact bits
+    jl_events = np.zeros(B, dtype=np.int64)
+    # the person
+    rngs = [
+        np.random.default_rng(s.values["seed"]) if s.values["wander"] != 0 else None for s in setups
+    ]
+    wand = np.asarray([r is not None for r in rngs])
+    chunk = np.zeros((_CHUNK, 3, B))
+    ou = [np.zeros(B) for _ in range(3)]
+    ou_a, ou_b = V["ou_a"], V["ou_b"]
+    # recorded rows (per block) and what is kept of them
+    err = np.empty((steps, B))
+    gerr = np.empty((steps, B))
+    pos_keep = np.empty((steps, B, 3)) if keep_positions else None
+    blk = min(BLOCK, steps)
+    rec_pos = np.empty((blk, 3, B))
+    rec_phi = {k: np.empty((3, blk, B)) for k in ("cmd", "meas", "true")}
+    cvt = [np.asarray(s.sim.robot.params.cvt, dtype=np.float64)[:, :2, :] for s in setups]
+    same_cvt = all(np.array_equal(c, cvt[0]) for c in cvt)
+    cvt_arr = cvt[0] if same_cvt else np.stack(cvt)
+    stats = {k: _SteeringStats(cvt_arr, B) for k in rec_phi}
+
+    def sense() -> tuple[list[F64], list[F64]]:
+        """Encoder counts → angles (observe, then the estimator's angles_from_counts)."""
+        floor = np.floor
+        th = [jd[i] * floor(jd[i] * a / jq[i] + 0.5) * jq[i] for i, a in enumerate((th1, th2, th3))]
+        ph = [
+            sd[i] * ((so[i] + floor(sd[i] * ma[i] / sq[i] + 0.5)) - so[i]) * sq[i] for i in range(3)
+        ]
+        return th, ph
+
+    def evaluate(s: F64) -> tuple[F64, ...]:
+        r = radius
+        c, sn = np.cos(s / r), np.sin(s / r)
+        ux = c * pe1[0] + sn * pe2[0]
+        uy = c * pe1[1] + sn * pe2[1]
+        uz = c * pe1[2] + sn * pe2[2]
+        return (
+            ctr[0] + r * ux,
+            ctr[1] + r * uy,
+            ctr[2] + r * uz,
+            -sn * pe1[0] + c * pe2[0],
+            -sn * pe1[1] + c * pe2[1],
+            -sn * pe1[2] + c * pe2[2],
+            kcurv * ux,
+            kcurv * uy,
+            kcurv * uz,
+        )
+
+    def wrap_closed(s: F64) -> F64:
+        inside = (s >= 0.0) & (s < length)
+        if inside.all():
+            return s
+        m = np.where(inside, s, np.mod(s, length))
+        return np.where(m < length, m, 0.0)
+
+    # cycle.start(): the first sample, the estimator's and the law's state
+    (e_t1, e_t2, e_t3), phi = sense()
+    etrig = _trig(e_t1, e_t2, e_t3)
+    R = _fk(L1, L2, etrig)
+    Rprev = R
+    vel = [np.zeros(B) for _ in range(3)]
+    etan = [T[0].copy(), T[1].copy(), T[2].copy()]
+    s_p = wrap_closed(np.asarray([s.s_p0 for s in setups]))
+    cmd_prev = [phi[0].copy(), phi[1].copy(), phi[2].copy()]  # law state: last command
+    t_prev = 0.0
+    est_a, rest = V["est_a"], V["rest"]
+    gr, gt = V["gr"], V["gt"]
+    inv = 1.0 / P
+    res, alpha, dv_max, vmax, kp = V["res"], V["alpha"], V["dv_max"], V["vmax"], V["kp"]
+    creep, slip, cap, axis = V["creep"], V["slip"], V["cap"], V["axis"]
+    slipping = slip != 0
+    capped = cap != 0
+    cap2 = cap * cap
+    u_speed, u_start, u_ramp = V["u_speed"], V["u_start"], V["u_ramp"]
+    u_var, u_per = V["u_var"], V["u_period"]
+    ramp_pos = np.where(u_ramp > 0, u_ramp, 1.0)
+    mk_t = mk
+    where, sqrt = np.where, np.sqrt
+    np_err = np.seterr(all="ignore")
+    try:
+        for k in range(steps):
+            t = k * P
+            j = k % blk
+            if k > 0:  # read(): the sensors at the current state
+                (e_t1, e_t2, e_t3), phi = sense()
+                etrig = _trig(e_t1, e_t2, e_t3)
+                R = _fk(L1, L2, etrig)
+            # truth at tᵢ: position and wheels (rows), contact events
+            ttrig = _trig(th1, th2, th3)
+            tr = _fk(L1, L2, ttrig)
+            rec_pos[j, 0], rec_pos[j, 1], rec_pos[j, 2] = tr
+            rp = rec_phi["true"]
+            rp[0, j], rp[1, j], rp[2, j] = ma
+            new, gone = c_state & ~c_logged, c_logged & ~c_state
+            jl_events += (new != 0).astype(np.int64) + (gone != 0)
+            c_logged = c_state
+            # estimator.step
+            dts = t - t_prev
+            dt_e = dts if dts > 0 else P
+            a_e = est_a if abs(dt_e - P) < 1e-12 else 1.0 - np.exp(-dt_e / V["tau_v"])
+            for i in range(3):
+                vel[i] = vel[i] + a_e * ((R[i] - Rprev[i]) / dt_e - vel[i])
+            t_prev = t
+            Rprev = R
+            m = allowed_motion_np(mk_t, e_t1, e_t2, e_t3, phi[0], phi[1], phi[2], etrig)
+            vn = sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
+            moving = (vn > rest) & np.logical_not(m[9])
+            nv = where(moving, m[6], 1.0)
+            ux, uy, uz = m[3] / nv, m[4] / nv, m[5] / nv
+            along = ux * vel[0] + uy * vel[1] + uz * vel[2]
+            neg = along < 0
+            ux, uy, uz = where(neg, -ux, ux), where(neg, -uy, uy), where(neg, -uz, uz)
+            along = where(neg, -along, along)
+            etan = [
+                where(moving, ux, etan[0]),
+                where(moving, uy, etan[1]),
+                where(moving, uz, etan[2]),
+            ]
+            speed = where(moving, along, 0.0)
+            rp = rec_phi["meas"]
+            rp[0, j], rp[1, j], rp[2, j] = phi
+            # law.step: (5.1) with the previous s_p as base point, then (5.14)
+            ev = evaluate(s_p)
+            x, y, z = R
+            s_p = wrap_closed(s_p + (x - ev[0]) * ev[3] + (y - ev[1]) * ev[4] + (z - ev[2]) * ev[5])
+            px, py, pz, tx, ty, tz, kx, ky, kz = evaluate(s_p)
+            ex, ey, ez = x - px, y - py, z - pz
+            gerr[k] = sqrt(ex * ex + ey * ey + ez * ez)
+            Tx, Ty, Tz = etan
+            step = speed * P
+            cx = kx - (gr * ex + gt * (Tx - tx))
+            cy = ky - (gr * ey + gt * (Ty - ty))
+            cz = kz - (gr * ez + gt * (Tz - tz))
+            Tcx, Tcy, Tcz = tx + cx * step, ty + cy * step, tz + cz * step
+            n = sqrt(Tcx * Tcx + Tcy * Tcy + Tcz * Tcz)
+            vx_, vy_, vz_ = Tcx / n, Tcy / n, Tcz / n
+            if guided.any():
+                c = clear
+                ok = (
+                    (c[0] <= e_t1)
+                    & (e_t1 <= c[1])
+                    & (c[2] <= e_t2)
+                    & (e_t2 <= c[3])
+                    & (c[4] <= e_t3)
+                    & (e_t3 <= c[5])
+                    & (y * y + z * z >= c[6])
+                )
+                flag(guided & (~ok | clear_none), "the reachable-set guidance near a stop")
+            p1, p2, p3 = cmd_prev
+            ph = steering_core(NUMPY, ck, e_t1, e_t2, e_t3, vx_, vy_, vz_, p1, p2, p3, 1.0)
+            rates = ((ph[0] - p1) * inv, (ph[1] - p2) * inv, (ph[2] - p3) * inv)
+            fin = np.isfinite(ph[0] + ph[1] + ph[2] + rates[0] + rates[1] + rates[2])
+            if not fin.all():
+                flag(~fin, "a non-finite command")
+            cmd_prev = [ph[0], ph[1], ph[2]]
+            rp = rec_phi["cmd"]
+            rp[0, j], rp[1, j], rp[2, j] = ph
+            # write(): the person's input for this period, then the plant (servos, arm)
+            u = where(t <= u_start, 0.0, u_speed)
+            ramping = (t > u_start) & (t < u_start + u_ramp)
+            u = where(ramping, u * (0.5 - 0.5 * np.cos(_PI * (t - u_start) / ramp_pos)), u)
+            vary = (t > u_start) & (u_var != 0)
+            u = where(vary, u * (1.0 + u_var * np.sin(2 * _PI * (t - u_start) / u_per)), u)
+            cb = k % _CHUNK
+            if wand.any():
+                if cb == 0:
+                    _draw(rngs, chunk)
+                nz = chunk[cb]
+                ou = [where(wand, ou_a * ou[i] + ou_b * nz[i], 0.0) for i in range(3)]
+            lx, ly, lz = ou
+            # servos
+            if ideal.all():
+                new_a = list(ph)
+                new_v = list(rates)
+            else:
+                new_a, new_v = [], []
+                for i in range(3):
+                    a_i, v_i = ma[i], mv[i]
+                    meas = where(ideal, a_i, np.floor(a_i / res + 0.5) * res)
+                    e = ph[i] - meas
+                    out = ~((e >= -_HALF_PI) & (e < _HALF_PI)) & wrap
+                    if out.any():
+                        w_ = e - _PI * np.floor((e + _HALF_PI) / _PI)
+                        w_ = where(w_ >= _HALF_PI, w_ - _PI, where(w_ < -_HALF_PI, w_ + _PI, w_))
+                        w_ = where(np.isfinite(e), w_, np.nan)
+                        e = where(out, w_, e)
+                    vc = rates[i] + kp * e
+                    vc = where(np.isfinite(vc), np.minimum(np.maximum(vc, -vmax), vmax), 0.0)
+                    d = alpha * (vc - v_i)
+                    d = np.minimum(np.maximum(d, -dv_max), dv_max)
+                    new_a.append(where(ideal, ph[i], a_i + (v_i + 0.5 * d) * P))
+                    new_v.append(where(ideal, rates[i], v_i + d))
+            ma, mv = new_a, new_v
+            # the arm (KinematicCobot.advance)
+            am = allowed_motion_np(mk_t, th1, th2, th3, ma[0], ma[1], ma[2], ttrig)
+            q1, q2, q3, avx, avy, avz, anv, _, asig, asing = am
+            if asing.any():
+                flag(asing, "a singular allowed motion")
+            anv = where(asing, 1.0, anv)
+            anv = where(avx * T[0] + avy * T[1] + avz * T[2] < 0, -anv, anv)
+            tan = [avx / anv, avy / anv, avz / anv]
+            ratio = asig / creep
+            uu = u / (1.0 + ratio * ratio)
+            kk = uu * P / anv
+            d1, d2, d3 = kk * q1, kk * q2, kk * q3
+            n1, n2, n3 = th1 + d1, th2 + d2, th3 + d3
+            sl = slipping & (u != 0)
+            if sl.any():
+                aa = lx * tan[0] + ly * tan[1] + lz * tan[2]
+                g = slip * np.abs(u) * P
+                sx = g * (lx - aa * tan[0])
+                sy = g * (ly - aa * tan[1])
+                sz = g * (lz - aa * tan[2])
+                s1, c1, s2, c2, s23, c23 = ttrig
+                xx = L2 * c23 - L1 * s2
+                ww = L2 * s23 + L1 * c2
+                sw = s1 * sy + c1 * sz
+                D = xx * L2 * s23 - ww * L2 * c23
+                f1 = (c1 * sy - s1 * sz) / ww
+                f2 = (L2 * c23 * sx + L2 * s23 * sw) / D
+                f3 = -(xx * sx + ww * sw) / D
+                n1, n2, n3 = where(sl, n1 + f1, n1), where(sl, n2 + f2, n2), where(sl, n3 + f3, n3)
+                d1, d2, d3 = where(sl, d1 + f1, d1), where(sl, d2 + f2, d2), where(sl, d3 + f3, d3)
+                wx = uu * tan[0] + sx / P
+                wy = uu * tan[1] + sy / P
+                wz = uu * tan[2] + sz / P
+                nw = sqrt(wx * wx + wy * wy + wz * wz)
+                back = uu < 0.0
+                sgn = where(back, -1.0, 1.0)
+                tan = [
+                    where(sl, sgn * wx / nw, tan[0]),
+                    where(sl, sgn * wy / nw, tan[1]),
+                    where(sl, sgn * wz / nw, tan[2]),
+                ]
+                uu = where(sl, where(back, -nw, nw), uu)
+            r2 = d1 * d1 + d2 * d2 + d3 * d3
+            over = capped & (r2 > cap2)
+            contact = np.zeros(B, dtype=np.int64)
+            if over.any():
+                f = cap / sqrt(r2)
+                n1 = where(over, th1 + f * d1, n1)
+                n2 = where(over, th2 + f * d2, n2)
+                n3 = where(over, th3 + f * d3, n3)
+                uu = where(over, uu * f, uu)
+                contact = where(over, _RATE, 0)
+            inside = (
+                (box[0] <= n1)
+                & (n1 <= box[1])
+                & (box[2] <= n2)
+                & (n2 <= box[3])
+                & (box[4] <= n3)
+                & (n3 <= box[5])
+                & (L2 * np.sin(n2 + n3) + L1 * np.cos(n2) >= axis)
+            )
+            if not inside.all():
+                flag(~inside, "the arm met a stop")
+            keep = asing
+            th1, th2, th3 = where(keep, th1, n1), where(keep, th2, n2), where(keep, th3, n3)
+            T = [where(keep, T[i], tan[i]) for i in range(3)]
+            c_state = np.where(keep, c_state, contact)  # x_(k+1).contact, logged next row
+            if j == blk - 1 or k == steps - 1:
+                _flush(k, j, rec_pos, rec_phi, stats, err, pos_keep, ctr, nrm, radius)
+    finally:
+        np.seterr(**np_err)
+    out_stats = {k: v.result() for k, v in stats.items()}
+    return BatchOutcome(
+        error_m=err,
+        guide_error_m=gerr,
+        steering=out_stats,
+        joint_limit_events=jl_events,
+        flagged=reasons,
+        steps=steps,
+        dt=P,
+        wall_s=time.perf_counter() - t_wall,
+        positions=pos_keep,
+    )
+
+
+_SCALARS = (
+    "L1",
+    "L2",
+    "est_a",
+    "rest",
+    "tau_v",
+    "gr",
+    "gt",
+    "radius",
+    "length",
+    "res",
+    "alpha",
+    "dv_max",
+    "vmax",
+    "kp",
+    "creep",
+    "slip",
+    "cap",
+    "axis",
+    "u_speed",
+    "u_start",
+    "u_ramp",
+    "u_var",
+    "u_period",
+    "ou_a",
+    "ou_b",
+)
+
+
+def _flush(
+    k: int,
+    j: int,
+    rec_pos: F64,
+    rec_phi: dict[str, F64],
+    stats: dict[str, _SteeringStats],
+    err: F64,
+    pos_keep: F64 | None,
+    ctr: list[F64],
+    nrm: list[F64],
+    radius: F64,
+) -> None:
+    """Rows k − j … k: the error to the circle (its global closest point, closed form)
+    and the steering statistics."""
+    a = k - j
+    n = j + 1
+    dx = rec_pos[:n, 0] - ctr[0]
+    dy = rec_pos[:n, 1] - ctr[1]
+    dz = rec_pos[:n, 2] - ctr[2]
+    h = dx * nrm[0] + dy * nrm[1] + dz * nrm[2]
+    px, py, pz = dx - h * nrm[0], dy - h * nrm[1], dz - h * nrm[2]
+    rho = np.sqrt(px * px + py * py + pz * pz)
+    err[a : k + 1] = np.sqrt((rho - radius) ** 2 + h * h)
+    if pos_keep is not None:
+        pos_keep[a : k + 1] = np.moveaxis(rec_pos[:n], 1, 2)
+    for key, st in stats.items():
+        st.add(rec_phi[key][:, :n])

@@ -1,0 +1,314 @@
+"""Run a sweep into a resumable folder: in this process or on a Dask cluster.
+
+The folder ``DIR``::
+
+    DIR/sweep.toml               the sweep file as given (copied at the start)
+    DIR/parts/chunk-*.parquet    one table per finished chunk (written atomically)
+    DIR/runs.parquet             every run's row, rebuilt from the parts at the end
+    DIR/report.md, DIR/figures/  the report (cobot3d.sweep.report)
+
+Each run is keyed by the hash of its resolved scenario (:func:`~cobot3d.sweep.resolve.
+run_key`). A part is written as soon as its chunk's rows come back, so an interrupted
+sweep loses at most the chunks still running; a rerun reads the parts, skips the runs
+whose keys are there, and runs only the rest. The table is rebuilt from the parts
+keeping one row per key (a chunk that was rerun after a worker died cannot duplicate
+one).
+
+Schedulers: ``None`` — chunks run one after another in this process (no Dask needed);
+``"local"`` — an embedded ``dask.distributed.LocalCluster`` of ``workers`` processes on
+127.0.0.1 (one thread each); ``"tcp://HOST:PORT"`` — an existing cluster's scheduler.
+Chunks are submitted as tasks and their results taken as they finish
+(``distributed.as_completed``); a task whose worker dies is rerun by the scheduler on
+another worker. Dask is imported only here, inside the functions that need it (the
+``sweep`` extra: ``pip install 'cobot3d[sweep]'``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cobot3d.errors import ConfigError
+
+__all__ = ["SweepResult", "done_keys", "plan", "read_table", "run_sweep"]
+
+PARTS = "parts"
+TABLE = "runs.parquet"
+
+
+@dataclass
+class SweepResult:
+    """How a sweep went."""
+
+    total: int  # runs in the sweep
+    skipped: int  # already in the folder (resumed)
+    ran: int  # run now
+    interrupted: bool
+    wall_s: float
+    workers: int
+    scheduler: str
+
+
+def plan(spec: Any) -> list[tuple[int, str, dict[str, Any]]]:
+    """[(index, key, overrides), …] of every run of ``spec`` (keys unique: a repeated
+    combination runs once)."""
+    from cobot3d.sweep.resolve import run_key
+
+    out: list[tuple[int, str, dict[str, Any]]] = []
+    seen: set[str] = set()
+    for i, over in enumerate(spec.runs()):
+        key = run_key(spec.base, over)
+        if key in seen:
+            continue
+        seen.add(key)
+        out.append((i, key, over))
+    return out
+
+
+def _parts(out: Path) -> list[Path]:
+    d = out / PARTS
+    return sorted(d.glob("chunk-*.parquet")) if d.is_dir() else []
+
+
+def done_keys(out: Path) -> set[str]:
+    """Keys of the runs whose rows are in ``out``'s parts."""
+    import pyarrow.parquet as pq
+
+    keys: set[str] = set()
+    for p in _parts(out):
+        try:
+            keys.update(pq.read_table(p, columns=["run_key"]).column("run_key").to_pylist())
+        except Exception:  # a damaged part (the disk filled up): its runs run again
+            continue
+    return keys
+
+
+def _write_part(out: Path, rows: list[dict[str, Any]]) -> Path:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    d = out / PARTS
+    d.mkdir(parents=True, exist_ok=True)
+    tag = hashlib.sha256("".join(r["run_key"] for r in rows).encode()).hexdigest()[:16]
+    path = d / f"chunk-{rows[0]['run_index']:08d}-{tag}.parquet"
+    tmp = d / f".{path.name}.{os.getpid()}.tmp"
+    pq.write_table(pa.Table.from_pylist([_clean(r) for r in rows]), tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def _clean(row: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in row.items():
+        if isinstance(v, list | tuple):
+            v = json.dumps(v)
+        out[k] = v
+    return out
+
+
+def read_table(out: Path, keys: set[str] | None = None) -> Any:
+    """The rows of ``out``'s parts as one pyarrow table (one row per key, in run order;
+    only ``keys`` if given)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tables = []
+    for p in _parts(out):
+        try:
+            tables.append(pq.read_table(p))
+        except Exception:
+            continue
+    if not tables:
+        return pa.table(
+            {"run_index": pa.array([], pa.int64()), "run_key": pa.array([], pa.string())}
+        )
+    table = pa.concat_tables(tables, promote_options="permissive")
+    rows = table.to_pylist()
+    seen: set[str] = set()
+    kept = []
+    for r in sorted(rows, key=lambda r: r["run_index"]):
+        if r["run_key"] in seen or (keys is not None and r["run_key"] not in keys):
+            continue
+        seen.add(r["run_key"])
+        kept.append(r)
+    return pa.Table.from_pylist(kept, schema=table.schema)
+
+
+def write_table(out: Path, keys: set[str] | None = None) -> Path:
+    """Rebuild ``out/runs.parquet`` from the parts (atomically)."""
+    import pyarrow.parquet as pq
+
+    path = out / TABLE
+    tmp = out / f".{TABLE}.{os.getpid()}.tmp"
+    pq.write_table(read_table(out, keys), tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def _chunks(todo: list[Any], size: int) -> list[list[Any]]:
+    return [todo[a : a + size] for a in range(0, len(todo), size)]
+
+
+def chunk_size(n: int, workers: int, engine: str) -> int:
+    """Runs per task: large enough for the batched engine to amortise numpy's per-call
+    cost, small enough to give every worker several chunks (so a killed worker costs
+    little and the progress moves)."""
+    if engine == "scalar":
+        return max(1, min(20, math.ceil(n / (4 * max(workers, 1)))))
+    return max(1, min(500, math.ceil(n / (2 * max(workers, 1)))))
+
+
+def run_sweep(
+    spec: Any,
+    out: Path,
+    scheduler: str | None = "local",
+    workers: int | None = None,
+    *,
+    engine: str = "auto",
+    chunk: int | None = None,
+    progress: Callable[[int, int], Any] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    on_cluster: Callable[[Any], Any] | None = None,
+) -> SweepResult:
+    """Run the runs of ``spec`` not yet in ``out`` (module docstring). ``progress(done,
+    total)`` after each chunk; ``should_stop()`` between chunks (the chunks running are
+    cancelled; the finished ones are kept). ``on_cluster(client)`` is called once the
+    Dask client is up (tests use it to kill a worker)."""
+    from cobot3d.sweep.engine import run_chunk
+
+    t0 = time.perf_counter()
+    out.mkdir(parents=True, exist_ok=True)
+    runs = plan(spec)
+    keys = {k for _, k, _ in runs}
+    done = done_keys(out) & keys
+    todo = [r for r in runs if r[1] not in done]
+    nw = workers or os.cpu_count() or 1
+    size = chunk or chunk_size(len(todo), 1 if scheduler is None else nw, engine)
+    chunks = _chunks(todo, size)
+    finished = len(done)
+    if progress is not None:
+        progress(finished, len(runs))
+    interrupted = False
+    if scheduler is None:
+        for part in chunks:
+            if should_stop is not None and should_stop():
+                interrupted = True
+                break
+            rows = run_chunk(spec.base, part, engine)
+            _write_part(out, rows)
+            finished += len(rows)
+            if progress is not None:
+                progress(finished, len(runs))
+    elif chunks:
+        interrupted, finished = _run_dask(
+            spec,
+            out,
+            chunks,
+            scheduler,
+            nw,
+            engine,
+            finished,
+            len(runs),
+            progress,
+            should_stop,
+            on_cluster,
+        )
+    write_table(out, keys)
+    return SweepResult(
+        total=len(runs),
+        skipped=len(done),
+        ran=finished - len(done),
+        interrupted=interrupted,
+        wall_s=time.perf_counter() - t0,
+        workers=1 if scheduler is None else nw,
+        scheduler="in-process" if scheduler is None else scheduler,
+    )
+
+
+def dask_client(scheduler: str, workers: int) -> tuple[Any, Any]:
+    """(client, cluster or None): an embedded LocalCluster for ``"local"``, else the
+    scheduler at ``tcp://HOST:PORT``. ConfigError if Dask is missing or unreachable."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ConfigError(
+            "--scheduler: Dask is not installed (pip install 'cobot3d[sweep]'; or "
+            "--workers 0 to run in this process)"
+        ) from None
+    import dask
+
+    dask.config.set({"distributed.worker.daemon": False, "logging.distributed": "error"})
+    if scheduler == "local":
+        cluster = LocalCluster(  # type: ignore[no-untyped-call]
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            silence_logs=50,
+        )
+        return Client(cluster), cluster  # type: ignore[no-untyped-call]
+    if not scheduler.startswith("tcp://"):
+        raise ConfigError(
+            f"--scheduler {scheduler!r}: give 'local' or tcp://HOST:PORT (a Dask scheduler)"
+        )
+    try:
+        return Client(scheduler, timeout="10s"), None  # type: ignore[no-untyped-call]
+    except OSError as exc:
+        raise ConfigError(f"--scheduler {scheduler}: cannot reach the scheduler ({exc})") from None
+
+
+def _run_dask(
+    spec: Any,
+    out: Path,
+    chunks: list[list[Any]],
+    scheduler: str,
+    workers: int,
+    engine: str,
+    finished: int,
+    total: int,
+    progress: Callable[[int, int], Any] | None,
+    should_stop: Callable[[], bool] | None,
+    on_cluster: Callable[[Any], Any] | None,
+) -> tuple[bool, int]:
+    from distributed import as_completed
+
+    from cobot3d.sweep.engine import run_chunk
+
+    client, cluster = dask_client(scheduler, workers)
+    interrupted = False
+    try:
+        if on_cluster is not None:
+            on_cluster(client)
+        futures = [
+            client.submit(run_chunk, spec.base, part, engine, pure=False, retries=3)
+            for part in chunks
+        ]
+        pending = as_completed(futures)  # type: ignore[no-untyped-call]
+        while True:
+            if should_stop is not None and should_stop():
+                interrupted = True
+                break
+            try:
+                fut = next(pending)  # blocks; the poll below keeps Ctrl-C responsive
+            except StopIteration:
+                break
+            rows = fut.result()
+            _write_part(out, rows)
+            finished += len(rows)
+            if progress is not None:
+                progress(finished, total)
+        if interrupted:
+            client.cancel(futures)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return interrupted, finished

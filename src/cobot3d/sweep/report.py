@@ -1,0 +1,257 @@
+"""The sweep's report: each metric against each parameter, and which parameters matter.
+
+Sensitivity measures, per (metric, parameter), over the runs that have the metric:
+
+* **η²** (the correlation ratio, a first-order variance share): the fraction of the
+  metric's variance explained by the parameter alone, Var(E[m | p]) / Var(m), E[m | p]
+  the mean of m within each of the parameter's values (a grid) or of equal-count bins
+  of its range (a draw: 8 bins, fewer when a bin would hold under 20 runs) — for
+  independent inputs (a Latin hypercube or a full product) close to the first-order
+  Sobol index; it sees non-monotone effects;
+* **ρ_s**, Spearman's rank correlation: the sign and monotone strength.
+
+Parameters are ranked per metric by η². ``report.md`` lists the engines that ran (batched
+or scalar, and why), the ranking tables, the figures (``figures/<metric>.png``: the
+metric against each parameter) and, when the sweep file's ``[report]`` names a
+``metric`` and a ``band_mm``, which parameters explain that band (the thesis study: the
+experiments' 0–20 mm).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["DEFAULT_METRICS", "sensitivity", "write_report"]
+
+DEFAULT_METRICS = (
+    "error_after_convergence_mm.p95",
+    "error_after_convergence_mm.max",
+    "error_after_convergence_mm.median",
+    "on_path_s",
+    "t_settle_s.5mm",
+    "steering_true.sigma_min_max",
+)
+_BINS = 8
+
+
+def _ranks(x: np.ndarray) -> np.ndarray:
+    order = np.argsort(x, kind="mergesort")
+    r = np.empty(len(x))
+    r[order] = np.arange(len(x))
+    # ties: the mean rank
+    _, inv, counts = np.unique(x, return_inverse=True, return_counts=True)
+    sums = np.zeros(len(counts))
+    np.add.at(sums, inv, r)
+    return np.asarray(sums[inv] / counts[inv], dtype=np.float64)
+
+
+def _eta2(p: np.ndarray, m: np.ndarray) -> float:
+    vals = np.unique(p)
+    # at least ~20 runs a bin: with few runs per bin η² is biased up (by ~bins / runs)
+    bins = max(2, min(_BINS, len(m) // 20))
+    if len(vals) <= bins:
+        groups = [m[p == v] for v in vals]
+    else:
+        edges = np.quantile(p, np.linspace(0, 1, bins + 1))
+        idx = np.clip(np.searchsorted(edges, p, side="right") - 1, 0, bins - 1)
+        groups = [m[idx == b] for b in range(bins)]
+    var = float(np.var(m))
+    if var <= 0:
+        return 0.0
+    mean = float(np.mean(m))
+    between = sum(len(g) * (float(np.mean(g)) - mean) ** 2 for g in groups if len(g)) / len(m)
+    return between / var
+
+
+def sensitivity(params: dict[str, np.ndarray], m: np.ndarray) -> list[dict[str, Any]]:
+    """[{param, eta2, spearman, n}] for metric values ``m`` (NaN: no value), by η²."""
+    out = []
+    ok = np.isfinite(m)
+    for name, p in params.items():
+        sel = ok & np.isfinite(p)
+        n = int(sel.sum())
+        if n < 3 or np.ptp(p[sel]) == 0 or np.ptp(m[sel]) == 0:
+            out.append({"param": name, "eta2": math.nan, "spearman": math.nan, "n": n})
+            continue
+        rp, rm = _ranks(p[sel]), _ranks(m[sel])
+        rho = float(np.corrcoef(rp, rm)[0, 1])
+        out.append({"param": name, "eta2": _eta2(p[sel], m[sel]), "spearman": rho, "n": n})
+    return sorted(out, key=lambda r: -r["eta2"] if math.isfinite(r["eta2"]) else 1.0)
+
+
+def _numeric(col: list[Any]) -> np.ndarray:
+    return np.asarray([float(v) if isinstance(v, int | float) else math.nan for v in col])
+
+
+def _figure(path: Path, metric: str, params: dict[str, np.ndarray], m: np.ndarray) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(params)
+    cols = min(n, 4)
+    rows = math.ceil(n / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows), squeeze=False)
+    for ax, (name, p) in zip(axes.flat, params.items(), strict=False):
+        ax.plot(p, m, ".", ms=3, alpha=0.6)
+        ax.set_xlabel(name, fontsize=8)
+        ax.set_ylabel(metric, fontsize=7)
+        ax.tick_params(labelsize=7)
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def _fmt(x: float) -> str:
+    return "–" if not math.isfinite(x) else f"{x:.2f}"
+
+
+def write_report(spec: Any, table: Any, out: Path, result: Any = None) -> Path:
+    """Write ``out/report.md`` and ``out/figures/*.png`` from the runs' table."""
+    data = table.to_pydict()
+    n = len(data.get("run_key", []))
+    pcols = [f"in.{p.key}" for p in spec.params]
+    params = {c[3:]: _numeric(data.get(c, [math.nan] * n)) for c in pcols}
+    wanted = list(spec.report.get("metrics", DEFAULT_METRICS))
+    metrics = [m for m in wanted if m in data]
+    lines = [f"# Sweep {spec.name}", ""]
+    if spec.title:
+        lines += [spec.title, ""]
+    base = Path(spec.base).name if Path(spec.base).exists() else spec.base
+    lines += [
+        f"Base scenario `{base}`; design `{spec.design}`, {n} runs in the table"
+        + (f" (seed {spec.seed})" if any(p.kind != "grid" for p in spec.params) else "")
+        + ".",
+        "",
+        "| parameter | varied as |",
+        "|---|---|",
+    ]
+    for p in spec.params:
+        how = (
+            "grid " + ", ".join(map(str, p.values))
+            if p.kind == "grid"
+            else f"{p.kind} [{p.values[0]}, {p.values[1]}]" + (" (integer)" if p.integer else "")
+        )
+        lines.append(f"| `{p.key}` | {how} |")
+    engines = data.get("engine", [])
+    notes = data.get("engine_note", [])
+    errors = data.get("error", [None] * n)
+    nb = sum(e == "batch" for e in engines)
+    ns = sum(e == "scalar" for e in engines)
+    nerr = sum(1 for e in errors if e)
+    lines += ["", "## Engines", ""]
+    lines.append(
+        f"{nb} runs by the batched lockstep engine, {ns} by the scalar cycle"
+        + (f", {nerr} refused or failed" if nerr else "")
+        + "."
+    )
+    why: dict[str, int] = {}
+    for e, note in zip(engines, notes, strict=False):
+        if e == "scalar":
+            why[note or "?"] = why.get(note or "?", 0) + 1
+    for note, count in sorted(why.items(), key=lambda kv: -kv[1]):
+        lines.append(f"- scalar, {count} runs: {note}")
+    if result is not None:
+        lines += [
+            "",
+            f"This invocation: {result.ran} runs in {result.wall_s:.1f} s "
+            f"({result.scheduler}, {result.workers} worker(s)); {result.skipped} already "
+            "done (resumed)."
+            + (" **Interrupted**: the table is partial." if result.interrupted else ""),
+        ]
+    if nerr:
+        first = next(e for e in errors if e)
+        lines += ["", f"First refusal: `{first}`"]
+    figs = out / "figures"
+    figs.mkdir(exist_ok=True)
+    lines += [
+        "",
+        "## Sensitivity",
+        "",
+        "η²: the share of the metric's variance explained by the parameter alone (the "
+        "correlation ratio over its values or up to 8 equal-count bins of ≥ 20 runs); "
+        "ρ_s: Spearman's rank correlation. Ranked by η² per metric.",
+    ]
+    rankings: dict[str, list[dict[str, Any]]] = {}
+    for metric in metrics:
+        m = _numeric(data[metric])
+        ranking = sensitivity(params, m)
+        rankings[metric] = ranking
+        fin = m[np.isfinite(m)]
+        span = f"{fin.min():.3g} … {fin.max():.3g}" if fin.size else "no values"
+        lines += [
+            "",
+            f"### `{metric}` ({span})",
+            "",
+            "| rank | parameter | η² | ρ_s |",
+            "|---|---|---|---|",
+        ]
+        for i, r in enumerate(ranking, start=1):
+            lines.append(f"| {i} | `{r['param']}` | {_fmt(r['eta2'])} | {_fmt(r['spearman'])} |")
+        if fin.size:
+            name = metric.replace("/", "_") + ".png"
+            try:
+                _figure(figs / name, metric, params, m)
+                lines += ["", f"![{metric}](figures/{name})"]
+            except ImportError:
+                lines += ["", "(figures need matplotlib: pip install 'cobot3d[plot]')"]
+    band = spec.report.get("band_mm")
+    target = spec.report.get("metric")
+    if band and target in rankings:
+        m = _numeric(data[target])
+        fin = m[np.isfinite(m)]
+        lo, hi = float(band[0]), float(band[1])
+        inside = float(np.mean((fin >= lo) & (fin <= hi))) if fin.size else math.nan
+        ranking = [r for r in rankings[target] if math.isfinite(r["eta2"])]
+        total = sum(r["eta2"] for r in ranking)
+        explain, acc = [], 0.0
+        for r in ranking:
+            if r["eta2"] < 0.05 or acc >= 0.8 * total:
+                break
+            explain.append(r)
+            acc += r["eta2"]
+        heading = spec.report.get("heading", f"What explains {lo:g}–{hi:g} mm")
+        lines += ["", f"## {heading}", ""]
+        if spec.report.get("question"):
+            lines += [str(spec.report["question"]), ""]
+        lines.append(
+            f"`{target}` over the sweep: {fin.min():.2f}–{fin.max():.2f} mm (median "
+            f"{np.median(fin):.2f}); {inside:.0%} of the runs within the band "
+            f"[{lo:g}, {hi:g}] mm."
+            if fin.size
+            else f"`{target}`: no values."
+        )
+        if explain:
+            names = ", ".join(
+                f"`{r['param']}` (η² {r['eta2']:.2f}, {'up' if r['spearman'] > 0 else 'down'})"
+                for r in explain
+            )
+            rest = [r["param"] for r in ranking if r not in explain]
+            lines += [
+                "",
+                f"The parameters that explain it (together {acc:.0%} of its variance, "
+                f"first order): {names}."
+                + (
+                    f" The others move it little: {', '.join(f'`{x}`' for x in rest)}."
+                    if rest
+                    else ""
+                ),
+            ]
+        lines += [
+            "",
+            "η² of independent inputs adds up to at most 1; the rest is interaction "
+            "between the parameters and the person's random push (each run has its own "
+            "seed only where the sweep varies `operator.seed`).",
+        ]
+    path = out / "report.md"
+    tmp = out / ".report.md.tmp"
+    tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    tmp.replace(path)
+    return path

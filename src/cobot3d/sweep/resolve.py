@@ -1,0 +1,220 @@
+"""One run of a sweep: its overrides → a validated :class:`~cobot3d.scenario.Scenario`,
+and the key (hash of the resolved scenario) that makes a sweep folder resumable.
+
+Overrides are ``--set``'s dotted keys. A key ``robot.<section>.<key>`` overrides the
+scenario's robot file (``robot.geometry.rho = 1.05``): the robot file the scenario names
+(``"prototype"``: the shipped ``robots/prototype.toml``) is read, the overrides are set
+in its mapping and the result is validated as a robot file (the same rules and messages
+as ``cobot3d check-robot``, the key named as ``--set robot.KEY``), then the scenario is
+built with it. The run key is the SHA-256 of the canonical JSON of the resolved
+scenario mapping and the resolved robot file mapping, so two runs with the same values
+share a key whatever the order or spelling of their overrides (``80`` and ``80.0`` are
+the same value in a TOML float field and hash alike).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import tempfile
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from cobot3d.config import apply_overrides, read_toml
+from cobot3d.errors import ConfigError
+
+__all__ = [
+    "ROBOT_PREFIX",
+    "base_mapping",
+    "check_spec",
+    "load_run",
+    "robot_mapping",
+    "run_key",
+    "split_robot_overrides",
+    "toml_text",
+]
+
+ROBOT_PREFIX = "robot."
+
+
+def split_robot_overrides(overrides: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(scenario overrides, robot-file overrides without the ``robot.`` prefix)."""
+    scen = {k: v for k, v in overrides.items() if not k.startswith(ROBOT_PREFIX)}
+    robot = {k[len(ROBOT_PREFIX) :]: v for k, v in overrides.items() if k.startswith(ROBOT_PREFIX)}
+    return scen, robot
+
+
+def _scenario_path(base: str) -> Path:
+    from cobot3d.scenario import builtin_scenarios, scenario_dir
+
+    path = Path(base)
+    if path.exists():
+        return path
+    candidate = scenario_dir() / f"{base}.toml"
+    if candidate.exists():
+        return candidate
+    raise ConfigError(f"no scenario named {base!r} (shipped: {', '.join(builtin_scenarios())})")
+
+
+def base_mapping(base: str) -> tuple[Path, dict[str, Any]]:
+    """(the base scenario's file, its mapping)."""
+    path = _scenario_path(base)
+    return path, read_toml(path)[0]
+
+
+def _robot_file(scenario_path: Path, robot: Any) -> Path:
+    if robot == "prototype" or robot is None:
+        return Path(str(resources.files("cobot3d") / "robots" / "prototype.toml"))
+    p = Path(str(robot))
+    return p if p.is_absolute() else scenario_path.parent / p
+
+
+def robot_mapping(
+    scenario_path: Path, data: dict[str, Any], robot_over: dict[str, Any]
+) -> tuple[Path, dict[str, Any]]:
+    """(the robot file the scenario ``data`` names, its mapping with ``robot_over`` set)."""
+    rpath = _robot_file(scenario_path, data.get("robot", "prototype"))
+    if not rpath.is_file():
+        raise ConfigError(f"{scenario_path}: robot = {data.get('robot')!r}: no robot file {rpath}")
+    rdata = read_toml(rpath)[0]
+    if robot_over:
+        try:
+            rdata = apply_overrides(rdata, robot_over)
+        except ConfigError as exc:
+            raise ConfigError(str(exc).replace("--set ", "--set robot."), exc.key) from None
+    return rpath, rdata
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    raise ConfigError(f"cannot write {v!r} as a TOML value")
+
+
+def toml_text(data: dict[str, Any]) -> str:
+    """A TOML text of ``data`` (values, then one ``[table]`` per nested table)."""
+    lines: list[str] = []
+    tables: list[tuple[str, dict[str, Any]]] = []
+
+    def walk(prefix: str, node: dict[str, Any]) -> None:
+        own = [(k, v) for k, v in node.items() if not isinstance(v, dict)]
+        if prefix:
+            lines.append(f"[{prefix}]")
+        for k, v in own:
+            lines.append(f"{json.dumps(k)} = {_value(v)}")
+        for k, v in node.items():
+            if isinstance(v, dict):
+                tables.append((f"{prefix}.{json.dumps(k)}" if prefix else json.dumps(k), v))
+        while tables:
+            name, sub = tables.pop(0)
+            walk(name, sub)
+
+    walk("", data)
+    return "\n".join(lines) + "\n"
+
+
+def _canonical(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _canonical(v) for k, v in sorted(x.items())}
+    if isinstance(x, list | tuple):
+        return [_canonical(v) for v in x]
+    if isinstance(x, bool) or x is None or isinstance(x, str):
+        return x
+    if isinstance(x, int | float):
+        return float(x)  # 80 and 80.0 are one value (the schema takes ints as floats)
+    return str(x)
+
+
+def run_key(base: str, overrides: dict[str, Any]) -> str:
+    """The SHA-256 (hex, 16 bytes) of the run's resolved scenario and robot file."""
+    path, data = base_mapping(base)
+    scen, robot_over = split_robot_overrides(overrides)
+    resolved = apply_overrides(data, scen) if scen else data
+    _, rdata = robot_mapping(path, resolved, robot_over)
+    resolved = {k: v for k, v in resolved.items() if k != "robot"}
+    blob = json.dumps(
+        {"scenario": _canonical(resolved), "robot": _canonical(rdata)},
+        sort_keys=True,
+        separators=(",", ":"),
+    )
+    return hashlib.sha256(blob.encode()).hexdigest()[:32]
+
+
+def load_run(base: str, overrides: dict[str, Any]) -> Any:
+    """The validated :class:`~cobot3d.scenario.Scenario` of one run (module docstring);
+    :class:`ConfigError` naming the key for a bad value."""
+    from cobot3d.config import load_robot_params
+    from cobot3d.scenario import load_scenario
+
+    scen, robot_over = split_robot_overrides(overrides)
+    if not robot_over:
+        return load_scenario(base, scen, require_push=True)
+    path, data = base_mapping(base)
+    resolved = apply_overrides(data, scen) if scen else data
+    rpath, rdata = robot_mapping(path, resolved, robot_over)
+    text = toml_text(rdata)
+    fd, name = tempfile.mkstemp(suffix=".toml", prefix="cobot3d-robot-")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+        keys = ", ".join(f"robot.{k}" for k in robot_over)
+        try:
+            load_robot_params(name)
+        except ConfigError as exc:
+            msg = str(exc).replace(name, f"{rpath} (--set {keys})")
+            raise ConfigError(msg, exc.key) from None
+        sc = load_scenario(base, {**scen, "robot": name}, require_push=True)
+    finally:
+        Path(name).unlink(missing_ok=True)
+    sc.resolved["robot"] = str(rpath.resolve())  # its text, overridden: sc.robot_toml
+    return sc
+
+
+def check_spec(spec: Any) -> None:
+    """Validate the sweep up front: the base with the fixed overrides, then each
+    parameter's extreme values (a grid's every value) with the others at the base's —
+    :class:`ConfigError` naming the sweep file's line, the key, the value and the rule."""
+    from cobot3d.config import key_line
+    from cobot3d.errors import Cobot3dError
+    from cobot3d.sweep.engine import workspace_cache
+
+    text = spec.source.read_text(encoding="utf-8") if spec.source is not None else ""
+
+    def where(table: str, key: str) -> str:
+        line = key_line(text, f"{table}.{key}") if text else None
+        if line is None and text:  # written as a quoted or dotted key inside the table
+            for n, ln in enumerate(text.splitlines(), start=1):
+                if ln.strip().startswith((key, f'"{key}"')):
+                    line = n
+                    break
+        return f"{spec.source}:{line}" if line is not None else str(spec.source)
+
+    with workspace_cache():
+        try:
+            load_run(spec.base, dict(spec.fixed))
+        except (Cobot3dError, ValueError) as exc:
+            raise ConfigError(f"{spec.source}: [set] / base: {exc}") from None
+        for p in spec.params:
+            for v in p.extremes:
+                try:
+                    load_run(spec.base, {**spec.fixed, p.key: v})
+                except (Cobot3dError, ValueError) as exc:
+                    msg = str(exc).splitlines()[0]
+                    raise ConfigError(
+                        f"{where('vary', p.key)}: vary.{p.key} = {v!r}: {msg}", f"vary.{p.key}"
+                    ) from None

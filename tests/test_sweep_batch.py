@@ -1,0 +1,124 @@
+"""The batched lockstep engine equals the scalar cycle run by run (issue 12).
+
+50 variants of the whole thesis-6.3 run (16 s, servos, slip, creep, a wandering push, the
+robot's ρ), every error source varied at once: the batch's true positions within 1e-9 m
+of ``simulate()``'s at every period, its guide error likewise, and the metrics of
+``run_metrics`` on the scalar log equal to the batch's. Runs the batch cannot take go to
+the scalar cycle and say why.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cobot3d.record.metrics import run_metrics
+from cobot3d.sim.runner import simulate
+from cobot3d.sweep.batch import allowed_motion_np, prepare, run_batch, why_not_batched
+from cobot3d.sweep.engine import _batch_metrics, flatten, run_chunk
+from cobot3d.sweep.resolve import load_run
+
+N_RUNS = 50
+
+
+def _variants(n: int, seed: int = 0) -> list[dict[str, object]]:
+    rng = np.random.default_rng(seed)
+    return [
+        {
+            "operator.speed_mm_per_s": float(rng.uniform(50, 150)),
+            "operator.seed": i,
+            "actuators.tau_s": float(rng.uniform(0.0, 0.06)),
+            "actuators.encoder_counts": int(rng.integers(500, 8192)),
+            "controller.G_R_per_mm2": float(rng.uniform(0.03, 0.15)),
+            "plant.slip": float(rng.choice([0.0, rng.uniform(0.0, 0.2)])),
+            "plant.creep_sigma": float(rng.uniform(0.003, 0.03)),
+            "robot.geometry.rho": float(rng.uniform(0.9, 1.1)),
+            "actuators.ideal": bool(i % 10 == 9),
+        }
+        for i in range(n)
+    ]
+
+
+def test_batched_engine_equals_the_scalar_cycle_over_whole_thesis_runs():
+    scenarios = [load_run("thesis-6.3", v) for v in _variants(N_RUNS)]
+    setups = [prepare(sc.simulation) for sc in scenarios]
+    assert all(s.why is None for s in setups)
+    out = run_batch(setups, keep_positions=True)
+    assert out.flagged == [None] * N_RUNS
+    assert out.steps == 16000
+    worst = 0.0
+    for i, sc in enumerate(scenarios):
+        result = simulate(sc.simulation, meta=sc.meta)
+        log = result.log
+        pos = log["position_true_m"]
+        err = float(np.max(np.abs(pos - out.positions[:, i, :])))
+        worst = max(worst, err)
+        assert err <= 1e-9, f"run {i}: positions differ by {err:.3g} m"
+        ge = float(np.max(np.abs(log["guide_error_m"] - out.guide_error_m[:, i])))
+        assert ge <= 1e-9, f"run {i}: guide error differs by {ge:.3g} m"
+        if i < 3:  # the metrics, as reproduce computes them, against the batch's
+            scalar = flatten(run_metrics(log, sc.simulation.path, sc.thesis))
+            batch = flatten(_batch_metrics(sc, out, i, result.wall_time))
+            for key, want in scalar.items():
+                if key in ("wall_time_s", "realtime_factor"):
+                    continue
+                got = batch[key]
+                if isinstance(want, float) and math.isfinite(want):
+                    assert got == pytest.approx(want, rel=1e-9, abs=1e-9), key
+                else:
+                    assert got == want, key
+            assert set(batch) == set(scalar)
+    assert worst <= 1e-9
+
+
+def test_allowed_motion_twin_equals_the_scalar_core():
+    from cobot3d.robot import Robot
+    from cobot3d.steering.motion import allowed_motion, motion_constants
+
+    k = motion_constants(Robot.prototype().params)
+    rng = np.random.default_rng(1)
+    th = rng.uniform(-1.2, 1.2, (3, 500))
+    ph = rng.uniform(-3.0, 3.0, (3, 500))
+    th[1, :5] = math.pi / 2  # J_B singular
+    got = allowed_motion_np(k, *th, *ph)
+    for j in range(500):
+        want = allowed_motion(k, *th[:, j], *ph[:, j])
+        assert bool(got[9][j]) == want.singular
+        if not want.singular:
+            np.testing.assert_allclose([g[j] for g in got[:9]], want[:9], rtol=0, atol=1e-15)
+
+
+def test_what_the_batch_cannot_take_runs_in_the_scalar_cycle_and_says_why():
+    short = {"run.duration_s": 4.6, "operator.start_s": 4.0}
+    assert why_not_batched(load_run("dynamic-circle", {}).simulation) == "the dynamic plant"
+    assert why_not_batched(load_run("thesis-6.4", short).simulation) is None
+    runs = [
+        (0, "a", {**short, "controller.path_parameter": "safeguarded"}),  # not batchable
+        (1, "b", {**short, "actuators.tau_s": -1.0}),  # refused
+        (2, "c", short),  # batched
+    ]
+    rows = run_chunk("thesis-6.3", runs)
+    assert [r["run_index"] for r in rows] == [0, 1, 2]
+    assert rows[0]["engine"] == "scalar"
+    assert "path_parameter = 'safeguarded'" in rows[0]["engine_note"]
+    assert rows[0]["error"] is None and rows[0]["simulated_s"] == pytest.approx(4.6)
+    assert rows[1]["engine"] is None and "actuators.tau_s" in rows[1]["error"]
+    assert rows[2]["engine"] == "batch" and rows[2]["error"] is None
+
+
+def test_a_run_that_meets_a_stop_is_flagged_and_rerun_by_the_scalar_cycle():
+    # θ1 limited to [-16°, 80°]: the circle comes to -14°, within the 5° margin: the guidance
+    # turns along the stop (not batched) and the run goes to the scalar cycle
+    over = {
+        "run.duration_s": 7.0,
+        "operator.start_s": 0.5,
+        "operator.speed_mm_per_s": 150.0,
+        "robot.limits.theta1_deg": [-16.0, 80.0],
+    }
+    free = {**over, "robot.limits.theta1_deg": [-80.0, 80.0]}
+    rows = run_chunk("thesis-6.3", [(0, "a", over), (1, "b", free)])
+    assert rows[0]["engine"] == "scalar"
+    assert rows[0]["engine_note"].startswith("flagged by the batch")
+    assert rows[1]["engine"] == "batch"
