@@ -145,8 +145,8 @@ def test_erratum_13_sphere_inertia_replaces_the_shaft_term():
     extra[2, 2] -= Ib * PARAMS.rho**2  # the shaft term ρ² I_bz is kept, not added twice
     np.testing.assert_allclose(full - shaft, extra, atol=1e-15)
     assert full[0, 2] == pytest.approx(-PARAMS.rho * Ib * math.sin(-0.4))
-    # not a negligible correction (SPEC §7): with the prototype's own masses the shaft
-    # model's M is off by more than 10 % of |M| at every pose sampled
+    # not a negligible correction (docs/errata.md, erratum 13): with the prototype's own
+    # masses the shaft model's M is off by more than 10 % of |M| at every pose sampled
     rng = np.random.default_rng(0)
     for pose in rng.uniform(-1.2, 1.2, (50, 3)):
         M = mass_matrix(P, pose)
@@ -230,3 +230,30 @@ def test_batch_shapes(rng):
     assert coriolis(P, th, qd).shape == (5, 3)
     assert forward_dynamics(P, th, qd, np.zeros(3)).shape == (5, 3)
     np.testing.assert_allclose(mass_matrix(P, th)[2], mass_matrix(P, th[2]), atol=0)
+
+
+@settings(max_examples=200)
+@given(
+    theta=st.tuples(st.floats(-1.3, 1.3), st.floats(-1.3, 1.3), st.floats(-1.5, 1.5)),
+    q=st.tuples(st.floats(-3, 3), st.floats(-3, 3), st.floats(-3, 3)),
+    q_prev=st.tuples(st.floats(-3, 3), st.floats(-3, 3), st.floats(-3, 3)),
+)
+def test_the_dynamic_plants_scalar_terms_equal_the_lagrangian(theta, q, q_prev):
+    """DynamicCobot.terms (scalar floats, the 1 kHz path) = the numpy appendix-C terms
+    (themselves checked against the sympy Lagrangian above): qᵀMq, qᵀV(θ, q), qᵀG and
+    qᵀM q̇ for q̇ = (q − q_prev)/dt."""
+    from cobot3d.dynamics.lagrange import coriolis, gravity, mass_matrix
+    from cobot3d.sim.dynamic_plant import DynamicCobot
+
+    params = Robot.prototype().params
+    plant = DynamicCobot(params)
+    dt = 1e-3
+    mq, qv, qg, qmr = plant.terms(theta, q, q_prev, dt)
+    th, qa, qp = np.asarray(theta), np.asarray(q), np.asarray(q_prev)
+    M = mass_matrix(params, th)
+    scale = 1.0 + float(qa @ qa)
+    assert mq == pytest.approx(float(qa @ M @ qa), abs=1e-12 * scale)
+    assert qv == pytest.approx(float(qa @ coriolis(params, th, qa)), abs=1e-12 * scale**1.5)
+    assert qg == pytest.approx(float(qa @ gravity(params, th)), abs=1e-11 * scale)
+    assert qmr == pytest.approx(float(qa @ M @ ((qa - qp) / dt)), abs=1e-9 * scale)
+    assert plant.terms(theta, q, None, dt)[3] == 0.0

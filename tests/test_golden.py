@@ -42,15 +42,28 @@ def pinned(name: str):
     return load_scenario(name, PINNED)
 
 
+#: how far (m, rad) a run may be from its golden trajectory. The kinematic runs are bit
+#: for bit (1e-9). The dynamic plant's appendix-C terms are evaluated in scalar floats now
+#: (the golden run used numpy and LAPACK, whose rounding also differs between CPUs): two
+#: evaluation orders of the same formulas differ by ~1e-16 a step, and the pushed arm's
+#: dynamics amplify that — from ~2.7 s on — to ~2e-5 m by the end of the 12-s run
+#: (measured 1.8e-5 m scalar vs golden; 2.2e-5 m numpy on another CPU). 1e-4 m bounds
+#: the amplified rounding with a 5× margin; a formula error moves the run by millimetres.
+ATOL = {"dynamic-circle": 1e-4}
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_cycle_with_the_truth_reproduces_the_golden_trajectory(name):
     g = np.load(GOLDEN / f"{name}.npz")
     r = simulate(pinned(name).simulation, estimator="truth")
     assert r.position.shape == g["position_m"].shape
-    np.testing.assert_allclose(r.position, g["position_m"], rtol=0, atol=1e-9)
+    atol = ATOL.get(name, 1e-9)
+    np.testing.assert_allclose(r.position, g["position_m"], rtol=0, atol=atol)
     # the old log's steering row i was the wheels *after* step i (φ(tᵢ₊₁) beside R(tᵢ));
     # the new log takes every value of row i at tᵢ
-    np.testing.assert_allclose(r.steering_true[1:], g["steering_true_rad"][:-1], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(
+        r.steering_true[1:], g["steering_true_rad"][:-1], rtol=0, atol=max(atol * 100, 1e-9)
+    )
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -60,6 +60,7 @@ def _old_dynamic_step(plant, theta, v, q_prev, phi, force, direction, dt):
     q, u, sigma, stopped = plant.allowed(theta, phi, direction)
     if stopped:
         return theta, 0.0, None, u
+    q = np.asarray(q)
     th = np.asarray(theta)
     M = mass_matrix(P, th)
     F, ua = np.asarray(force), np.asarray(u)

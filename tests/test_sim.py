@@ -167,7 +167,7 @@ def test_dynamic_plant_work_energy_balance():
     def energy(s):
         q, _, _, _ = plant.allowed(s.theta, phi, direction)
         return float(
-            kinetic_energy(ROBOT.params, s.theta, q * s.speed)
+            kinetic_energy(ROBOT.params, s.theta, np.asarray(q) * s.speed)
             + potential_energy(ROBOT.params, s.theta)
         )
 

@@ -4,20 +4,22 @@ The model (per control period Δt, the person sees the plant's true handle):
 
 * **intent** — a wanted hand velocity v_ref = U(t) d: ``"guide"`` pushes at the speed
   U(t) of a :class:`~cobot3d.sim.operator.SpeedProfile` along the direction the handle
-  goes (whatever guide the cobot imposes; before it moves, along ``direction0``);
+  goes (whatever guide the cobot imposes; before it moves, along ``direction0``; a
+  seen direction within 90° of the push, never a reversal on a wobble);
   ``"goal"`` toward a point, and ``"waypoints"`` through points in turn, slowing to
   |goal − R| / 0.5 s near each. A sideways push is added to d: an Ornstein–Uhlenbeck
   lateral error (:class:`~cobot3d.sim.operator.PushWander`), ⊥ d.
 * **reaction delay** — the voluntary part (the direction d, the goal's distance) works
-  on what was seen ``reaction_delay`` seconds ago; the arm's
-  impedance acts at once (muscle and tendon are springs and dampers).
+  on what was seen ``reaction_delay`` seconds ago; the arm's impedance acts at once
+  (muscle and tendon are springs and dampers).
 * **arm impedance** — the hand follows a virtual trajectory x_h (the equilibrium point
   of Flash & Hogan 1985), x_h' = v_ref, through a mass–spring–damper:
-  F = K (x_h − R) + B (v_ref − v) − m a + F_l, with a the handle's acceleration and F_l
-  a force the person learns, F_l' = (K / τ_l)(x_h − R) while holding (the weight
-  carried) and its part along d while pushing (a drag, a slope), τ_l = ``learn_time``, |F_l| ≤ F_max / 2. The hand leads the handle by at most what it
+  F = K (x_h − R) + B (v_ref − v) − m a + F_l, with a the handle's acceleration
+  (low-passed over 20 ms) and F_l a force the person learns: F_l' = (K / τ_l)(x_h − R)
+  while holding (the weight carried), its part along d while pushing (a drag, a slope),
+  τ_l = ``learn_time``, |F_l| ≤ F_max / 2. The hand leads the handle by at most what it
   covers in a reaction time, |x_h − R| ≤ U τ_r (and F_max / K): a person whose push is
-  blocked pushes harder through F_l, but does not run ahead; |F| ≤ ``force_max``.
+  blocked pushes harder through F_l but does not run ahead; |F| ≤ ``force_max``.
 * **force noise** — an OU force (σ ``force_noise``, 50 ms correlation time).
 * **holding** — before U(t) starts, x_h is where the handle was grabbed and v_ref = 0:
   the person holds the arm (against its weight, through F_l).
@@ -54,6 +56,8 @@ ZERO3: Vec3 = (0.0, 0.0, 0.0)
 _CHUNK = 4096
 #: correlation time of the force noise (s)
 NOISE_TAU = 0.05
+#: the low-pass of the handle's acceleration the hand's mass reacts to (s)
+ACCEL_TAU = 0.02
 #: the goal is reached within this (m); the approach slows over this time (s)
 GOAL_RADIUS = 0.01
 GOAL_SLOWDOWN = 0.5
@@ -159,6 +163,7 @@ class HumanModel:
     __slots__ = (
         "_F",
         "_a",
+        "_acc",
         "_b",
         "_buf",
         "_d",
@@ -199,6 +204,7 @@ class HumanModel:
         self._xh: Vec3 | None = None
         self._learned = ZERO3
         self._prev_v: Vec3 | None = None
+        self._acc: tuple[float, ...] = ZERO3
         self._seen: deque[tuple[Vec3, Vec3]] = deque(maxlen=self._delay)
         self._d = self.direction0
         self._target = 0
@@ -223,10 +229,17 @@ class HumanModel:
         p = self.person
         u = p.speed(t)
         if p.intent == "guide":
+            # the direction the handle was seen to go, once it goes at half the wanted
+            # speed (at least 20 mm/s), a reaction time into the push, and not back the
+            # way the person pushes (before: ``direction0``; a handle wobbling while held
+            # says nothing about the guide, and nobody reverses their push on a wobble)
             vx, vy, vz = v_seen
             s = math.sqrt(vx * vx + vy * vy + vz * vz)
-            if s > 0.005:
-                self._d = (vx / s, vy / s, vz / s)
+            if s > max(0.02, 0.5 * abs(u)) and t > p.speed.start + p.reaction_delay:
+                d = (vx / s, vy / s, vz / s)
+                ox, oy, oz = self._d
+                if d[0] * ox + d[1] * oy + d[2] * oz > 0.0:
+                    self._d = d
             return self._d, u
         pts = p.points
         gx, gy, gz = pts[min(self._target, len(pts) - 1)]
@@ -253,11 +266,15 @@ class HumanModel:
         R_seen, v_seen = seen[0]
         if self._xh is None:
             self._xh = R
-        a = (
-            (0.0, 0.0, 0.0)
-            if self._prev_v is None
-            else tuple((v[k] - self._prev_v[k]) / dt for k in range(3))
-        )
+        # the handle's acceleration, low-passed over ACCEL_TAU (the hand's mass is
+        # carried with the handle; a finite difference of the velocity alone is too
+        # rough where the wheels turn the allowed direction)
+        pv = self._prev_v
+        a = self._acc
+        if pv is not None:
+            g = dt / (ACCEL_TAU + dt)
+            a = tuple(a[k] + g * ((v[k] - pv[k]) / dt - a[k]) for k in range(3))
+            self._acc = a
         self._prev_v = v
         n1, n2, n3, m1, m2, m3 = self._normals()
         # the sideways push (OU, ⊥ d) and the force noise (OU)
