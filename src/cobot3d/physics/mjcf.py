@@ -4,7 +4,9 @@ The sphere turns about its fixed centre through three hinges in one chain,
 Rx(−θ1) Ry(−θ2) Rz(−ψ) with ψ = ρ θ3 the sphere's yaw about its shaft; the angular
 velocity of that chain is exactly ω_B = J_B θ̇ (4.15, 4.19): the first column is −e_x,
 the second Rx(−θ1)(−e_y) = (0, −c1, s1), the third ρ Rx(−θ1)Ry(−θ2)(−e_z) =
-ρ (s2, −s1 c2, −c1 c2). Link 1 rides on the shaft (the body after the first two hinges:
+ρ (s2, −s1 c2, −c1 c2). (Link 2's body comes before the ball's, so that qpos/qvel hold
+θ1, θ2, θ3, ψ in that order and each wheel's steer, preload, axle from index 4 on: the
+plant reads them as slices.) Link 1 rides on the shaft (the body after the first two hinges:
 joints 1–2 follow the sphere's roll and pitch); the ball is the body after the yaw hinge;
 link 2 hangs on the elbow hinge at (0, 0, L1) of link 1 with axis −y, so that its
 direction is Ry(−θ3) e_x in link 1's frame (FK 4.5). The cable is the joint equality
@@ -217,6 +219,13 @@ def build_mjcf(params: RobotParams, options: ModelOptions | None = None) -> str:
       <inertial pos="0 0 {a1!r}" mass="{m1!r}" diaginertia="{_v(inertia1)}"/>
       <geom name="link1" type="capsule" fromto="0 0 0 0 0 {L1!r}" size="0.01"
             contype="0" conaffinity="0" mass="0" rgba="0.6 0.6 0.7 1"/>
+      <body name="{LINK2_BODY}" pos="0 0 {L1!r}">
+        <joint name="theta3" type="hinge" axis="0 -1 0" {limit(2)}/>
+        <inertial pos="{a2!r} 0 0" mass="{m2!r}" diaginertia="{_v(inertia2)}"/>
+        <geom name="link2" type="capsule" fromto="0 0 0 {L2!r} 0 0" size="0.008"
+              contype="0" conaffinity="0" mass="0" rgba="0.6 0.7 0.6 1"/>
+        <site name="{HANDLE_SITE}" pos="{L2!r} 0 0" size="0.01"/>
+      </body>
       <body name="{BALL_BODY}">
         <joint name="{JOINT_YAW}" type="hinge" axis="0 0 -1" {yaw_range} damping="{jd!r}"/>
         <inertial pos="0 0 0" mass="{mb!r}" diaginertia="{_v((Ib,) * 3)}"/>
@@ -224,13 +233,6 @@ def build_mjcf(params: RobotParams, options: ModelOptions | None = None) -> str:
               condim="{c.condim}" friction="{c.friction!r} 0 0"
               solref="{_v(c.solref)}" solimp="{_v(c.solimp)}" mass="0"
               rgba="0.1 0.3 0.8 0.5"/>
-      </body>
-      <body name="{LINK2_BODY}" pos="0 0 {L1!r}">
-        <joint name="theta3" type="hinge" axis="0 -1 0" {limit(2)}/>
-        <inertial pos="{a2!r} 0 0" mass="{m2!r}" diaginertia="{_v(inertia2)}"/>
-        <geom name="link2" type="capsule" fromto="0 0 0 {L2!r} 0 0" size="0.008"
-              contype="0" conaffinity="0" mass="0" rgba="0.6 0.7 0.6 1"/>
-        <site name="{HANDLE_SITE}" pos="{L2!r} 0 0" size="0.01"/>
       </body>
     </body>{"".join(wheels)}
   </worldbody>{pairs}

@@ -105,6 +105,7 @@ class MujocoPlant(_PlantBase):
         "_st",
         "_sv",
         "_th",
+        "_thd",
         "_thv",
         "_yaw",
         "_yawv",
@@ -150,6 +151,9 @@ class MujocoPlant(_PlantBase):
             return int(m.jnt_dofadr[mj.mj_name2id(m, J, name)])
 
         self._th = tuple(qadr(n) for n in JOINT_THETA)
+        steer = tuple(qadr(f"steer{i}") for i in (1, 2, 3))
+        if self._th != (0, 1, 2) or steer != (4, 7, 10) or m.nq != m.nv:
+            raise RuntimeError("the MJCF's joint order changed: the plant reads slices")
         self._thv = tuple(vadr(n) for n in JOINT_THETA)
         self._yaw, self._yawv = qadr(JOINT_YAW), vadr(JOINT_YAW)
         self._st = tuple(qadr(f"steer{i}") for i in (1, 2, 3))
@@ -159,6 +163,7 @@ class MujocoPlant(_PlantBase):
         self._k = motion_constants(params)
         self._lim = params.joint_limits if self.options.joint_limits else None
         self._hand = [0.0, 0.0, 0.0]  # s_ref − s, ∫(s_ref − s) dt, the last v
+        self._thd = [0.0, 0.0, 0.0]  # θ̇ after the last step
         self._drive = MotorState(ZERO3, ZERO3)  # the drives' own state (servo model)
         self._last: PlantState | None = None
         self._qa = (self.options.timestep, 1)  # (plant step h, MuJoCo steps per h)
@@ -238,6 +243,7 @@ class MujocoPlant(_PlantBase):
         ``tangent``."""
         self.set_configuration(theta, steering)
         self._hand = [0.0, 0.0, 0.0]
+        self._thd = [0.0, 0.0, 0.0]
         self._drive = MotorState(steering, ZERO3)
         t1, t2, t3 = theta
         mo = allowed_motion(self._k, t1, t2, t3, *steering)
@@ -270,22 +276,18 @@ class MujocoPlant(_PlantBase):
         if h != self._qa[0]:
             self._substeps(h)
         n = self._qa[1]
-        qpos, qvel, ctrl = d.qpos, d.qvel, d.ctrl
+        qpos, qvel = d.qpos, d.qvel
         mot, ds = self.motors, self._drive
         ms = mot.step(
             ds, applied.steering, applied.rates, ds.angle if mot.ideal else mot.measure(ds), h
         )
         self._drive = ms
         (p1, p2, p3), (w1, w2, w3) = ms
-        s1, s2, s3 = self._st
         if self.motors.ideal:  # an infinitely stiff drive: at the command over the step
-            qpos[s1], qpos[s2], qpos[s3] = p1, p2, p3
-            v1, v2, v3 = self._sv
-            qvel[v1] = qvel[v2] = qvel[v3] = 0.0
-        ctrl[0], ctrl[1], ctrl[2], ctrl[3], ctrl[4], ctrl[5] = p1, w1, p2, w2, p3, w3
-        a1, a2, a3 = self._th
-        t1, t2, t3 = float(qpos[a1]), float(qpos[a2]), float(qpos[a3])
-        b1, b2, b3 = self._thv
+            qpos[4:13:3] = ms.angle
+            qvel[4:13:3] = ZERO3
+        d.ctrl[:] = (p1, w1, p2, w2, p3, w3)
+        t1, t2, t3 = x.theta  # = qpos[0:3] (the state this plant returned last)
         # the handle's Jacobian J_R = ∂R/∂θ (FK 4.5) at θ
         c1, sn1, c2, sn2 = math.cos(t1), math.sin(t1), math.cos(t2), math.sin(t2)
         s23, c23 = math.sin(t2 + t3), math.cos(t2 + t3)
@@ -301,7 +303,7 @@ class MujocoPlant(_PlantBase):
             if not mo.singular:
                 nv = mo.nv if mo.vx * T[0] + mo.vy * T[1] + mo.vz * T[2] >= 0 else -mo.nv
                 T = (mo.vx / nv, mo.vy / nv, mo.vz / nv)
-            q1, q2, q3 = float(qvel[b1]), float(qvel[b2]), float(qvel[b3])
+            q1, q2, q3 = self._thd
             vx = dx2 * q2 + dx3 * q3
             vy = c1 * w * q1 + sn1 * (dw2 * q2 + dw3 * q3)
             vz = -sn1 * w * q1 + c1 * (dw2 * q2 + dw3 * q3)
@@ -328,17 +330,19 @@ class MujocoPlant(_PlantBase):
             Fx, Fy, Fz = human.force
             T = x.tangent
             sigma = x.sigma
-        qf = d.qfrc_applied
-        qf[b1] = (c1 * Fy - sn1 * Fz) * w
-        qf[b2] = dx2 * Fx + (sn1 * Fy + c1 * Fz) * dw2
-        qf[b3] = dx3 * Fx + (sn1 * Fy + c1 * Fz) * dw3
+        fw = sn1 * Fy + c1 * Fz
+        d.qfrc_applied[0:3] = (
+            (c1 * Fy - sn1 * Fz) * w,
+            dx2 * Fx + fw * dw2,
+            dx3 * Fx + fw * dw3,
+        )
         if n == 1:
             mj.mj_step(m, d)
         else:
             for _ in range(n):
                 mj.mj_step(m, d)
-        t1, t2, t3 = float(qpos[a1]), float(qpos[a2]), float(qpos[a3])
-        q1, q2, q3 = float(qvel[b1]), float(qvel[b2]), float(qvel[b3])
+        t1, t2, t3 = qpos[0:3].tolist()
+        q1, q2, q3 = self._thd = qvel[0:3].tolist()
         c1, sn1, c2, sn2 = math.cos(t1), math.sin(t1), math.cos(t2), math.sin(t2)
         s23, c23 = math.sin(t2 + t3), math.cos(t2 + t3)
         w = L2 * s23 + L1 * c2
@@ -356,10 +360,8 @@ class MujocoPlant(_PlantBase):
         if self.motors.ideal:
             steer = ms
         else:
-            steer = MotorState(
-                (float(qpos[s1]), float(qpos[s2]), float(qpos[s3])),
-                (float(qvel[self._sv[0]]), float(qvel[self._sv[1]]), float(qvel[self._sv[2]])),
-            )
+            a, v = qpos[4:13:3].tolist(), qvel[4:13:3].tolist()
+            steer = MotorState((a[0], a[1], a[2]), (v[0], v[1], v[2]))
         contact = 0
         lim = self._lim
         if lim is not None:
