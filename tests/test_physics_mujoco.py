@@ -280,3 +280,27 @@ def test_servo_run_is_stable_with_the_scenario_servos():
     pos = log["position_true_m"]
     assert np.all(np.isfinite(pos))
     assert np.linalg.norm(pos[-1] - pos[0]) > 0.05  # it moved
+
+
+def test_run_on_plant_is_simulate_with_another_plant():
+    """The helper that runs a scenario on the MuJoCo plant is simulate()'s cycle: with
+    the scenario's own plant it reproduces simulate() bit for bit."""
+    from cobot3d.physics.validate import run_on_plant
+    from cobot3d.scenario import load_scenario
+    from cobot3d.sim.plants import KinematicPlant
+    from cobot3d.sim.runner import simulate
+
+    sim = dataclasses.replace(load_scenario("thesis-6.3").simulation, duration=5.0)
+    ref = simulate(sim).log
+    plant = KinematicPlant(
+        sim.robot.params,
+        sim.motors,
+        sim.creep_sigma,
+        sim.slip,
+        elbow_margin_deg=sim.elbow_margin_deg,
+        axis_margin_m=sim.axis_margin,
+        joint_rate_max=sim.joint_rate_max,
+    )
+    log = run_on_plant(sim, plant, estimator="encoders")
+    for col in ("position_true_m", "steering_cmd_rad", "theta_rad"):
+        assert np.array_equal(log[col], ref[col]), col

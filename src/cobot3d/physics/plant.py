@@ -84,6 +84,12 @@ class HandGains:
     ki: float = 3.0e5  # N/(m·s)
     force_max: float = 200.0  # N
 
+    def __post_init__(self) -> None:
+        for name in ("kp", "kd", "ki", "force_max"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"hand {name} = {v!r}: must be finite and >= 0")
+
 
 class MujocoPlant(_PlantBase):
     """The MuJoCo 3D Cobot (module docstring). ``options`` is the MJCF's
