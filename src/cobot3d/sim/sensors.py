@@ -69,17 +69,16 @@ class ForceSensorModel:
         self._buf: list[float] = []
         self._i = 0
         self._held: Vec3 | None = None
-        self._next = 0.0
+        self._next = -1
 
     def read(self, t: float, true_L2: Vec3) -> Vec3:
         """The reading at time ``t`` (s) of the true force ``true_L2`` (N, link 2's frame)."""
         s = self.sensor
         held = self._held
-        if held is not None and t < self._next - 1e-12:
+        k = math.floor(t * s.rate_hz + 1e-6)  # the sensor's sample index at time t
+        if held is not None and k == self._next:
             return held
-        self._next = (self._next if held is not None else t) + 1.0 / s.rate_hz
-        if self._next <= t:  # a late read: the sensor's next sample after it
-            self._next = t + 1.0 / s.rate_hz
+        self._next = k
         (bx, by, bz), (dx, dy, dz) = s.bias, s.drift
         fx, fy, fz = true_L2
         fx, fy, fz = fx + bx + dx * t, fy + by + dy * t, fz + bz + dz * t

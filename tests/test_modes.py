@@ -1,0 +1,345 @@
+"""The cobot modes (cobot3d.control.modes), the person (cobot3d.sim.person) and the force
+sensor (cobot3d.sim.sensors): each mode keeps the handle on or inside its guide under
+each human preset, with bounds derived from the gains; the caster's time constant; mode
+switches rate-limited; the lock holds; passivity; the sensor's statistics; frames.
+
+Bounds, derived:
+
+* surface: the heading leans toward the surface by atan(k d), k = G_R U_ref Δt (the
+  field law's, docs/guidance.md), and the surface's normal curvature along the motion is
+  fed forward, so with wheels that follow their command d decays per metre travelled as
+  dd/ds = −sin atan(k d) from the start (on the surface: d = 0). With servos the wheels
+  lag their command by τ_lag ≈ 2 τ + 1/kp (a first-order lag τ, then the position loop
+  kp): while the heading turns (the caster, the surface's curvature), the handle moves
+  for at most τ_lag along a stale heading — at most U τ_lag off the surface before the
+  field brings it back. The tests bound d by U_max τ_lag (+ 1 mm: the estimate's
+  quantisation and the sensor), U_max the run's peak speed.
+* wall: inside the margin the outward part of the motion is removed, fully at the wall,
+  so with ideal wheels the handle never crosses it; with servos it overshoots by at most
+  the distance covered during the steering lag, U_max τ_lag.
+* free: the caster's ODE dα/dt = −(U/L) sin α, integrated with the run's own speed.
+* lock: the wheels reach the lock setting within (π/2)/rate_max + 3 τ; then σ ≥ 0.9 and
+  the plant's creep law bounds the speed by U_push / (1 + (σ/σ_c)²) (kinematic plant) or
+  |F| / (b + b_lock(σ)) (dynamic plant).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cobot3d.errors import ConfigError
+from cobot3d.estimation import EncoderEstimator
+from cobot3d.record.metrics import run_metrics
+from cobot3d.runlog import MemoryRecorder
+from cobot3d.scenario import load_scenario
+from cobot3d.sim import simulate
+from cobot3d.sim.person import PRESETS, HumanModel
+from cobot3d.sim.runner import build_law, build_robot_io
+from cobot3d.sim.sensors import ForceSensor, ForceSensorModel
+from cobot3d.step import ControlCycle, columns
+from cobot3d.types import EventKind, HumanInput, Mode
+
+#: the shipped mode scenarios' servos: τ = 30 ms, kp = 40/s → the steering lags by ≈
+#: 2 τ + 1/kp (the first-order lag, then the position loop)
+TAU_LAG = 2 * 0.03 + 1 / 40.0
+
+
+def _mode_rows(log, mode):
+    return np.asarray(log["mode"]).astype(int) == int(mode)
+
+
+@pytest.mark.parametrize("preset", ["gentle", "firm", "careless"])
+def test_surface_mode_keeps_the_handle_on_the_sphere(preset):
+    sc = load_scenario("mode-surface", {"human.preset": preset})
+    r = simulate(sc.simulation)
+    log = r.log
+    rows = _mode_rows(log, Mode.SURFACE)
+    assert rows.all()
+    surf = sc.simulation.modes[0].surface
+    d = surf.distances(log["position_true_m"])
+    u_max = float(np.max(log["handle_speed_m_per_s"]))
+    assert u_max > 0.02  # the person moved the handle
+    assert d.max() <= u_max * TAU_LAG + 1e-3, (d.max(), u_max)
+    m = run_metrics(r, sc.thesis)
+    assert m["by_mode"]["SURFACE"]["guide_error_mm"]["max"] == pytest.approx(d.max() * 1e3)
+
+
+@pytest.mark.parametrize("preset", ["gentle", "firm", "careless"])
+def test_wall_mode_keeps_the_handle_inside_the_box(preset):
+    sc = load_scenario("mode-wall", {"human.preset": preset})
+    r = simulate(sc.simulation)
+    log = r.log
+    region = sc.simulation.modes[0].region
+    pen = region.penetrations(log["position_true_m"])
+    u_max = float(np.max(log["handle_speed_m_per_s"]))
+    # the person pushes toward points outside the box: the handle reaches the walls
+    assert max(region.distance(*p)[0] for p in log["position_true_m"][::50]) > -0.005
+    assert pen.max() <= u_max * TAU_LAG + 1e-3, (pen.max(), u_max)
+
+
+def test_wall_mode_with_ideal_wheels_never_crosses_the_wall():
+    sc = load_scenario("mode-wall", {"actuators.ideal": True})
+    r = simulate(sc.simulation)
+    pen = sc.simulation.modes[0].region.penetrations(r.log["position_true_m"])
+    assert pen.max() < 1e-4  # the estimate's quantisation, not a crossing
+
+
+@pytest.mark.parametrize("plant", ["kinematic", "dynamic"])
+def test_the_lock_holds_against_a_firm_push(plant):
+    sc = load_scenario("mode-lock", {"plant.model": plant})
+    sim = sc.simulation
+    r = simulate(sim)
+    log = r.log
+    t = np.asarray(log["t_s"])
+    p = sim.robot.params
+    settle = 3.0 + (math.pi / 2) / p.steering_rate_max + 3 * 0.03
+    held = t >= settle
+    assert _mode_rows(log, Mode.LOCK)[held].all()
+    sigma = np.asarray(log["sigma_min_estimate"])[held]
+    assert sigma.min() >= 0.9
+    speed = np.asarray(log["handle_speed_m_per_s"])[held]
+    force = np.linalg.norm(np.asarray(log["handle_force_true_n"])[held], axis=1)
+    assert force.min() > 5.0  # still pushing
+    if plant == "kinematic":
+        bound = np.abs(np.asarray(log["push_speed_m_per_s"])[held]) / (
+            1 + (0.9 / sim.creep_sigma) ** 2
+        )
+    else:  # the lock's damping: |v| ≤ |F| / b_lock(σ ≥ 0.9)
+        d = sim.dynamics
+        bound = force / (d.damping + d.lock_damping * (0.9 / sim.creep_sigma) ** 2)
+    assert np.all(speed <= bound + 1e-9)
+    m = run_metrics(r, sc.thesis)
+    hold = m["by_mode"]["LOCK"]["holding_force_n"]
+    assert hold is not None and math.isfinite(hold["max"]) and hold["max"] > 0
+
+
+def test_mode_switches_move_the_steering_at_most_the_rate_limit():
+    sc = load_scenario("mode-tour")
+    r = simulate(sc.simulation)
+    log = r.log
+    switches = [e for e in log.events if e.kind == EventKind.MODE]
+    assert [e.message.split(":")[1].strip() for e in switches] == ["path", "surface", "lock"]
+    t = np.asarray(log["t_s"])
+    cmd = np.asarray(log["steering_cmd_rad"])
+    step = sc.simulation.robot.params.steering_rate_max * sc.simulation.dt
+    for e in switches:
+        k = int(np.searchsorted(t, e.t_s - 1e-12))
+        jump = np.abs(np.diff(cmd[k - 1 : k + 200], axis=0)).max()
+        assert jump <= step * (1 + 1e-9), (e.message, jump, step)
+    assert set(run_metrics(r, sc.thesis)["by_mode"]) == {"FREE", "PATH", "SURFACE", "LOCK"}
+
+
+def _cycle(sc, human=None):
+    io, s_p, tangent = build_robot_io(sc.simulation)
+    if human is not None:
+        io.human = human
+        io._sees = hasattr(human, "act")
+    io.configure()
+    io.activate()
+    est = EncoderEstimator(sc.simulation.robot.params, io.home(), period=sc.simulation.dt)
+    rec = MemoryRecorder()
+    rec.open(columns(True), {})
+    cycle = ControlCycle(
+        build_law(sc.simulation), est, io, rec, s_p0=s_p, tangent0=tangent, truth=io.truth
+    )
+    cycle.start()
+    return cycle, rec
+
+
+def test_a_mode_is_requested_at_run_time_from_python():
+    sc = load_scenario("mode-lock", {"run.duration_s": 2.0})
+    cycle, rec = _cycle(sc)
+    dt = sc.simulation.dt
+    for k in range(2000):
+        if k == 1000:
+            assert cycle.request_mode("lock") == 1
+        cycle(k, k * dt, dt)
+    rec.close()
+    log = rec.log
+    mode = np.asarray(log["mode"]).astype(int)
+    assert (mode[:1000] == Mode.PATH).all() and (mode[1000:] == Mode.LOCK).all()
+    assert any(e.kind == EventKind.MODE and "lock" in e.message for e in log.events)
+    with pytest.raises(ValueError, match="available: LOCK, PATH"):
+        cycle.request_mode("surface")
+
+
+class _ConstantPush:
+    """A constant force on the handle (N, {B}), switched from ``F1`` to ``F2`` at ``t1``."""
+
+    def __init__(self, F1, F2, t1):
+        self.F1, self.F2, self.t1 = F1, F2, t1
+
+    def reset(self):
+        pass
+
+    def input(self, t, speed, direction):
+        return HumanInput(0.0, (0.0, 0.0, 0.0), self.F1 if t < self.t1 else self.F2)
+
+
+def test_free_mode_turns_with_the_caster_time_constant(tmp_path):
+    """A handle moving along +y, pushed from t1 on at α0 = 60° from its motion: the line
+    turns toward the push as dα/dt = −(U/L) sin α (a caster of trail L), U the speed."""
+    L = 0.05
+    sc = load_scenario(
+        "mode-free",
+        {
+            "plant.model": "dynamic",
+            "plant.counterbalance": True,
+            # 80 N s/m: 8 N pushes at 100 mm/s (a hand's speed), the inertia settles in 15 ms
+            "plant.damping_n_s_per_m": 80.0,
+            "actuators.ideal": True,
+            "force_sensor.noise_n": 0.0,
+            "force_sensor.bias_n": [0.0, 0.0, 0.0],
+            "force_sensor.filter_hz": 0.0,
+            "modes": [{"mode": "free", "caster_length_mm": L * 1e3}],
+        },
+    )
+    t1, a0 = 0.6, math.radians(60)
+    F2 = (8.0 * math.sin(a0), 8.0 * math.cos(a0), 0.0)
+    cycle, rec = _cycle(sc, _ConstantPush((0.0, 8.0, 0.0), F2, t1))
+    dt = sc.simulation.dt
+    for k in range(1600):
+        cycle(k, k * dt, dt)
+    rec.close()
+    log = rec.log
+    t = np.asarray(log["t_s"])
+    T = np.asarray(log["tangent_true"])
+    U = np.asarray(log["handle_speed_m_per_s"])
+    fh = np.array(F2) / np.linalg.norm(F2)
+    alpha = np.arccos(np.clip(np.abs(T @ fh), 0, 1))
+    k1 = int(np.searchsorted(t, t1))
+    assert alpha[k1 - 1] == pytest.approx(a0, abs=math.radians(1))  # along +y until t1
+    # the ODE, integrated with the run's own speed (one period of delay: the law acts on
+    # the sample, the wheels from the next period)
+    pred = [alpha[k1 - 1]]
+    for k in range(k1, len(t)):
+        a = pred[-1]
+        pred.append(a - U[k - 1] / L * math.sin(a) * dt)
+    pred = np.array(pred[1:])
+    err = np.abs(alpha[k1:] - pred)
+    assert err.max() < math.radians(2.0), math.degrees(err.max())
+    # and it did turn: once the handle has travelled one caster length L past t1
+    # (∫U dt = L), tan(α/2) has fallen by e
+    k_tau = k1 + int(np.searchsorted(np.cumsum(U[k1:]) * dt, L))
+    assert math.tan(alpha[k_tau] / 2) == pytest.approx(math.tan(a0 / 2) / math.e, rel=0.1)
+
+
+@pytest.mark.parametrize("name", ["mode-tour", "thesis-6.3-human"])
+def test_the_cobot_never_adds_energy(name):
+    """Passivity on the dynamic plant: the person's work ≥ the kinetic and potential
+    energy gained + what the mechanism's and the contacts' damping dissipated (the
+    wheels' constraint forces do no work; a turn of the allowed line can only take
+    kinetic energy away)."""
+    from cobot3d.dynamics.lagrange import mass_matrix, potential_energy
+    from cobot3d.kinematics.joint import ik_jacobian
+
+    sc = load_scenario(name, {"plant.model": "dynamic", "run.duration_s": 6.0})
+    sim = sc.simulation
+    log = simulate(sim).log
+    p = sim.robot.params
+    th = np.asarray(log["theta_true_rad"])
+    T = np.asarray(log["tangent_true"])
+    U = np.asarray(log["handle_speed_m_per_s"])
+    F = np.asarray(log["handle_force_true_n"])
+    sigma = np.asarray(log["sigma_min_estimate"])
+    q = np.einsum("nij,nj->ni", ik_jacobian(p.L1, p.L2, th), T)
+    m = np.einsum("ni,nij,nj->n", q, mass_matrix(p, th), q)
+    ke = 0.5 * m * U**2
+    pe = potential_energy(p, th)
+    dt = sim.dt
+    work = float(np.sum(np.einsum("ni,ni->n", F, T) * U) * dt)
+    d = sim.dynamics
+    b = d.damping + d.lock_damping * (sigma / sim.creep_sigma) ** 2
+    dissipated = float(np.sum(b * U**2) * dt)
+    gained = (ke[-1] - ke[0]) + (pe[-1] - pe[0])
+    assert work > 0.05  # the person did push
+    # rectangle-rule sums of a semi-implicit Euler run: O(dt) relative error
+    assert work - gained - dissipated >= -0.02 * work, (work, gained, dissipated)
+
+
+def test_the_human_presets_are_documented_and_differ():
+    assert set(PRESETS) == {"gentle", "firm", "careless"}
+    speeds = {k: p.speed.speed for k, p in PRESETS.items()}
+    assert speeds["gentle"] < speeds["firm"] < speeds["careless"]
+    assert PRESETS["firm"].impedance.stiffness > PRESETS["gentle"].impedance.stiffness
+
+
+def test_the_person_holds_the_arm_before_pushing():
+    sc = load_scenario("thesis-6.3-human", {"run.duration_s": 4.0})
+    log = simulate(sc.simulation).log
+    pos = np.asarray(log["position_true_m"])
+    # under the arm's weight, held by the person's impedance and learned force
+    assert np.linalg.norm(pos - pos[0], axis=1).max() < 0.005
+
+
+def test_the_force_sensor_statistics_are_recovered():
+    bias, drift, noise = (0.5, -0.3, 0.2), (0.01, 0.0, -0.02), 0.4
+    model = ForceSensorModel(ForceSensor(bias, drift, noise, math.inf, 500.0, seed=3))
+    t = np.arange(20000) * 1e-3
+    true = (1.0, 2.0, -3.0)
+    r = np.array([model.read(float(ti), true) for ti in t])
+    # sampled at 500 Hz, read at 1 kHz: every value held for two reads
+    assert np.all(r[0::2] == r[1::2])
+    s = r[0::2] - np.array(true)
+    ts = t[0::2]
+    A = np.column_stack([np.ones_like(ts), ts])
+    for axis in range(3):
+        (b, d), *_ = np.linalg.lstsq(A, s[:, axis], rcond=None)
+        resid = s[:, axis] - A @ [b, d]
+        n = ts.size
+        assert b == pytest.approx(bias[axis], abs=5 * noise / math.sqrt(n) * 2)
+        assert d == pytest.approx(drift[axis], abs=5 * noise / math.sqrt(n) / ts.std())
+        assert resid.std() == pytest.approx(noise, rel=5 / math.sqrt(2 * n))
+    sat = ForceSensorModel(ForceSensor(saturation=10.0))
+    assert sat.read(0.0, (50.0, -50.0, 3.0)) == (10.0, -10.0, 3.0)
+
+
+def test_the_sensor_frame_change_by_hand():
+    """θ = (0, 0, 0): link 2 along +Y of {B} at the home pose, so R_BL2 takes link 2's
+    x (the link's normal in the arm plane) to {B}'s −Z... computed by hand: x = (s23,
+    −c23 s1, −c23 c1) = (0, 0, −1), y = (c23, s23 s1, s23 c1) = (1, 0, 0), z = (0, −c1,
+    s1) = (0, −1, 0)."""
+    from cobot3d.estimation.encoders import R_BL2, force_B_from_L2
+
+    R = np.array(R_BL2((0.0, 0.0, 0.0)))
+    np.testing.assert_allclose(R, [[0, 1, 0], [0, 0, -1], [-1, 0, 0]], atol=1e-15)
+    assert force_B_from_L2((0.0, 0.0, 0.0), (1.0, 2.0, 3.0)) == pytest.approx((2.0, -3.0, -1.0))
+    # θ1 = 90°: the arm plane turns about X; F_L2 along z (the arm plane's normal) → −c1, s1
+    F = force_B_from_L2((math.pi / 2, 0.0, 0.0), (0.0, 0.0, 1.0))
+    assert pytest.approx((0.0, 0.0, 1.0), abs=1e-15) == F
+
+
+def test_bad_mode_tables_name_the_key(tmp_path):
+    with pytest.raises(ConfigError, match=r"modes\[1\].*exactly one trigger"):
+        load_scenario("mode-lock", {"modes": [{"mode": "path"}, {"mode": "lock"}]})
+    with pytest.raises(ConfigError, match=r"modes\[0\].*needs a surface"):
+        load_scenario("mode-lock", {"modes": [{"mode": "surface"}]})
+    with pytest.raises(ConfigError, match=r"expression.*unknown name 'os'"):
+        load_scenario(
+            "mode-surface",
+            {"modes": [{"mode": "surface", "surface": {"type": "implicit", "expression": "os"}}]},
+        )
+
+
+def test_an_implicit_surface_equals_the_sphere():
+    from cobot3d.paths.surfaces import ImplicitSurface, SphereSurface
+
+    imp = ImplicitSurface("sqrt((x - 200)**2 + y**2 + (z - 400)**2) - 60")
+    sph = SphereSurface((0.2, 0.0, 0.4), 0.06)
+    rng = np.random.default_rng(0)
+    for p in 0.2 + 0.05 * rng.standard_normal((50, 3)):
+        p[2] += 0.2
+        a, b = imp.distance(*p), sph.distance(*p)
+        assert a == pytest.approx(b, abs=1e-8)
+        u = np.cross(b[1:], rng.standard_normal(3))
+        u /= np.linalg.norm(u)
+        assert imp.curvature(*p, *u) == pytest.approx(sph.curvature(*p, *u), rel=1e-3)
+
+
+def test_the_human_model_needs_the_handle():
+    h = HumanModel(PRESETS["firm"], 1e-3, (0.0, 1.0, 0.0))
+    with pytest.raises(TypeError, match="act"):
+        h.input(0.0, 0.0, (1.0, 0.0, 0.0))
