@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -50,6 +51,7 @@ from cobot3d.steering.motion import motion_constants
 __all__ = [
     "BatchOutcome",
     "RunSetup",
+    "Stopped",
     "allowed_motion_np",
     "prepare",
     "run_batch",
@@ -358,8 +360,17 @@ def _draw(rngs: list[Any], chunk: F64) -> None:
             chunk[:, :, i] = rng.standard_normal((_CHUNK, 3))
 
 
-def run_batch(setups: list[RunSetup], keep_positions: bool = False) -> BatchOutcome:
-    """Run ``setups`` (all batchable, one control period and one length) in lockstep."""
+class Stopped(Exception):
+    """``should_stop()`` said so: the batch was abandoned (its runs are not done)."""
+
+
+def run_batch(
+    setups: list[RunSetup],
+    keep_positions: bool = False,
+    should_stop: Callable[[], bool] | None = None,
+) -> BatchOutcome:
+    """Run ``setups`` (all batchable, one control period and one length) in lockstep;
+    ``should_stop()`` is asked every block of periods (:class:`Stopped` if it says so)."""
     t_wall = time.perf_counter()
     B = len(setups)
     sim0 = setups[0].sim
@@ -676,6 +687,8 @@ def run_batch(setups: list[RunSetup], keep_positions: bool = False) -> BatchOutc
             c_state = np.where(keep, c_state, contact)  # x_(k+1).contact, logged next row
             if j == blk - 1 or k == steps - 1:
                 _flush(k, j, rec_pos, rec_phi, stats, err, pos_keep, ctr, nrm, radius)
+                if should_stop is not None and should_stop():
+                    raise Stopped
     finally:
         np.seterr(**np_err)
     out_stats = {k: v.result() for k, v in stats.items()}

@@ -197,11 +197,17 @@ def run_sweep(
         progress(finished, len(runs))
     interrupted = False
     if scheduler is None:
+        from cobot3d.sweep.batch import Stopped
+
         for part in chunks:
             if should_stop is not None and should_stop():
                 interrupted = True
                 break
-            rows = run_chunk(spec.base, part, engine)
+            try:
+                rows = run_chunk(spec.base, part, engine, should_stop=should_stop)
+            except Stopped:
+                interrupted = True
+                break
             _write_part(out, rows)
             finished += len(rows)
             if progress is not None:
@@ -292,14 +298,14 @@ def _run_dask(
             for part in chunks
         ]
         pending = as_completed(futures)  # type: ignore[no-untyped-call]
-        while True:
+        while not pending.is_empty():
             if should_stop is not None and should_stop():
                 interrupted = True
                 break
-            try:
-                fut = next(pending)  # blocks; the poll below keeps Ctrl-C responsive
-            except StopIteration:
-                break
+            if not pending.has_ready():  # poll: a signal is seen within 0.1 s
+                time.sleep(0.1)
+                continue
+            fut = next(pending)
             rows = fut.result()
             _write_part(out, rows)
             finished += len(rows)

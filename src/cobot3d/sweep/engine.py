@@ -131,10 +131,13 @@ def run_chunk(
     engine: str = "auto",
     batch_size: int = BATCH_SIZE,
     progress: Callable[[int], Any] | None = None,
+    should_stop: Callable[[], bool] | None = None,
 ) -> list[dict[str, Any]]:
     """Run ``runs`` = [(index, key, overrides), …] of the base scenario ``base``; one row
     per run (module docstring). ``engine``: ``"auto"`` (batch what can be batched),
-    ``"scalar"`` (every run by the scalar cycle). ``progress(n)``: n more runs done."""
+    ``"scalar"`` (every run by the scalar cycle). ``progress(n)``: n more runs done.
+    ``should_stop()``, asked every few hundred periods, abandons the chunk
+    (:class:`cobot3d.sweep.batch.Stopped`)."""
     from cobot3d.errors import Cobot3dError
     from cobot3d.sweep.batch import prepare, run_batch
     from cobot3d.sweep.resolve import load_run
@@ -169,7 +172,7 @@ def run_chunk(
     for members in groups.values():
         for a in range(0, len(members), batch_size):
             part = members[a : a + batch_size]
-            out = run_batch([s for _, _, s in part])
+            out = run_batch([s for _, _, s in part], should_stop=should_stop)
             wall = out.wall_s / len(part)
             done = 0
             for i, (index, sc, _) in enumerate(part):
@@ -183,6 +186,10 @@ def run_chunk(
             if progress is not None and done:
                 progress(done)
     for index, sc, why in scalar:
+        if should_stop is not None and should_stop():
+            from cobot3d.sweep.batch import Stopped
+
+            raise Stopped
         t0 = time.perf_counter()
         try:
             m = _scalar_metrics(sc)

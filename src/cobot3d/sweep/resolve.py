@@ -106,6 +106,12 @@ def _value(v: Any) -> str:
     raise ConfigError(f"cannot write {v!r} as a TOML value")
 
 
+def _key(k: str) -> str:
+    import re
+
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k)
+
+
 def toml_text(data: dict[str, Any]) -> str:
     """A TOML text of ``data`` (values, then one ``[table]`` per nested table)."""
     lines: list[str] = []
@@ -116,10 +122,10 @@ def toml_text(data: dict[str, Any]) -> str:
         if prefix:
             lines.append(f"[{prefix}]")
         for k, v in own:
-            lines.append(f"{json.dumps(k)} = {_value(v)}")
+            lines.append(f"{_key(k)} = {_value(v)}")
         for k, v in node.items():
             if isinstance(v, dict):
-                tables.append((f"{prefix}.{json.dumps(k)}" if prefix else json.dumps(k), v))
+                tables.append((f"{prefix}.{_key(k)}" if prefix else _key(k), v))
         while tables:
             name, sub = tables.pop(0)
             walk(name, sub)
@@ -196,13 +202,22 @@ def check_spec(spec: Any) -> None:
     text = spec.source.read_text(encoding="utf-8") if spec.source is not None else ""
 
     def where(table: str, key: str) -> str:
+        import re
+
+        pat = re.compile(r'^\s*"?' + re.escape(key) + r'"?\s*=')
+        for n, ln in enumerate(text.splitlines(), start=1):
+            if pat.match(ln):
+                return f"{spec.source}:{n}"
         line = key_line(text, f"{table}.{key}") if text else None
-        if line is None and text:  # written as a quoted or dotted key inside the table
-            for n, ln in enumerate(text.splitlines(), start=1):
-                if ln.strip().startswith((key, f'"{key}"')):
-                    line = n
-                    break
         return f"{spec.source}:{line}" if line is not None else str(spec.source)
+
+    def rule(msg: str) -> str:
+        """The rule of a scenario/robot error (its own place and key dropped)."""
+        msg = msg.splitlines()[0]
+        if "(--set " in msg and "): " in msg:
+            msg = msg.split("): ", 1)[1]
+        head, sep, tail = msg.partition(": ")
+        return tail if sep and " = " in head else msg
 
     with workspace_cache():
         try:
@@ -214,7 +229,7 @@ def check_spec(spec: Any) -> None:
                 try:
                     load_run(spec.base, {**spec.fixed, p.key: v})
                 except (Cobot3dError, ValueError) as exc:
-                    msg = str(exc).splitlines()[0]
                     raise ConfigError(
-                        f"{where('vary', p.key)}: vary.{p.key} = {v!r}: {msg}", f"vary.{p.key}"
+                        f"{where('vary', p.key)}: vary.{p.key} = {v!r}: {rule(str(exc))}",
+                        f"vary.{p.key}",
                     ) from None

@@ -1,0 +1,119 @@
+"""Sweeps on Dask (issue 12): a LocalCluster on loopback, a worker killed mid-sweep (its
+chunk reruns, no row lost or duplicated), resuming a sweep folder, an interrupted sweep."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+
+import pytest
+
+from cobot3d.sweep.driver import done_keys, plan, read_table, run_sweep
+from cobot3d.sweep.spec import load_sweep
+
+distributed = pytest.importorskip("distributed")
+
+SPEC = """
+name = "tiny"
+base = "thesis-6.3"
+design = "lhs"
+samples = 8
+seed = 2
+[set]
+run.duration_s = 1.5
+operator.start_s = 0.2
+[vary]
+operator.speed_mm_per_s = {uniform = [60.0, 140.0]}
+plant.slip = {uniform = [0.0, 0.2]}
+"""
+
+
+@pytest.fixture
+def spec(tmp_path):
+    p = tmp_path / "tiny.toml"
+    p.write_text(SPEC, encoding="utf-8")
+    return load_sweep(p)
+
+
+def _check_table(spec, out):
+    keys = {k for _, k, _ in plan(spec)}
+    rows = read_table(out, keys).to_pylist()
+    assert sorted(r["run_key"] for r in rows) == sorted(keys)  # every run, once
+    assert all(r["error"] is None and r["engine"] == "batch" for r in rows)
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(out / "runs.parquet")
+    assert table.num_rows == len(keys)
+    assert len(set(table.column("run_key").to_pylist())) == len(keys)
+    return rows
+
+
+def test_a_worker_killed_mid_sweep_loses_and_duplicates_no_row(spec, tmp_path):
+    from distributed import LocalCluster
+
+    out = tmp_path / "out"
+    killed: list[int] = []
+
+    def kill_one_busy_worker(client):
+        def watch():
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline and not killed:
+                busy = [w for w, tasks in client.processing().items() if tasks]
+                if busy:
+                    time.sleep(0.3)  # well into its chunk
+                    pid = client.run(os.getpid, workers=[busy[0]])[busy[0]]
+                    os.kill(pid, signal.SIGKILL)
+                    killed.append(pid)
+                    return
+                time.sleep(0.05)
+
+        threading.Thread(target=watch, daemon=True).start()
+
+    # an existing cluster, reached by its tcp:// address (as --scheduler tcp://HOST:PORT)
+    with LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        silence_logs=50,
+    ) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tcp://127.0.0.1:")
+        result = run_sweep(spec, out, address, 2, chunk=2, on_cluster=kill_one_busy_worker)
+    assert killed, "no worker was killed"
+    assert not result.interrupted and result.ran == 8 and result.total == 8
+    _check_table(spec, out)
+    parts = sorted((out / "parts").glob("chunk-*.parquet"))
+    assert len(parts) == 4  # one per chunk: the killed worker's chunk was written once
+
+    # a rerun skips every run already done (and starts no cluster)
+    again = run_sweep(spec, out, "local", 2)
+    assert again.ran == 0 and again.skipped == 8
+    _check_table(spec, out)
+
+
+def test_an_interrupted_sweep_keeps_its_finished_chunks_and_resumes(spec, tmp_path):
+    out = tmp_path / "out"
+    seen: list[int] = []
+
+    def progress(done, total):
+        seen.append(done)
+
+    result = run_sweep(
+        spec, out, None, chunk=3, progress=progress, should_stop=lambda: len(seen) >= 2
+    )
+    assert result.interrupted and result.ran == 3
+    assert len(done_keys(out)) == 3
+    rest = run_sweep(spec, out, None, chunk=3)
+    assert rest.skipped == 3 and rest.ran == 5 and not rest.interrupted
+    _check_table(spec, out)
+
+
+def test_the_embedded_local_cluster_runs_a_sweep(spec, tmp_path):
+    out = tmp_path / "out"
+    result = run_sweep(spec, out, "local", 2, chunk=4)
+    assert result.ran == 8 and result.scheduler == "local"
+    _check_table(spec, out)

@@ -1,0 +1,139 @@
+"""Sweep files, robot overrides and run keys (issue 12)."""
+
+from __future__ import annotations
+
+import tomllib
+
+import numpy as np
+import pytest
+
+from cobot3d.errors import ConfigError
+from cobot3d.sweep.resolve import check_spec, load_run, run_key, toml_text
+from cobot3d.sweep.spec import load_sweep, sweep_dir
+
+
+def _write(tmp_path, text: str):
+    p = tmp_path / "s.toml"
+    p.write_text(text, encoding="utf-8")
+    return p
+
+
+def test_product_design_runs_every_grid_combination_with_seeded_draws(tmp_path):
+    p = _write(
+        tmp_path,
+        'base = "thesis-6.3"\ndesign = "product"\nsamples = 2\nseed = 5\n[vary]\n'
+        "operator.speed_mm_per_s = {grid = [50, 100, 150]}\n"
+        "actuators.tau_s = {grid = [0.0, 0.03]}\n"
+        "plant.slip = {uniform = [0.0, 0.2]}\n",
+    )
+    spec = load_sweep(p)
+    runs = spec.runs()
+    assert len(runs) == 3 * 2 * 2
+    combos = {(r["operator.speed_mm_per_s"], r["actuators.tau_s"]) for r in runs}
+    assert len(combos) == 6
+    assert all(0.0 <= r["plant.slip"] <= 0.2 for r in runs)
+    assert runs == load_sweep(p).runs()  # seeded: the same draws
+
+
+def test_latin_hypercube_puts_one_run_in_each_stratum_of_each_parameter(tmp_path):
+    n = 40
+    p = _write(
+        tmp_path,
+        f'base = "thesis-6.3"\ndesign = "lhs"\nsamples = {n}\n[vary]\n'
+        "operator.speed_mm_per_s = {uniform = [50.0, 150.0]}\n"
+        "actuators.encoder_counts = {loguniform = [500, 8192], integer = true}\n"
+        "actuators.tau_s = {grid = [0.0, 0.02, 0.04, 0.06]}\n",
+    )
+    runs = load_sweep(p).runs()
+    assert len(runs) == n
+    u = (np.array([r["operator.speed_mm_per_s"] for r in runs]) - 50.0) / 100.0
+    assert sorted(np.floor(u * n).astype(int).tolist()) == list(range(n))
+    counts = [r["actuators.encoder_counts"] for r in runs]
+    assert all(isinstance(c, int) and 500 <= c <= 8192 for c in counts)
+    taus = [r["actuators.tau_s"] for r in runs]
+    assert all(taus.count(v) == n // 4 for v in (0.0, 0.02, 0.04, 0.06))
+
+
+@pytest.mark.parametrize(
+    ("body", "match"),
+    [
+        ('design = "lhs"\n[vary]\nplant.slip = {uniform = [0.0, 0.1]}', r"samples = None.*lhs"),
+        ("[vary]\nplant.slip = {uniform = [0.2, 0.1]}", r"s\.toml:\d+: vary\.plant\.slip.*a < b"),
+        ("[vary]\nplant.slip = 0.1", r"vary\.plant\.slip = 0\.1: must be a table"),
+        ("[vary]\nplant.slip = {range = [0, 1]}", r"vary\.plant\.slip\.range = \[0, 1\]: must be"),
+        ("[vary]\nplant.slip = {grid = [1], uniform = [0, 1]}", r"exactly one of grid, uniform"),
+        ("colour = 1\n[vary]\nplant.slip = {grid = [0.1]}", r"colour: unknown key"),
+        ("[set]\nplant.slip = 0.1\n[vary]\nplant.slip = {grid = [0.1]}", r"both in \[set\]"),
+    ],
+)
+def test_a_bad_sweep_file_is_one_line_naming_the_key(tmp_path, body, match):
+    p = _write(tmp_path, 'base = "thesis-6.3"\n' + body + "\n")
+    with pytest.raises(ConfigError, match=match) as exc:
+        load_sweep(p)
+    assert "\n" not in str(exc.value)
+
+
+def test_values_are_validated_like_set_up_front_naming_the_sweep_file_line(tmp_path):
+    p = _write(
+        tmp_path,
+        'base = "thesis-6.3"\n[vary]\nplant.slip = {uniform = [0.0, 0.1]}\n'
+        "actuators.tau_s = {uniform = [-0.01, 0.06]}\n",
+    )
+    with pytest.raises(
+        ConfigError,
+        match=r"s\.toml:4: vary\.actuators\.tau_s = -0\.01: .*greater than or equal to 0",
+    ):
+        check_spec(load_sweep(p))
+    p = _write(tmp_path, 'base = "thesis-6.3"\n[vary]\nrobot.geometry.rho = {grid = [1.0, -1.0]}\n')
+    with pytest.raises(
+        ConfigError, match=r"s\.toml:3: vary\.robot\.geometry\.rho = -1\.0: .*greater than 0"
+    ):
+        check_spec(load_sweep(p))
+    p = _write(tmp_path, 'base = "thesis-6.3"\n[vary]\noperator.speeed = {grid = [1.0]}\n')
+    with pytest.raises(ConfigError, match=r"unknown key"):
+        check_spec(load_sweep(p))
+
+
+def test_robot_overrides_reach_the_robot_and_are_validated_as_the_robot_file():
+    sc = load_run("thesis-6.3", {"robot.geometry.rho": 1.05, "robot.limits.theta1_deg": [-70, 70]})
+    assert sc.simulation.robot.params.rho == 1.05
+    assert sc.simulation.robot.params.joint_limits[0][1] == pytest.approx(np.radians(70))
+    assert "rho = 1.05" in sc.robot_toml
+    with pytest.raises(ConfigError, match=r"prototype\.toml \(--set robot\.geometry\.L3_m\)"):
+        load_run("thesis-6.3", {"robot.geometry.L3_m": 0.1})
+    with pytest.raises(ConfigError, match=r"--set robot\.geometry\.rho.*greater than 0"):
+        load_run("thesis-6.3", {"robot.geometry.rho": 0.0})
+
+
+def test_run_keys_hash_the_resolved_scenario_and_robot():
+    base = run_key("thesis-6.3", {})
+    assert run_key("thesis-6.3", {"operator.speed_mm_per_s": 100}) == base  # the file's value
+    assert run_key("thesis-6.3", {"robot.geometry.rho": 1.0}) == base
+    a = run_key("thesis-6.3", {"plant.slip": 0.2, "robot.geometry.rho": 1.1})
+    assert a == run_key("thesis-6.3", {"robot.geometry.rho": 1.1, "plant.slip": 0.2})
+    assert a != base and a != run_key("thesis-6.3", {"plant.slip": 0.2})
+
+
+def test_toml_text_round_trips_the_robot_file():
+    from importlib import resources
+
+    text = (resources.files("cobot3d") / "robots" / "prototype.toml").read_text()
+    data = tomllib.loads(text)
+    assert tomllib.loads(toml_text(data)) == data
+
+
+def test_the_shipped_sensitivity_sweep_loads_and_validates():
+    assert (sweep_dir() / "thesis-6.3-sensitivity.toml").is_file()
+    spec = load_sweep("thesis-6.3-sensitivity")
+    keys = {p.key for p in spec.params}
+    assert {
+        "operator.speed_mm_per_s",
+        "actuators.tau_s",
+        "actuators.encoder_counts",
+        "robot.geometry.rho",
+        "controller.G_R_per_mm2",
+        "plant.slip",
+        "plant.creep_sigma",
+    } <= keys
+    assert spec.report["band_mm"] == [0.0, 20.0]
+    check_spec(spec)
