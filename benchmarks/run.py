@@ -82,7 +82,8 @@ def main() -> None:
         return Jinv, -np.einsum("ik,kmn,ma,nb->iab", Jinv, H_R, Jinv, Jinv)
 
     def pin_chain() -> np.ndarray:
-        """θ′, θ″ through Pinocchio; sphere and wheels in numpy (generic rule, SPEC §3)."""
+        """θ′, θ″ through Pinocchio; sphere and wheels in numpy (the generic rule of
+        ``cobot3d.kinematics.transforms``)."""
         J = arm.jacobian(theta)
         q1 = np.linalg.solve(J, T)
         q2 = np.linalg.solve(J, K - arm.second_order(theta, q1))

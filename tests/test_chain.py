@@ -184,7 +184,7 @@ def test_erratum_2_printed_rates_are_15_to_150_times_too_large_in_mm(robot):
 
     The corrected chain worked in mm gives the SI rates exactly (the rates are unit-free);
     the printed one depends on the unit of length, the mark of a missing factor."""
-    U = 0.05  # 50 mm/s, the lower end of a hand's push (SPEC §6)
+    U = 0.05  # 50 mm/s, the lower end of a hand's push (docs/controllers.md)
     ratios = []
     for s in np.linspace(0, 2 * math.pi, 13)[:-1]:
         theta, t, k = _on_thesis_circle(robot, s)
@@ -200,7 +200,7 @@ def test_erratum_2_printed_rates_are_15_to_150_times_too_large_in_mm(robot):
         # the factor the printed form leaves in: |j_wi T_B| in mm
         np.testing.assert_allclose(ratio, res.coupling_speed_ratio * 1e3, rtol=1e-9)
         ratios.extend(ratio)
-    assert min(ratios) > 15 and max(ratios) < 150  # SPEC §9: 15–150× too large
+    assert min(ratios) > 15 and max(ratios) < 150  # docs/errata.md, erratum 2: 15–150× too large
 
     # the jam: integrate both rates (Euler, 1 kHz) while the handle runs along the circle
     # at U, from wheels aligned with the path. The plant's creep model halves the speed

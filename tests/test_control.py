@@ -1,5 +1,5 @@
-"""Controllers (SPEC §5): unit conversion, the s_p update, convergence on every path type
-and in several planes against the linear theory of each law, the tangent controller's
+"""Controllers (docs/controllers.md): unit conversion, the s_p update, convergence on every
+path type and in several planes against the linear theory of each law, the tangent controller's
 predicted decay rate, drift removal.
 
 Theory bounds (the tests below use the thesis's forms, :meth:`Guidance.thesis`, which the
@@ -8,7 +8,7 @@ path, s the arc length the handle has travelled, h = U Δt one control step:
 
 * **general law (5.2)**, linearised in arc length (Gillespie et al. 2001):
   e'' + G_T e' + G_R e = 0, ω = √G_R per metre, ζ = G_T / (2ω). From e(0) = e0 and
-  e'(0) = 0 (the wheels start aligned with the path tangent, SPEC §6),
+  e'(0) = 0 (the wheels start aligned with the path tangent, docs/controllers.md),
   e(s) = e0 exp(−ζωs) [cos ω_d s + ζ/√(1 − ζ²) sin ω_d s], ω_d = ω √(1 − ζ²), so
   |e| ≤ e0 exp(−ζωs) / √(1 − ζ²). Sampling floor: the wheels set from step k's
   measurement steer step k + 1, and the measured tangent is the heading of the step just
@@ -17,8 +17,9 @@ path, s the arc length the handle has travelled, h = U Δt one control step:
 * **tangent law (5.14)**: T_c turns toward the path by G_R e U Δt, so per metre of travel
   de/ds = −G_R U Δt e and e = e0 exp(−G_R Δt ∫U² dt) (erratum 10). On a curve, a straight
   step h at angle α inward changes the radius by −hα + h²κ/2: the steady state needs
-  α = κh/2, i.e. (κ − G_R e) h = κh/2, an inward offset e = κ / (2 G_R) (SPEC: "of order
-  κ/G_R"). A heading error β the wheels leave (servos) costs β / (G_R h) more.
+  α = κh/2, i.e. (κ − G_R e) h = κh/2, an inward offset e = κ / (2 G_R)
+  (docs/controllers.md: "of order κ/G_R"). A heading error β the wheels leave (servos)
+  costs β / (G_R h) more.
 * **encoders**: the position quantum q_R = (L1 + L2) 2π / counts (an upper bound) and,
   for G_T, the tangent read from the quantised steering, half a count q_T = π / counts:
   (G_T / G_R) q_T.
@@ -129,7 +130,7 @@ def test_gain_units_are_converted_at_the_boundary():
     assert pytest.approx(2000.0) == GENERAL.G_R  # 0.002 mm⁻² = 2000 m⁻²
     assert pytest.approx(30.0) == GENERAL.G_T  # 0.03 mm⁻¹ = 30 m⁻¹
     assert GENERAL.to_thesis() == pytest.approx((0.002, 0.03))
-    assert GENERAL.damping_ratio == pytest.approx(0.335, abs=1e-3)  # SPEC §5: ζ ≈ 0.34
+    assert GENERAL.damping_ratio == pytest.approx(0.335, abs=1e-3)  # docs/controllers.md: ζ ≈ 0.34
     with pytest.raises(ValueError, match=r"G_R = -1\.0: must be finite and >= 0"):
         Gains(-1.0)
 

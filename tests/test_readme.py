@@ -6,13 +6,54 @@ from pathlib import Path
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
-def test_quickstart_runs():
+def test_quickstart_runs(tmp_path):
+    """The quickstart, pasted into a file and run in a fresh folder within 60 s, prints
+    every result it shows (no bare expression whose value only a REPL would echo)."""
+    import ast
+    import json
+    import subprocess
+    import sys
+
     blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
     assert blocks, "README has no python example"
-    namespace: dict = {}
-    exec(compile(blocks[0], "README.md", "exec"), namespace)
-    assert namespace["robot"].forward_kinematics([0, 0, 0]).tolist() == [0.25, 0.0, 0.4]
-    assert abs(float(namespace["steering"].consistency(namespace["phi"]))) < 1e-12
+    source = blocks[0]
+    shown = [
+        node.lineno
+        for node in ast.parse(source).body
+        if isinstance(node, ast.Expr)
+        and not (
+            isinstance(node.value, ast.Call)
+            and isinstance(node.value.func, ast.Name)
+            and node.value.func.id == "print"
+        )
+    ]
+    assert not shown, f"quickstart lines {shown} show a result without print()"
+    (tmp_path / "quickstart.py").write_text(source)
+    # the file as pasted, run as a script; its globals are then checked
+    harness = (
+        "import json, runpy\n"
+        "ns = runpy.run_path('quickstart.py', run_name='__main__')\n"
+        "json.dump({'fk': ns['robot'].forward_kinematics([0, 0, 0]).tolist(),\n"
+        "           'delta': float(ns['steering'].consistency(ns['phi']))},\n"
+        "          open('checks.json', 'w'))\n"
+    )
+    p = subprocess.run(
+        [sys.executable, "-c", harness],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert p.returncode == 0, p.stderr
+    prints = sum(
+        isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == "print"
+        for n in ast.walk(ast.parse(source))
+    )
+    assert len(p.stdout.splitlines()) >= prints
+    assert p.stdout.startswith("[0.25 0.   0.4 ]\n")
+    checks = json.loads((tmp_path / "checks.json").read_text())
+    assert checks["fk"] == [0.25, 0.0, 0.4]
+    assert abs(checks["delta"]) < 1e-12
 
 
 def test_readme_scenario_example_loads_and_runs(tmp_path):

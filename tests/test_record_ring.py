@@ -15,7 +15,7 @@ from cobot3d.record.ring import DROPPED_EVENT_KIND, RingRecorder, ShmRing
 from cobot3d.record.stream import ArrowStreamRecorder, read_log
 from cobot3d.types import EventKind
 
-SPEC = (("t_s", 1), ("cycle", 1), ("position_m", 3))
+COLUMNS = (("t_s", 1), ("cycle", 1), ("position_m", 3))
 
 
 def row(i: int) -> tuple[float, ...]:
@@ -46,7 +46,7 @@ def test_every_row_reaches_the_file_in_order(tmp_path):
         capacity=capacity,
         on_rows=functools.partial(_status_to_file, str(status)),
     )
-    rec.open(SPEC, {"robot": {"name": "prototype"}})
+    rec.open(COLUMNS, {"robot": {"name": "prototype"}})
     assert path.exists()  # open returns once the writer has opened its log
     name = rec.ring.name
     rec.event(0.0, EventKind.START, "start")
@@ -80,7 +80,7 @@ def test_every_row_reaches_the_file_in_order(tmp_path):
 
 def test_a_full_ring_drops_and_counts_without_a_consumer():
     rec = RingRecorder(None, capacity=8)
-    rec.open(SPEC, {})
+    rec.open(COLUMNS, {})
     name = rec.ring.name
     for i in range(20):
         rec.append(row(i))
@@ -95,7 +95,7 @@ def test_a_full_ring_drops_and_counts_without_a_consumer():
 def test_dropped_rows_are_logged_as_an_event(tmp_path):
     path = tmp_path / "late.arrow"
     rec = RingRecorder(functools.partial(ArrowStreamRecorder, path), capacity=8, autostart=False)
-    rec.open(SPEC, {})
+    rec.open(COLUMNS, {})
     rec.event(0.0, EventKind.START, "before the writer")
     for i in range(13):  # the writer is not running: 8 kept, 5 dropped
         rec.append(row(i))
@@ -122,14 +122,14 @@ def test_a_writer_that_cannot_open_its_log_fails_at_open(tmp_path):
     blocker.write_text("")
     rec = RingRecorder(functools.partial(ArrowStreamRecorder, blocker / "log.arrow"))
     with pytest.raises(Cobot3dError, match="the log writer could not start"):
-        rec.open(SPEC, {})
+        rec.open(COLUMNS, {})
     assert rec.ring is None  # the shared memory was removed
 
 
 def _produce_then_hang(path: str, n: int, ready) -> None:
     """Child: a 'loop' process that writes n rows through a ring and then hangs."""
     rec = RingRecorder(functools.partial(ArrowStreamRecorder, path))
-    rec.open(SPEC, {"who": "orphan"})
+    rec.open(COLUMNS, {"who": "orphan"})
     for i in range(n):
         rec.append(row(i))
     ready.value = 1

@@ -20,7 +20,7 @@ from cobot3d.scenario import scenario_from_dict
 
 
 def _circle(**over):
-    """The thesis's XY circle (SPEC §6) at 100 mm/s with lagging servos (thesis units)."""
+    """The thesis's XY circle (docs/controllers.md) at 100 mm/s, lagging servos (thesis units)."""
     sc = {
         "name": "xy-circle",
         "path": {
@@ -363,7 +363,7 @@ def test_cli_refuses_a_file_as_out(tmp_path):
 
 
 def test_exit_code_follows_the_bar(tmp_path, monkeypatch):
-    """Exit 1 when the pass rate inside the envelope is below --min-pass (contracts.md)."""
+    """Exit 1 when the pass rate inside the envelope is below --min-pass (docs/outputs.md)."""
     import cobot3d.robustness.run as R
     from cobot3d.cli.robustness import run_robustness
 

@@ -1,6 +1,6 @@
 """Issue 8: every user mistake gets one clear message naming where (file:line, or
 ``--set KEY``), the key, the value and the rule; exit status 2; never a traceback.
-Negative numbers are arguments, not options (contracts.md)."""
+Negative numbers are arguments, not options (docs/outputs.md)."""
 
 from __future__ import annotations
 

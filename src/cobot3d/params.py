@@ -5,9 +5,9 @@ a TOML file by :func:`cobot3d.config.load_robot_params` (which validates every r
 names the file, key and line of a violation) or directly in code, in which case
 :meth:`RobotParams.validate` applies the same geometric rules.
 
-Frames follow SPEC §2: {B} at the sphere centre, X forward, Z up. ``cvt[i]`` is the
-rotation (4.28)–(4.30) whose **rows** are the axes x_i, y_i, z_i of CVT frame i written in
-{B}; z_i points from the sphere centre to wheel i's contact point.
+Frames follow docs/conventions.md ("Frames"): {B} at the sphere centre, X forward, Z up.
+``cvt[i]`` is the rotation (4.28)–(4.30) whose **rows** are the axes x_i, y_i, z_i of CVT
+frame i written in {B}; z_i points from the sphere centre to wheel i's contact point.
 """
 
 from __future__ import annotations

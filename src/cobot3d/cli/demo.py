@@ -1,9 +1,9 @@
 """``cobot3d demo``: the prototype's five-space kinematics at home and along a path.
 
 Until the chapter 5–6 reproduction exists, this is the main job: it walks the thesis's
-XY circle (SPEC §6) with the tangent-only steering and the full chain and prints and
-writes (``kinematics.md``, beside — never over — the report of ``reproduce``) what every
-space does along it.
+XY circle (§5.2, docs/controllers.md) with the tangent-only steering and the full chain
+and prints and writes (``kinematics.md``, beside — never over — the report of
+``reproduce``) what every space does along it.
 """
 
 from __future__ import annotations
@@ -41,7 +41,8 @@ def run_demo(robot: Robot, out: Path, speed: float = 0.075, samples: int = 13) -
         f"- other elbow solution (outside the joint limits): θ = {_deg(other)}°",
         "",
     ]
-    # the thesis's XY circle (SPEC §6): R_p(s) = (0.1 cos(s/0.1) + 0.2, 0.1 sin(s/0.1), 0.4)
+    # the thesis's XY circle (docs/controllers.md):
+    # R_p(s) = (0.1 cos(s/0.1) + 0.2, 0.1 sin(s/0.1), 0.4)
     radius, centre = 0.1, np.array([0.2, 0.0, 0.4])
     s = np.linspace(0.0, 2 * math.pi * radius, samples)
     ang = s / radius

@@ -1,14 +1,16 @@
 """Run folders that are either complete and proven so, or visibly incomplete.
 
-The contract (docs/outputs.md, contracts.md "Run folders"): a run in progress lives in
+The contract (docs/outputs.md): a run in progress lives in
 ``DIR/<run>.incomplete/``; when every file is written, ``manifest.json`` (files, sizes,
 SHA-256, the resolved scenario, the cobot3d version) is written **last** and the folder is
 renamed to ``DIR/<run>/`` (a rename is atomic). A folder without a manifest, or whose files
 do not match it, is incomplete by definition — SIGKILL cannot mark anything, so
-completeness is what a manifest proves. A re-run replaces the whole run folder (no stale
-figures of an earlier run). ``DIR`` is locked (``DIR/.cobot3d.lock``, ``flock``) against a
-second writer; the error names the holder's pid. Files are written to a temporary name in
-the same folder and moved in place (``os.replace``).
+completeness is what a manifest proves (:func:`run_folders` sorts an ``--out`` folder's
+runs into complete and incomplete, with the reason). A re-run replaces the whole run
+folder (no stale figures of an earlier run). ``DIR`` is locked (``DIR/.cobot3d.lock``,
+``flock``) against a second writer; the error names the holder's pid. Files are written
+to a temporary name in the same folder and moved in place (``os.replace``). A refusal
+(a bad ``DIR``, a run too large: :func:`check_out`, :func:`check_budget`) writes nothing.
 """
 
 from __future__ import annotations
@@ -22,17 +24,20 @@ import shutil
 import time
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, NamedTuple
 
 from cobot3d.errors import ConfigError
 
 __all__ = [
     "MANIFEST",
     "OutLock",
+    "RunFolder",
     "check_budget",
+    "check_out",
     "complete_runs",
     "finish_run",
     "prepare_out",
+    "run_folders",
     "start_run",
     "verify_run",
     "write_atomic",
@@ -55,11 +60,33 @@ def check_run_name(name: str) -> str:
     return name
 
 
+def existing_ancestor(path: Path) -> Path:
+    """``path`` itself if it exists, else its nearest existing parent."""
+    for p in (path, *path.parents):
+        if p.exists():
+            return p
+    return Path(".")  # pragma: no cover - "/" always exists
+
+
+def check_out(out: Path) -> Path:
+    """Refuse an ``out`` that cannot become a writable folder — without creating anything
+    (a refusal writes nothing): ``out`` must be a folder or not exist yet, and the nearest
+    existing folder on its way must be writable."""
+    base = existing_ancestor(out)
+    if base == out and not out.is_dir():
+        raise ConfigError(f"--out {out}: is a file, not a folder")
+    if base != out and not base.is_dir():
+        raise ConfigError(f"--out {out}: cannot create the folder ({base} is a file)")
+    if not os.access(base, os.W_OK | os.X_OK):
+        what = "the folder is not writable" if base == out else f"{base} is not writable"
+        raise ConfigError(f"--out {out}: {what}")
+    return out
+
+
 def prepare_out(out: Path) -> Path:
     """Create ``out`` (and parents) if needed; a clear error if it is a file or not
     writable — before anything runs."""
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: is a file, not a folder")
+    check_out(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -158,29 +185,88 @@ def finish_run(out: Path, name: str, work: Path, extra: dict[str, Any]) -> Path:
     return final
 
 
+def check_run(run_dir: Path) -> tuple[dict[str, Any] | None, str]:
+    """(the manifest, "") if ``run_dir`` is complete and every file matches it, else
+    (None, why not)."""
+    try:
+        text = (run_dir / MANIFEST).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return None, f"no {MANIFEST}"
+    except OSError as exc:
+        return None, f"{MANIFEST} unreadable ({exc.strerror})"
+    try:
+        manifest: dict[str, Any] = json.loads(text)
+        files = manifest["files"].items()
+    except (ValueError, KeyError, TypeError, AttributeError):
+        return None, f"{MANIFEST} is not a valid manifest"
+    for fname, info in files:
+        p = run_dir / fname
+        try:
+            if p.stat().st_size != info["bytes"] or _sha256(p) != info["sha256"]:
+                return None, f"{fname} does not match {MANIFEST}"
+        except FileNotFoundError:
+            return None, f"{fname} (listed in {MANIFEST}) is missing"
+        except (OSError, KeyError, TypeError):
+            return None, f"{fname} does not match {MANIFEST}"
+    return manifest, ""
+
+
 def verify_run(run_dir: Path) -> dict[str, Any] | None:
     """The manifest if ``run_dir`` is complete and every file matches it, else None."""
-    try:
-        manifest: dict[str, Any] = json.loads((run_dir / MANIFEST).read_text(encoding="utf-8"))
-        for fname, info in manifest["files"].items():
-            p = run_dir / fname
-            if p.stat().st_size != info["bytes"] or _sha256(p) != info["sha256"]:
-                return None
-    except (OSError, ValueError, KeyError, TypeError):
-        return None
-    return manifest
+    return check_run(run_dir)[0]
+
+
+class RunFolder(NamedTuple):
+    """One folder of ``--out``: complete (its verified manifest) or not (the reason)."""
+
+    path: Path
+    manifest: dict[str, Any] | None
+    reason: str  # "" when complete
+
+    @property
+    def complete(self) -> bool:
+        return self.manifest is not None
+
+
+def _run_order(r: RunFolder) -> tuple[bool, str]:
+    """Thesis runs first, then by name."""
+    return (not r.path.name.startswith("thesis-"), r.path.name)
+
+
+def _is_simulated_run(manifest: dict[str, Any]) -> bool:
+    """A run of ``reproduce``/``simulate`` (``"kind": "run"``; before that key existed, a
+    manifest with the ``thesis`` table), not another command's complete folder."""
+    kind = manifest.get("kind")
+    return kind == "run" or (kind is None and "thesis" in manifest)
+
+
+def run_folders(out: Path) -> tuple[list[RunFolder], list[RunFolder]]:
+    """(the complete simulated runs, the incomplete folders) of ``out``, thesis runs
+    first, then by name. A ``<run>.incomplete/`` folder is incomplete by its name (in
+    progress, interrupted or killed); any other folder without a manifest its files
+    match is incomplete too. Hidden folders (``.``) are skipped, and so are complete
+    folders of another command (a robustness report, a physics validation)."""
+    complete, incomplete = [], []
+    for d in sorted(out.iterdir()):
+        if not d.is_dir() or d.name.startswith("."):
+            continue
+        if d.name.endswith(INCOMPLETE):
+            why = "interrupted or still running (no manifest)"
+            if (d / MANIFEST).exists():  # a manifest written, the rename not done
+                why = "interrupted before its rename"
+            incomplete.append(RunFolder(d, None, why))
+            continue
+        m, why = check_run(d)
+        if m is None:
+            incomplete.append(RunFolder(d, None, why))
+        elif _is_simulated_run(m):
+            complete.append(RunFolder(d, m, ""))
+    return sorted(complete, key=_run_order), sorted(incomplete, key=_run_order)
 
 
 def complete_runs(out: Path) -> list[tuple[Path, dict[str, Any]]]:
     """The complete, verified runs in ``out``: thesis runs first, then by name."""
-    runs = []
-    for d in sorted(out.iterdir()):
-        if d.is_dir() and not d.name.startswith(".") and not d.name.endswith(INCOMPLETE):
-            m = verify_run(d)
-            # a simulated run's folder (a robustness report folder has "kind" set)
-            if m is not None and m.get("kind", "run") == "run":
-                runs.append((d, m))
-    return sorted(runs, key=lambda r: (not r[0].name.startswith("thesis-"), r[0].name))
+    return [(r.path, r.manifest) for r in run_folders(out)[0] if r.manifest is not None]
 
 
 #: memory a simulated row costs while the run's log is kept for the analysis (measured
@@ -195,9 +281,10 @@ def check_budget(
 ) -> None:
     """Refuse up front a run whose log would not fit: ``rows`` × :data:`ROW_MEMORY_BYTES`
     against 80 % of the memory available now (when the log is kept in memory), and
-    ``rows`` × :data:`ROW_DISK_BYTES` against the free space of ``folder``."""
+    ``rows`` × :data:`ROW_DISK_BYTES` against the free space of ``folder`` (of its
+    nearest existing parent if it does not exist yet: nothing is created to check)."""
     need_disk = rows * ROW_DISK_BYTES
-    free = shutil.disk_usage(folder).free
+    free = shutil.disk_usage(existing_ancestor(folder)).free
     if need_disk > free:
         raise ConfigError(
             f"{what}: {rows:,} rows need about {need_disk / 1e9:.1f} GB of log on disk; "

@@ -51,19 +51,22 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
     """Run ``scenarios`` into ``out`` (the run-folder contract of docs/outputs.md): each
     run is written to ``out/<run>.incomplete/`` and renamed to ``out/<run>/`` once its
     ``manifest.json`` (written last) is there; ``out/report.md`` and ``summary.json`` are
-    rebuilt from the manifests after each run. ``out`` is locked against a second writer.
-    Returns the report's path; exits 130 / 143 after SIGINT / SIGTERM."""
+    rebuilt from the manifests after each run, naming the incomplete folders too. ``out``
+    is locked against a second writer. A bad ``out`` or a run too large for memory or
+    disk is refused before anything is written (not even ``out`` is created). Returns the
+    report's path; exits 130 / 143 after SIGINT / SIGTERM."""
     import signal
 
     import typer
 
     console = console or Console()
-    outputs.prepare_out(out)
+    outputs.check_out(out)
     for sc in scenarios:  # before anything runs: a run that cannot fit is refused
         extra = 2 if sc.simulation.controller == "general" else 1  # the drift run
         outputs.check_budget(
             sc.simulation.steps * extra, out, f"scenario {sc.name} (run.duration_s)"
         )
+    outputs.prepare_out(out)
     wall0 = time.perf_counter()
     columns = (
         TextColumn("{task.description:<16}"),
@@ -153,6 +156,7 @@ class _Elapsed(ProgressColumn):
 def _manifest_extra(sc: Scenario, section: dict[str, Any]) -> dict[str, Any]:
     """What the report needs besides the files: title, thesis, figures, the scenario."""
     return {
+        "kind": "run",
         "name": sc.name,
         "title": sc.title,
         "thesis": sc.thesis,
@@ -162,23 +166,32 @@ def _manifest_extra(sc: Scenario, section: dict[str, Any]) -> dict[str, Any]:
 
 
 def _rebuild_report(out: Path, total: float) -> Path:
-    """``report.md`` and ``summary.json`` from the complete runs' manifests (atomically)."""
+    """``report.md`` and ``summary.json`` from the complete runs' manifests (atomically);
+    both also name the folders that are not complete (``<run>.incomplete/``, or no
+    manifest its files match) and why."""
     from types import SimpleNamespace
 
+    complete, incomplete = outputs.run_folders(out)
     sections = []
-    for run_dir, manifest in outputs.complete_runs(out):
+    for run in complete:
+        run_dir, manifest = run.path, run.manifest
+        assert manifest is not None
         metrics = json.loads((run_dir / "metrics.json").read_text(encoding="utf-8"))
         sc = SimpleNamespace(
             name=manifest["name"], title=manifest.get("title", ""), thesis=manifest["thesis"]
         )
         files = {k: run_dir / v for k, v in manifest.get("figures", {}).items()}
         sections.append({"scenario": sc, "metrics": metrics, "files": files, "dir": run_dir})
+    missing = [{"folder": r.path.name, "reason": r.reason} for r in incomplete]
     report = out / "report.md"
-    outputs.write_atomic(report, _report(sections, total))
-    outputs.write_atomic(
-        out / "summary.json",
-        json.dumps({"wall_time_s": total, "runs": [s["metrics"] for s in sections]}, indent=2),
-    )
+    outputs.write_atomic(report, _report(sections, total, missing))
+    summary = {
+        "wall_time_s": total,
+        "complete": [s["dir"].name for s in sections],
+        "incomplete": missing,
+        "runs": [s["metrics"] for s in sections],
+    }
+    outputs.write_atomic(out / "summary.json", json.dumps(summary, indent=2))
     return report
 
 
@@ -273,7 +286,32 @@ def _fmt(v: float | None, unit: str = "", digits: int = 1) -> str:
     return "—" if v is None else f"{v:.{digits}f}{unit}"
 
 
-def _report(sections: list[dict[str, Any]], total: float) -> str:
+def _completeness(sections: list[dict[str, Any]], missing: list[dict[str, str]]) -> list[str]:
+    """The report's statement of which runs are complete and which folders are not."""
+    names = ", ".join(f"`{s['dir'].name}/`" for s in sections) or "none"
+    lines = [
+        "## Runs",
+        "",
+        f"Complete (each folder's files match its `manifest.json`): {names}.",
+        "",
+    ]
+    if missing:
+        lines += [
+            "Incomplete — not in the tables and figures below (docs/outputs.md):",
+            "",
+            "| folder | why |",
+            "|---|---|",
+            *(f"| `{m['folder']}/` | {m['reason']} |" for m in missing),
+            "",
+        ]
+    return lines
+
+
+def _report(
+    sections: list[dict[str, Any]], total: float, missing: list[dict[str, str]] | None = None
+) -> str:
+    """``report.md``: which runs are complete (and which folders are not), the summary
+    table, a section per complete run."""
     lines = [
         "# cobot3d — the thesis's runs, reproduced",
         "",
@@ -284,6 +322,7 @@ def _report(sections: list[dict[str, Any]], total: float) -> str:
         "",
         f"Total wall time: {total:.1f} s.",
         "",
+        *_completeness(sections, missing or []),
         "## Summary",
         "",
         "| run | controller | thesis reports | on path at (ours / thesis) | error after "

@@ -1,6 +1,6 @@
 """``cobot3d robustness``: run N generated cases and write the report (docs/robustness.md).
 
-``--out DIR`` is one run folder in the sense of contracts.md: it is written to
+``--out DIR`` is one run folder in the sense of docs/outputs.md: it is written to
 ``DIR.incomplete/`` beside it and renamed to ``DIR`` once ``manifest.json`` (written last:
 files, sizes, SHA-256, the seed, N, the summary; ``"kind": "robustness"``) is there; an
 earlier ``DIR`` is replaced whole. DIR's parent is locked against a second writer

@@ -1,6 +1,7 @@
 """Lagrangian dynamics of the arm + sphere in joint coordinates θ (appendix C, corrected).
 
-Mass matrix (C.39 recomputed from C.11, C.27–C.38; SPEC §7), with w_c = a2 s23 + L1 c2:
+Mass matrix (C.39 recomputed from C.11, C.27–C.38; docs/errata.md, errata 11 and 13),
+with w_c = a2 s23 + L1 c2:
 
     M11 = m1 a1² c2² + Ix1 s2² + Iy1 c2² + m2 w_c² + Ix2 s23² + Iy2 c23²  (+ I_b)
     M22 = m1 a1² + Iz1 + m2 (a2² + L1² + 2 L1 a2 s3) + Iz2                (+ I_b)

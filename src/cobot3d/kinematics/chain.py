@@ -4,7 +4,8 @@ Inputs: joint angles θ (measured), the handle's unit tangent T and curvature ve
 kN = dT/ds (1/m) and the handle speed U (m/s). Outputs: each space's unit tangent and
 curvature vector and the steering rates φ̇_i = u_i k_wi (4.55, erratum 3).
 
-Every space map y = f(x) transports a tangent and a curvature by (SPEC §3)
+Every space map y = f(x) transports a tangent and a curvature by the rule of chapter 4
+((4.7)–(4.8), (4.17)/(4.21), (4.48)/(4.52); :mod:`cobot3d.kinematics.transforms`)
 
     T_y  = J T_x / |J T_x|
     kN_y = [I − T_y T_yᵀ] (T_xᵀ H T_x + J kN_x) / |J T_x|²          (errata 1, 2: squared)

@@ -1,4 +1,4 @@
-"""The general rule that carries a tangent and a curvature through any space map (SPEC §3).
+"""The general rule that carries a tangent and a curvature through any space map (chapter 4).
 
 For y = f(x) with Jacobian J and second-order term h = T_xᵀ H T_x (the acceleration of
 y along a unit-speed path in x with no curvature):

@@ -1,7 +1,7 @@
 """Path-parameter tracking that cannot cycle or jump, and the true distance to a path.
 
 The controllers of chapter 5 update the path parameter once per control cycle with the
-thesis's (5.1), the previous s_p as base point (SPEC §5):
+thesis's (5.1), the previous s_p as base point (docs/controllers.md):
 
     s_p ← s_p + (R − R_p(s_p))·T_p(s_p).
 

@@ -1,11 +1,11 @@
-"""Pass/fail bounds of a generated case, derived from the laws' theory (SPEC §5).
+"""Pass/fail bounds of a generated case, derived from the laws' theory (docs/controllers.md).
 
 **Reduced models** (a straight path, the error e ≥ 0 the handle's distance from it, U(t)
 the handle's actual speed, Δt the control period):
 
 * tangent law, the thesis's (5.14): the command makes the angle atan(k e) with the path,
   k = G_R U Δt (the correction scales with the measured speed), so
-  de/dt = −U sin(atan(k e)) — for small e the SPEC §5 rate, e ∝ exp(−G_R U² Δt t);
+  de/dt = −U sin(atan(k e)) — for small e the rate of docs/controllers.md, e ∝ exp(−G_R U² Δt t);
 * tangent law, ``"field"`` (docs/guidance.md): k = G_R U_ref Δt and the angle capped at
   α_max = ``controller.max_approach_deg``: de/dt = −U sin(min(atan(k e), α_max)) —
   exp(−G_R U_ref Δt U t) once inside the cap;
