@@ -304,3 +304,21 @@ def test_run_on_plant_is_simulate_with_another_plant():
     log = run_on_plant(sim, plant, estimator="encoders")
     for col in ("position_true_m", "steering_cmd_rad", "theta_rad"):
         assert np.array_equal(log[col], ref[col]), col
+
+
+def test_the_axis_check_can_fail(params):
+    """MuJoCo's axis against the model's axis of wheels 1° away (wheel 1 turned): the
+    angle is far above the held tolerance — the check sees errors of that size."""
+    from cobot3d.physics.validate import _line_angle_deg, _model_axis, _steering_for_axis
+
+    plant = MujocoPlant(params, SteeringMotors(ideal=True))
+    a = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    phi = _steering_for_axis(params, a)
+    x = plant.initial_state((0.1, 0.2, -0.1), phi, (0.0, 1.0, 0.0))
+    cmd = SteeringCommand(phi, (0.0, 0.0, 0.0))
+    for _ in range(200):
+        x = plant.step(x, cmd, HumanInput(0.1), 1e-3)
+    w = np.asarray(plant.ball_angular_velocity())
+    assert _line_angle_deg(w, _model_axis(params, phi)) <= LIMITS["axis_held_max_deg"]
+    wrong = (phi[0] + math.radians(1.0), phi[1], phi[2])
+    assert _line_angle_deg(w, _model_axis(params, wrong)) > 2 * LIMITS["axis_held_max_deg"]
