@@ -298,11 +298,11 @@ def _run_dask(
             for part in chunks
         ]
         pending = as_completed(futures)  # type: ignore[no-untyped-call]
-        while not pending.is_empty():
+        while not pending.is_empty():  # type: ignore[no-untyped-call]
             if should_stop is not None and should_stop():
                 interrupted = True
                 break
-            if not pending.has_ready():  # poll: a signal is seen within 0.1 s
+            if not pending.has_ready():  # type: ignore[no-untyped-call]  # poll: signals
                 time.sleep(0.1)
                 continue
             fut = next(pending)
