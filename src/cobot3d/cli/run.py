@@ -9,7 +9,7 @@ ring (:mod:`cobot3d.record.ring`): the streamed log, the status line and the tel
 feed. Telemetry commands come back to the loop through a 16-byte shared-memory slot read
 every 50 periods.
 
-Exit codes (docs/contracts): 0 done; 3 stopped by the watchdog (the log says why);
+Exit codes (docs/outputs.md): 0 done; 3 stopped by the watchdog (the log says why);
 130 / 143 interrupted by SIGINT / SIGTERM (log closed, marked incomplete).
 """
 
