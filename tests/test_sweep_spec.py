@@ -137,3 +137,17 @@ def test_the_shipped_sensitivity_sweep_loads_and_validates():
     } <= keys
     assert spec.report["band_mm"] == [0.0, 20.0]
     check_spec(spec)
+
+
+def test_neither_cobot3d_nor_its_cli_nor_the_sweep_package_imports_dask():
+    import json
+    import subprocess
+    import sys
+
+    code = (
+        "import json, sys; import cobot3d, cobot3d.cli, cobot3d.sweep, cobot3d.sweep.driver, "
+        "cobot3d.sweep.engine, cobot3d.cli.sweep; print(json.dumps(sorted(sys.modules)))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    loaded = set(json.loads(out.stdout))
+    assert not {m for m in loaded if m.split(".")[0] in ("dask", "distributed")}

@@ -248,9 +248,13 @@ def dask_client(scheduler: str, workers: int) -> tuple[Any, Any]:
             "--scheduler: Dask is not installed (pip install 'cobot3d[sweep]'; or "
             "--workers 0 to run in this process)"
         ) from None
+    import logging
+
     import dask
 
-    dask.config.set({"distributed.worker.daemon": False, "logging.distributed": "error"})
+    dask.config.set({"distributed.worker.daemon": False})
+    for name in ("distributed", "distributed.scheduler", "distributed.worker", "tornado"):
+        logging.getLogger(name).setLevel(logging.ERROR)  # its INFO lines are not ours
     if scheduler == "local":
         cluster = LocalCluster(  # type: ignore[no-untyped-call]
             n_workers=workers,

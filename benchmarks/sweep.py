@@ -1,0 +1,135 @@
+"""Sweep speed (issue 12): the batched lockstep engine vs the scalar cycle, and Dask.
+
+1. **Batched vs scalar.** ``BENCH_SWEEP_RUNS`` (default 1000) variants of thesis-6.3 with
+   servos (the whole 16 s run, or ``BENCH_SWEEP_SECONDS``; speed, servo lag, encoder,
+   gain, slip, creep, ρ and the person's seed varied) in the batched engine, side by side
+   with the scalar cycle (``simulate()``) on ``BENCH_SWEEP_SCALAR`` (default 20) of the
+   same variants. Reported in simulated seconds per second of the process's CPU time (=
+   per core; the wall time too: on a shared machine it is the noisier number). Target:
+   batched ≥ 1,000 simulated s per s per core; the scalar cycle does about 100.
+2. **Dask.** ``BENCH_SWEEP_DASK_RUNS`` (default 10,000) runs through the sweep driver on
+   a 2-worker ``LocalCluster`` vs the same runs in one process (the batched engine, no
+   Dask): the throughput ratio, target ≥ 1.7×. ``BENCH_SWEEP_DASK_RUNS=0`` skips it.
+
+Short run: ``BENCH_SWEEP_RUNS=200 BENCH_SWEEP_SECONDS=6 BENCH_SWEEP_DASK_RUNS=200
+python benchmarks/sweep.py``.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+
+def _env(name: str, default: float) -> float:
+    v = os.environ.get(name)
+    return float(v) if v else default
+
+
+def variants(n: int, seconds: float, seed: int = 0) -> list[dict[str, object]]:
+    """``n`` overrides of thesis-6.3 (the shipped sweep's ranges)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        v: dict[str, object] = {
+            "operator.speed_mm_per_s": float(rng.uniform(50, 150)),
+            "operator.seed": i,
+            "actuators.tau_s": float(rng.uniform(0.005, 0.06)),
+            "actuators.encoder_counts": int(rng.integers(500, 8192)),
+            "controller.G_R_per_mm2": float(rng.uniform(0.03, 0.15)),
+            "plant.slip": float(rng.uniform(0.0, 0.2)),
+            "plant.creep_sigma": float(rng.uniform(0.003, 0.03)),
+            "robot.geometry.rho": float(rng.uniform(0.9, 1.1)),
+        }
+        if seconds != 16.0:
+            v["run.duration_s"] = seconds
+            v["operator.start_s"] = min(4.0, 0.25 * seconds)
+        out.append(v)
+    return out
+
+
+def bench_engines(n: int, n_scalar: int, seconds: float) -> list[tuple[str, str]]:
+    from cobot3d.sim.runner import simulate
+    from cobot3d.sweep.batch import prepare, run_batch
+    from cobot3d.sweep.engine import workspace_cache
+    from cobot3d.sweep.resolve import load_run
+
+    with workspace_cache():
+        scs = [load_run("thesis-6.3", v) for v in variants(n, seconds)]
+    setups = [prepare(sc.simulation) for sc in scs]
+    sim_s = n * scs[0].simulation.steps * scs[0].simulation.dt
+    c0, w0 = time.process_time(), time.perf_counter()
+    out = run_batch(setups)
+    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+    flagged = sum(f is not None for f in out.flagged)
+    c0, w0 = time.process_time(), time.perf_counter()
+    for sc in scs[:n_scalar]:
+        simulate(sc.simulation)
+    s_cpu, s_wall = time.process_time() - c0, time.perf_counter() - w0
+    s_sim = n_scalar * scs[0].simulation.steps * scs[0].simulation.dt
+    return [
+        (
+            f"batched engine, {n} runs × {seconds:g} s",
+            f"{sim_s / cpu:,.0f} sim-s per CPU-s ({sim_s / wall:,.0f} per wall-s; "
+            f"{flagged} flagged to the scalar cycle) — target ≥ 1,000",
+        ),
+        (
+            f"scalar cycle, {n_scalar} of the same runs",
+            f"{s_sim / s_cpu:,.0f} sim-s per CPU-s ({s_sim / s_wall:,.0f} per wall-s)",
+        ),
+        ("batched / scalar", f"{(sim_s / cpu) / (s_sim / s_cpu):.1f}× per core"),
+    ]
+
+
+def bench_dask(n: int, seconds: float) -> list[tuple[str, str]]:
+    from cobot3d.sweep.driver import run_sweep
+    from cobot3d.sweep.spec import load_sweep
+
+    with tempfile.TemporaryDirectory() as tmp:
+        spec_path = Path(tmp) / "bench.toml"
+        start = min(4.0, 0.25 * seconds)
+        spec_path.write_text(
+            f'base = "thesis-6.3"\ndesign = "lhs"\nsamples = {n}\nseed = 1\n'
+            f"[set]\nrun.duration_s = {seconds}\noperator.start_s = {start}\n"
+            "[vary]\noperator.speed_mm_per_s = {uniform = [50.0, 150.0]}\n"
+            "actuators.tau_s = {uniform = [0.005, 0.06]}\n"
+            "plant.slip = {uniform = [0.0, 0.2]}\n"
+            "robot.geometry.rho = {uniform = [0.9, 1.1]}\n"
+            "operator.seed = {uniform = [0, 1000000], integer = true}\n",
+            encoding="utf-8",
+        )
+        spec = load_sweep(spec_path)
+        one = run_sweep(spec, Path(tmp) / "one", None)
+        two = run_sweep(spec, Path(tmp) / "two", "local", 2)
+    r1, r2 = one.ran / one.wall_s, two.ran / two.wall_s
+    return [
+        (f"{n} runs × {seconds:g} s, one process (batched, no Dask)", f"{r1:.1f} runs/s"),
+        (f"{n} runs × {seconds:g} s, 2-worker LocalCluster", f"{r2:.1f} runs/s"),
+        ("Dask / one process", f"{r2 / r1:.2f}× — target ≥ 1.7× (on {os.cpu_count()} cores)"),
+    ]
+
+
+def main() -> None:
+    n = int(_env("BENCH_SWEEP_RUNS", 1000))
+    n_scalar = int(_env("BENCH_SWEEP_SCALAR", 20))
+    seconds = _env("BENCH_SWEEP_SECONDS", 16.0)
+    n_dask = int(_env("BENCH_SWEEP_DASK_RUNS", 10_000))
+    table = Table(title="sweeps (issue 12)")
+    table.add_column("what")
+    table.add_column("measured")
+    rows = bench_engines(n, n_scalar, seconds)
+    if n_dask:
+        rows += bench_dask(n_dask, seconds)
+    for what, value in rows:
+        table.add_row(what, value)
+    Console().print(table)
+
+
+if __name__ == "__main__":
+    main()
