@@ -28,12 +28,17 @@ from rich.text import Text
 
 from cobot3d.cli import outputs
 from cobot3d.record.logs import TeeRecorder, save_log, save_mat
-from cobot3d.record.metrics import consistency_series, path_error, run_metrics
+from cobot3d.record.metrics import (
+    consistency_series,
+    guide_error_series,
+    path_error,
+    run_metrics,
+)
 from cobot3d.record.stream import ArrowStreamRecorder
 from cobot3d.runlog import MemoryRecorder, RunLog
 from cobot3d.scenario import Scenario
 from cobot3d.sim.runner import SimResult, simulate
-from cobot3d.viz.figures import drift_figure, run_figures
+from cobot3d.viz.figures import drift_figure, modes_figure, run_figures
 
 __all__ = ["run_scenarios"]
 
@@ -229,8 +234,13 @@ def _write_run(sc: Scenario, result: SimResult, out: Path, stopped: Any = None) 
     assert runlog is not None
     path, params = sc.simulation.path, sc.simulation.robot.params
     error = path_error(runlog, path)
-    metrics = run_metrics(runlog, path, sc.thesis, error, params)
+    modes = sc.simulation.modes or None
+    metrics = run_metrics(runlog, path, sc.thesis, error, params, modes=modes)
+    metrics["modes"] = [m.mode for m in modes] if modes else []
     files = run_figures(runlog, out, path, error, params)
+    if modes is not None:
+        e_guide = guide_error_series(runlog, path, modes, error)
+        files["modes"] = modes_figure(runlog, e_guide, out)
     metrics["lock_ups"] = lock_ups(runlog, sc.simulation.creep_sigma, sc.simulation.dt)
     if sc.simulation.controller == "general":
         other = dataclasses.replace(sc.simulation, projection=not sc.simulation.projection)
@@ -307,6 +317,110 @@ def _completeness(sections: list[dict[str, Any]], missing: list[dict[str, str]])
     return lines
 
 
+#: the error sources of the experiments and the physics behind each (the report's text)
+_ERROR_SOURCES = (
+    "**servo lag** — the steering motors follow their command through a first-order lag "
+    "and a position loop ([actuators] tau_s, kp_per_s): while the heading turns, the "
+    "handle runs for that long along a stale heading;",
+    "**slip** — a push never lies exactly along the allowed direction; its lateral part "
+    "slips the rubber wheels on the ball ([plant] slip, slip_m_per_s_per_n) and carries "
+    "the handle off the path;",
+    "**contact creep** — while the wheels slew they are briefly inconsistent and the ball "
+    "creeps through the contacts' compliance instead of turning cleanly ([plant] "
+    "creep_sigma);",
+    "**the person** — on the human runs, a reaction delay before they follow the handle's "
+    "new direction, a sideways push and force noise (the preset, cobot3d.sim.person), and "
+    "the arm's own inertia and weight (the dynamic plant, appendix C), which a force, not "
+    "a speed, has to move;",
+    "**sensing** — encoder quantisation (θ, φ) and, on the human runs, the force sensor's "
+    "bias, noise and filter ([force_sensor]).",
+)
+
+
+def _human_section(sections: list[dict[str, Any]]) -> list[str]:
+    """The experiments re-run with a person (``<name>-human``) beside the thesis's band
+    and the runs with the estimated error sources (``<name>``)."""
+    by_name = {s["metrics"]["name"]: s for s in sections}
+    pairs = [
+        (by_name.get(n[: -len("-human")]), s) for n, s in by_name.items() if n.endswith("-human")
+    ]
+    if not pairs:
+        return []
+
+    def band(m: dict[str, Any]) -> str:
+        b = m["error_after_convergence_mm"]
+        if not b:
+            return "never on the path"
+        return f"{_fmt(b.get('p5'))}–{_fmt(b.get('p95'))} ({_fmt(b.get('max'))})"
+
+    lines = [
+        "## The experiments, pushed by a person",
+        "",
+        "The chapter-6 experiments re-run on the dynamic plant (appendix C: the arm's "
+        "inertia and weight), pushed through the handle's force sensor by a person of the "
+        "`firm` preset (docs/modes.md), beside the thesis's band and the kinematic-plant "
+        "runs whose error sources are estimated.",
+        "",
+        "| experiment | thesis error band (mm) | estimated error sources: p5–p95 (max) mm, "
+        "on path at | a person pushing: p5–p95 (max) mm, on path at |",
+        "|---|---|---|---|",
+    ]
+    for base, human in pairs:
+        mh, th = human["metrics"], human["scenario"].thesis
+        tb = th.get("error_band_mm")
+        b_text = (
+            f"{band(base['metrics'])}, {_fmt(base['metrics']['on_path_s'], ' s')}" if base else "—"
+        )
+        lines.append(
+            f"| {mh['name']} | {f'{tb[0]:g}–{tb[1]:g}' if tb else '—'} | {b_text} | "
+            f"{band(mh)}, {_fmt(mh['on_path_s'], ' s')} |"
+        )
+    lines += ["", "Where the error comes from, physically:", ""]
+    lines += [f"- {x}" for x in _ERROR_SOURCES]
+    lines.append("")
+    return lines
+
+
+def _modes_section(sections: list[dict[str, Any]]) -> list[str]:
+    """The runs with a schedule of cobot modes: time in each mode, the distance to the
+    guide in force, the apparent mass of free motion, what the lock's contacts hold."""
+    if not sections:
+        return []
+    lines = [
+        "## The cobot modes",
+        "",
+        "Runs with a schedule of modes (docs/modes.md): the guide error is the distance to "
+        "the guide in force — the path, the surface, a wall's penetration — after each "
+        "guided stretch first comes within the threshold.",
+        "",
+        "| run | modes (s) | guide error p5–p95 (max) mm | free: apparent mass, median "
+        "(kg) | lock: contacts hold / handle force, median (N) | × real time |",
+        "|---|---|---|---|---|---|",
+    ]
+    for s in sections:
+        m = s["metrics"]
+        bm = m.get("by_mode", {})
+        ge = m.get("guide_error_mm")
+        free, lock = bm.get("FREE", {}), bm.get("LOCK", {})
+        am, hf = free.get("apparent_mass_kg"), lock.get("holding_force_n")
+        lines.append(
+            f"| [{m['name']}](#{m['name'].replace('.', '')}) | "
+            + ", ".join(f"{k.lower()} {v['seconds']:.1f}" for k, v in bm.items())
+            + " | "
+            + (
+                f"{_fmt(ge.get('p5'), '', 2)}–{_fmt(ge.get('p95'), '', 2)} "
+                f"({_fmt(ge.get('max'), '', 2)})"
+                if ge
+                else "— (free only)"
+            )
+            + f" | {_fmt(am['median'], '', 2) if am else '—'} | "
+            + (f"{hf['median']:.0f} / {lock['handle_force_n']['median']:.0f}" if hf else "—")
+            + f" | {m['realtime_factor']:.0f} |"
+        )
+    lines.append("")
+    return lines
+
+
 def _report(
     sections: list[dict[str, Any]], total: float, missing: list[dict[str, str]] | None = None
 ) -> str:
@@ -316,7 +430,7 @@ def _report(
         "# cobot3d — the thesis's runs, reproduced",
         "",
         "Every number and figure below was produced by `cobot3d reproduce` running the "
-        "scenario files in `scenarios/` (kinematic plant, 1 kHz control). Definitions of "
+        "scenario files in `scenarios/` (the plant each names, 1 kHz control). Definitions of "
         "the metrics: `cobot3d.record.metrics`. Thesis values are quoted from the "
         "dissertation (chapters 5 and 6).",
         "",
@@ -330,7 +444,8 @@ def _report(
         "(cmd / meas) | max \\|δ\\| wheels | × real time |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for s in sections:
+    thesis_runs = [s for s in sections if not s["metrics"].get("modes")]
+    for s in thesis_runs:
         m, th = s["metrics"], s["scenario"].thesis
         band = m["error_after_convergence_mm"]
         tb = th.get("error_band_mm")
@@ -344,9 +459,12 @@ def _report(
             f"{m['steering_meas']['iac_near_minus_one_fraction']:.0%} | "
             f"{m['steering_true']['delta_abs_max']:.1e} | {m['realtime_factor']:.0f} |"
         )
-    if not sections:
-        lines.append("| (no complete run yet) |  |  |  |  |  |  |  |  |")
+    if not thesis_runs:
+        what = "no complete run yet" if not sections else "no path-only run here"
+        lines.append(f"| ({what}) |  |  |  |  |  |  |  |  |")
     lines.append("")
+    lines += _human_section(sections)
+    lines += _modes_section([s for s in sections if s["metrics"].get("modes")])
     for s in sections:
         sc, m, files = s["scenario"], s["metrics"], s["files"]
         rel = s["dir"].name
@@ -418,6 +536,35 @@ def _report(
         }
         seen = [f"{text}: {ev[k]}" for k, text in guide.items() if ev.get(k)]
         lines.append(f"| guidance events (docs/guidance.md) | {'; '.join(seen) or 'none'} | — |")
+        ge = m.get("guide_error_mm")
+        lines.append(
+            "| distance to the guide in force after convergence, p5–p95 (max) mm | "
+            + (
+                f"{_fmt(ge.get('p5'), '', 2)}–{_fmt(ge.get('p95'), '', 2)} "
+                f"({_fmt(ge.get('max'), '', 2)})"
+                if ge
+                else "— (no guided time)"
+            )
+            + " | — |"
+        )
+        for name, d in m.get("by_mode", {}).items():
+            if name == "PATH" and len(m["by_mode"]) == 1:
+                break
+            extra = []
+            if d.get("guide_error_mm"):
+                g2 = d["guide_error_mm"]
+                extra.append(f"guide error p95 {g2['p95']:.2f} mm, max {g2['max']:.2f} mm")
+            if d.get("apparent_mass_kg"):
+                extra.append(f"apparent mass {d['apparent_mass_kg']['median']:.2f} kg (median)")
+            if d.get("holding_force_n"):
+                extra.append(
+                    f"contacts hold {d['holding_force_n']['median']:.0f} N (median, largest "
+                    f"wheel) against {d['handle_force_n']['median']:.0f} N at the handle; "
+                    f"speed ≤ {d['speed_max_mm_per_s']:.2f} mm/s"
+                )
+            lines.append(
+                f"| mode {name.lower()}: {d['seconds']:.2f} s | {'; '.join(extra) or '—'} | — |"
+            )
         if "drift_comparison" in m:
             d = m["drift_comparison"]
             lines.append(
@@ -435,6 +582,7 @@ def _report(
             ("consistency", "δ and σ_min(N) vs time"),
             ("drift", "drift of the integrated steering, Euler vs projected"),
             ("force", "the operator's force and the handle speed (dynamic plant)"),
+            ("modes", "the modes in force, the guide error, the push and the speed"),
         ):
             if key in files:
                 lines.append(f"![{m['name']}: {caption}]({rel}/{files[key].name})")

@@ -532,6 +532,56 @@ def drift_figure(
     return _save(fig, out / "drift.png", plt)
 
 
+def modes_figure(log: RunLog, guide_error_m: F64, out: Path, stride: int = 5) -> Path:
+    """The mode in force, the distance to its guide (log scale; a wall's penetration),
+    the person's force and the handle's speed against time (``modes.png``)."""
+    from cobot3d.types import Mode
+
+    plt = _plt()
+    t_all = np.asarray(log["t_s"], dtype=np.float64)
+    t = t_all[::stride]
+    mode = np.asarray(log["mode"]).astype(int)[::stride]
+    e = np.asarray(guide_error_m, dtype=np.float64)[::stride] * 1e3
+    truth = log.has_truth
+    F = np.asarray(log["handle_force_true_n" if truth else "handle_force_n"])[::stride]
+    v = (
+        np.asarray(log["handle_speed_m_per_s"])[::stride]
+        if truth
+        else np.asarray(log["speed_est_m_per_s"])[::stride]
+    )
+    fig, axes = plt.subplots(3, 1, figsize=(8.6, 7.0), sharex=True)
+    present = [m for m in Mode if (mode == m).any()]
+    for i, m in enumerate(present):
+        rows = mode == m
+        for ax in axes:
+            ax.fill_between(
+                t,
+                0,
+                1,
+                where=rows,
+                transform=ax.get_xaxis_transform(),
+                color=f"C{i}",
+                alpha=0.12,
+                lw=0,
+                label=m.name.lower() if ax is axes[0] else None,
+            )
+    ok = np.isfinite(e)
+    axes[0].semilogy(t[ok], np.maximum(e[ok], 1e-4), "k", lw=1, label="distance to the guide")
+    axes[0].set_ylabel("guide error (mm)\n(wall: penetration)")
+    axes[0].set_ylim(1e-4, None)
+    axes[0].legend(loc="upper right", fontsize=8, ncol=2)
+    axes[0].set_title(f"{log.meta.get('scenario_name', 'run')}: modes, guide error, push")
+    axes[1].plot(t, np.linalg.norm(F, axis=1), "C3", lw=1)
+    axes[1].set_ylabel("|F| at the handle (N)" + ("" if truth else "\n(estimated)"))
+    axes[2].plot(t, v * 1e3, "C0", lw=1)
+    axes[2].set_ylabel("handle speed (mm/s)")
+    axes[2].set_xlabel("time (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    out.mkdir(parents=True, exist_ok=True)
+    return _save(fig, out / "modes.png", plt)
+
+
 def _integ(integrator: str) -> str:
     return {"euler": "Euler", "ab2": "Adams–Bashforth 2"}.get(integrator, integrator)
 
