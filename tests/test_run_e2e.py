@@ -219,3 +219,51 @@ def test_telemetry_streams_state_and_accepts_a_stop(tmp_path):
     locked = [e for e in rl.events if e.kind == EventKind.SAFE_STATE]
     assert locked and "emergency stop" in locked[0].message
     assert rl["safe_state"][-1] == 1  # LOCK until the stop
+
+
+def test_a_mode_is_switched_over_the_telemetry_port(tmp_path):
+    """`cobot3d run` of a mode schedule: a ``mode`` command on the telemetry port switches
+    the running cycle (a MODE event and the mode column); an unknown one is refused in the
+    log, and the run goes on."""
+    import socket
+
+    from cobot3d.runtime.telemetry import TelemetryClient
+    from cobot3d.types import Mode
+
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    log = tmp_path / "run.arrow"
+    run = _run(
+        [
+            "mode-lock",
+            "--io",
+            "sim",
+            "--duration",
+            "30",
+            "--log",
+            str(log),
+            "--telemetry",
+            f"udp://127.0.0.1:{port}",
+        ]
+    )
+    try:
+        _wait_rows(log, 300)
+        with TelemetryClient(("127.0.0.1", port)) as client:
+            client.subscribe()
+            client.command("mode", "wall")  # not in this run's schedule: refused
+            time.sleep(0.3)
+            client.command("mode", "lock")
+            time.sleep(0.5)
+            client.command("stop")
+            _, err = run.communicate(timeout=30)
+    finally:
+        _stop(run)
+    assert run.returncode == 0, err
+    rl = read_log(log)
+    msgs = [e.message for e in rl.events if e.kind == EventKind.MODE]
+    assert any("refused" in m and "WALL" in m.upper() for m in msgs), msgs
+    assert any(m.startswith("mode 1: lock") for m in msgs), msgs
+    mode = np.asarray(rl["mode"]).astype(int)
+    assert mode[0] == Mode.PATH and mode[-1] == Mode.LOCK

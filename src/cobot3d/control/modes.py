@@ -460,6 +460,13 @@ class ModeEntry:
         )
 
 
+def _mode_label(value: int) -> str:
+    try:
+        return Mode(value).name
+    except ValueError:
+        return str(value)
+
+
 class SwitchState(NamedTuple):
     """The switcher's state: the logged fields of the active mode's state, plus where in
     the schedule it is."""
@@ -517,7 +524,8 @@ class ModeSwitcher:
                 {e.mode.kind.name for e in self.entries} | {e.name for e in self.entries if e.name}
             )
         )
-        raise ValueError(f"mode {mode!r}: not in this run's schedule (available: {names})")
+        label = mode if isinstance(mode, str) else _mode_label(int(mode))
+        raise ValueError(f"mode {label!r}: not in this run's schedule (available: {names})")
 
     # the law's interface ----------------------------------------------------------------
     def initial_state(self, est: Estimate, s_p0: float) -> SwitchState:
