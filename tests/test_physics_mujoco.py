@@ -322,3 +322,13 @@ def test_the_axis_check_can_fail(params):
     assert _line_angle_deg(w, _model_axis(params, phi)) <= LIMITS["axis_held_max_deg"]
     wrong = (phi[0] + math.radians(1.0), phi[1], phi[2])
     assert _line_angle_deg(w, _model_axis(params, wrong)) > 2 * LIMITS["axis_held_max_deg"]
+
+
+def test_a_missing_extra_is_one_clear_error(monkeypatch, tmp_path):
+    from cobot3d.cli.validate import run_validate_physics
+    from cobot3d.errors import Cobot3dError
+
+    monkeypatch.setitem(sys.modules, "mujoco", None)  # as if not installed
+    with pytest.raises(Cobot3dError, match=r"pip install 'cobot3d\[mujoco\]'"):
+        run_validate_physics(tmp_path / "out")
+    assert not (tmp_path / "out").exists()

@@ -342,11 +342,7 @@ class MujocoPlant(_PlantBase):
             dx2 * Fx + fw * dw2,
             dx3 * Fx + fw * dw3,
         )
-        if n == 1:
-            mj.mj_step(m, d)
-        else:
-            for _ in range(n):
-                mj.mj_step(m, d)
+        mj.mj_step(m, d, n)
         t1, t2, t3 = qpos[0:3].tolist()
         q1, q2, q3 = self._thd = qvel[0:3].tolist()
         c1, sn1, c2, sn2 = math.cos(t1), math.sin(t1), math.cos(t2), math.sin(t2)
