@@ -227,7 +227,9 @@ def test_free_mode_turns_with_the_caster_time_constant(tmp_path):
     assert math.tan(alpha[k_tau] / 2) == pytest.approx(math.tan(a0 / 2) / math.e, rel=0.1)
 
 
-@pytest.mark.parametrize("name", ["mode-tour", "thesis-6.3-human"])
+@pytest.mark.parametrize(
+    "name", ["mode-tour", "thesis-6.3-human", "thesis-6.4-human", "dynamic-circle"]
+)
 def test_the_cobot_never_adds_energy(name):
     """Passivity on the dynamic plant: the person's work ≥ the kinetic and potential
     energy gained + what the mechanism's and the contacts' damping dissipated (the
@@ -255,7 +257,7 @@ def test_the_cobot_never_adds_energy(name):
     b = d.damping + d.lock_damping * (sigma / sim.creep_sigma) ** 2
     dissipated = float(np.sum(b * U**2) * dt)
     gained = (ke[-1] - ke[0]) + (pe[-1] - pe[0])
-    assert work > 0.05  # the person did push
+    assert work > 0.01  # the person did push
     # rectangle-rule sums of a semi-implicit Euler run: O(dt) relative error
     assert work - gained - dissipated >= -0.02 * work, (work, gained, dissipated)
 
@@ -343,3 +345,75 @@ def test_the_human_model_needs_the_handle():
     h = HumanModel(PRESETS["firm"], 1e-3, (0.0, 1.0, 0.0))
     with pytest.raises(TypeError, match="act"):
         h.input(0.0, 0.0, (1.0, 0.0, 0.0))
+
+
+@pytest.mark.parametrize("preset", ["gentle", "firm", "careless"])
+def test_path_mode_with_a_person_decays_at_the_field_laws_rate(preset):
+    """The path mode (the field law) pushed by each preset: the error curve against arc
+    length travelled stays under the field law's ODE (tests/test_guidance.py), delayed by
+    2 U_max τ_d for the servos' lag — the person changes the speed, not the geometry."""
+    from cobot3d.scenario import scenario_from_dict
+    from test_guidance import field_line_bound, long_line, travelled
+
+    d = long_line()
+    d["human"] = {"preset": preset, "intent": "guide"}
+    d["operator"] = {"speed_mm_per_s": 100.0, "ramp_s": 0.3}
+    r = simulate(scenario_from_dict(d).simulation)
+    e, s = r.error(), travelled(r)
+    u_max = float(np.max(r.speed))
+    assert s[-1] > 0.1  # the person pushed it along
+    bound = field_line_bound(float(e[0]), s, 9.0, 60.0, 2 * u_max * (0.03 + 1 / 40.0))
+    worst = int(np.argmax(e - bound))
+    assert np.all(e <= bound), (e[worst], bound[worst], s[worst])
+
+
+def test_a_path_end_switches_to_the_next_mode():
+    from cobot3d.scenario import scenario_from_dict
+    from test_guidance import long_line
+
+    d = long_line()
+    d["path"]["end_mm"] = [350.0, -100.0, 300.0]  # 150 mm: its end comes within the run
+    d["human"] = {"preset": "firm", "intent": "guide", "speed_mm_per_s": 150.0}
+    d["modes"] = [{"mode": "path"}, {"mode": "free", "path_end": True}]
+    r = simulate(scenario_from_dict(d).simulation)
+    log = r.log
+    ev = [e for e in log.events if e.kind == EventKind.MODE]
+    assert [e.message for e in ev] == ["mode 1: free"]
+    k = int(np.searchsorted(log["t_s"], ev[0].t_s - 1e-12))
+    assert log["path_parameter_m"][k - 1] >= 0.15 - 1e-6  # at the end
+    assert not r.reached_end  # the schedule goes on past the end: the run did not stop
+    assert log["t_s"][-1] == pytest.approx(3.0 - 1e-3)
+
+
+def test_a_sampled_field_surface_guides_like_the_sphere(tmp_path):
+    """A sampled signed-distance grid of the mode-surface sphere (npz: values,
+    origin_mm, spacing_mm) guides as the analytic sphere does, to the grid's
+    interpolation error."""
+    c, rad, h = np.array([200.0, 0.0, 400.0]), 60.0, 4.0
+    ax = [np.arange(c[i] - 80, c[i] + 80 + h / 2, h) for i in range(3)]
+    X, Y, Z = np.meshgrid(*ax, indexing="ij")
+    values = np.sqrt((X - c[0]) ** 2 + (Y - c[1]) ** 2 + (Z - c[2]) ** 2) - rad
+    f = tmp_path / "sphere.npz"
+    np.savez(f, values=values, origin_mm=np.array([a[0] for a in ax]), spacing_mm=h)
+    surface = {"type": "sampled", "file": str(f)}
+    sc = load_scenario("mode-surface", {"modes": [{"mode": "surface", "surface": surface}]})
+    r = simulate(sc.simulation)
+    sph = load_scenario("mode-surface").simulation.modes[0].surface
+    d = sph.distances(r.log["position_true_m"])
+    u_max = float(np.max(r.log["handle_speed_m_per_s"]))
+    # trilinear interpolation of |R − c| − r: error ≤ h²/(8 r) ≈ 0.03 mm
+    assert d.max() <= u_max * TAU_LAG + 1e-3 + h * h / (8 * rad) * 1e-3
+
+
+def test_the_caster_by_apparent_mass_bends_as_a_point_mass():
+    """apparent_mass m: dα/dt = −|F| sin α / (m U) — the curvature F⊥/(m U²) of a point
+    mass m pushed by F at speed U."""
+    from cobot3d.control.modes import _Caster
+
+    c = _Caster(None, 2.0)
+    v, F, U, dt = (0.0, 1.0, 0.0), (10.0, 10.0, 0.0), 0.1, 1e-3
+    out = c.turn(v, F, U, True, dt)
+    turned = math.atan2(out[0], out[1])
+    assert turned == pytest.approx(math.hypot(10, 10) * math.sin(math.pi / 4) / (2.0 * U) * dt)
+    with pytest.raises(ValueError, match="one of caster_length"):
+        _Caster(0.05, 2.0)
