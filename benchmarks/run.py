@@ -284,6 +284,27 @@ def simulation_benchmarks(console: Console) -> None:
             "≥ 50× real time",
         )
     console.print(table)
+    dyn = Table(
+        title="the dynamic plant with the human model, through the shared cycle: "
+        "simulated s per wall s"
+    )
+    for col in ("run", "plant", "median", "best", "target"):
+        dyn.add_column(col, justify="right" if col not in ("run", "plant") else "left")
+    for name, overrides, plant in (
+        ("thesis-6.3-human", {}, "dynamic + person + force sensor"),
+        ("thesis-6.3-human", {"plant.model": "kinematic"}, "kinematic + person + force sensor"),
+        ("thesis-6.3", {}, "kinematic, speed-profile operator"),
+    ):
+        sim = load_scenario(name, overrides).simulation
+        walls = [simulate(sim).wall_time for _ in range(5)]
+        dyn.add_row(
+            name,
+            plant,
+            f"{sim.duration / statistics.median(walls):.0f}×",
+            f"{sim.duration / min(walls):.0f}×",
+            "≥ 30× (dynamic)" if plant.startswith("dynamic") else "",
+        )
+    console.print(dyn)
     with tempfile.TemporaryDirectory() as tmp:
         quiet = Console(file=open("/dev/null", "w"))  # noqa: SIM115
         t0 = time.perf_counter()
