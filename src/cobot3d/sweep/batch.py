@@ -406,6 +406,9 @@ def run_batch(
         clear_none = np.zeros(B, dtype=bool)
     ideal = np.asarray([bool(s.values["ideal"]) for s in setups])
     wrap = np.asarray([bool(s.values["wrap"]) for s in setups])
+    all_ideal, any_ideal, all_wrap = bool(ideal.all()), bool(ideal.any()), bool(wrap.all())
+    zeros_B = np.zeros(B)
+    zeros_int = np.zeros(B, dtype=np.int64)
     radius, length = V["radius"], V["length"]
     kcurv = -1.0 / radius
     flagged = np.zeros(B, dtype=bool)
@@ -532,18 +535,26 @@ def run_batch(
             m = allowed_motion_np(mk_t, e_t1, e_t2, e_t3, phi[0], phi[1], phi[2], etrig)
             vn = sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
             moving = (vn > rest) & np.logical_not(m[9])
-            nv = where(moving, m[6], 1.0)
-            ux, uy, uz = m[3] / nv, m[4] / nv, m[5] / nv
-            along = ux * vel[0] + uy * vel[1] + uz * vel[2]
-            neg = along < 0
-            ux, uy, uz = where(neg, -ux, ux), where(neg, -uy, uy), where(neg, -uz, uz)
-            along = where(neg, -along, along)
-            etan = [
-                where(moving, ux, etan[0]),
-                where(moving, uy, etan[1]),
-                where(moving, uz, etan[2]),
-            ]
-            speed = where(moving, along, 0.0)
+            all_moving = bool(moving.all())
+            if all_moving or moving.any():
+                nv = m[6] if all_moving else where(moving, m[6], 1.0)
+                ux, uy, uz = m[3] / nv, m[4] / nv, m[5] / nv
+                along = ux * vel[0] + uy * vel[1] + uz * vel[2]
+                neg = along < 0
+                if neg.any():  # the sign that agrees with the velocity (exact negation)
+                    sg = where(neg, -1.0, 1.0)
+                    ux, uy, uz, along = ux * sg, uy * sg, uz * sg, along * sg
+                if all_moving:
+                    etan, speed = [ux, uy, uz], along
+                else:
+                    etan = [
+                        where(moving, ux, etan[0]),
+                        where(moving, uy, etan[1]),
+                        where(moving, uz, etan[2]),
+                    ]
+                    speed = where(moving, along, 0.0)
+            else:
+                speed = zeros_B
             rp = rec_phi["meas"]
             rp[0, j], rp[1, j], rp[2, j] = phi
             # law.step: (5.1) with the previous s_p as base point, then (5.14)
@@ -595,35 +606,43 @@ def run_batch(
                 nz = chunk[cb]
                 ou = [where(wand, ou_a * ou[i] + ou_b * nz[i], 0.0) for i in range(3)]
             lx, ly, lz = ou
-            # servos
-            if ideal.all():
+            # servos (a flagged run's lanes may hold garbage: it is rerun by the scalar cycle)
+            if all_ideal:
                 new_a = list(ph)
                 new_v = list(rates)
             else:
                 new_a, new_v = [], []
                 for i in range(3):
                     a_i, v_i = ma[i], mv[i]
-                    meas = where(ideal, a_i, np.floor(a_i / res + 0.5) * res)
+                    meas = np.floor(a_i / res + 0.5) * res
+                    if any_ideal:
+                        meas = where(ideal, a_i, meas)
                     e = ph[i] - meas
-                    out = ~((e >= -_HALF_PI) & (e < _HALF_PI)) & wrap
+                    out = (e < -_HALF_PI) | (e >= _HALF_PI) | np.isnan(e)
+                    if not all_wrap:
+                        out &= wrap
                     if out.any():
                         w_ = e - _PI * np.floor((e + _HALF_PI) / _PI)
                         w_ = where(w_ >= _HALF_PI, w_ - _PI, where(w_ < -_HALF_PI, w_ + _PI, w_))
                         w_ = where(np.isfinite(e), w_, np.nan)
                         e = where(out, w_, e)
                     vc = rates[i] + kp * e
-                    vc = where(np.isfinite(vc), np.minimum(np.maximum(vc, -vmax), vmax), 0.0)
+                    vc = np.minimum(np.maximum(vc, -vmax), vmax)  # finite: else flagged
                     d = alpha * (vc - v_i)
                     d = np.minimum(np.maximum(d, -dv_max), dv_max)
-                    new_a.append(where(ideal, ph[i], a_i + (v_i + 0.5 * d) * P))
-                    new_v.append(where(ideal, rates[i], v_i + d))
+                    na, nv_ = a_i + (v_i + 0.5 * d) * P, v_i + d
+                    if any_ideal:
+                        na, nv_ = where(ideal, ph[i], na), where(ideal, rates[i], nv_)
+                    new_a.append(na)
+                    new_v.append(nv_)
             ma, mv = new_a, new_v
             # the arm (KinematicCobot.advance)
             am = allowed_motion_np(mk_t, th1, th2, th3, ma[0], ma[1], ma[2], ttrig)
             q1, q2, q3, avx, avy, avz, anv, _, asig, asing = am
             if asing.any():
                 flag(asing, "a singular allowed motion")
-            anv = where(asing, 1.0, anv)
+            if asing.any():
+                anv = where(asing, 1.0, anv)
             anv = where(avx * T[0] + avy * T[1] + avz * T[2] < 0, -anv, anv)
             tan = [avx / anv, avy / anv, avz / anv]
             ratio = asig / creep
@@ -662,7 +681,7 @@ def run_batch(
                 uu = where(sl, where(back, -nw, nw), uu)
             r2 = d1 * d1 + d2 * d2 + d3 * d3
             over = capped & (r2 > cap2)
-            contact = np.zeros(B, dtype=np.int64)
+            contact = zeros_int
             if over.any():
                 f = cap / sqrt(r2)
                 n1 = where(over, th1 + f * d1, n1)
@@ -681,10 +700,8 @@ def run_batch(
             )
             if not inside.all():
                 flag(~inside, "the arm met a stop")
-            keep = asing
-            th1, th2, th3 = where(keep, th1, n1), where(keep, th2, n2), where(keep, th3, n3)
-            T = [where(keep, T[i], tan[i]) for i in range(3)]
-            c_state = np.where(keep, c_state, contact)  # x_(k+1).contact, logged next row
+            # the new state (a singular allowed motion: the arm stays, flagged anyway)
+            th1, th2, th3, T, c_state = n1, n2, n3, tan, contact
             if j == blk - 1 or k == steps - 1:
                 _flush(k, j, rec_pos, rec_phi, stats, err, pos_keep, ctr, nrm, radius)
                 if should_stop is not None and should_stop():
