@@ -9,7 +9,7 @@ import sys
 import pytest
 
 ROOMS = {  # module -> packages it must not pull in
-    "cobot3d": ["numpy", "matplotlib", "pydantic", "typer", "cobot3d.robot"],
+    "cobot3d": ["numpy", "matplotlib", "pydantic", "typer", "cobot3d.robot", "mujoco"],
     "cobot3d.params": ["numpy", "cobot3d.kinematics", "pydantic"],
     "cobot3d.kinematics.joint": ["cobot3d.steering", "cobot3d.robot", "matplotlib", "pydantic"],
     "cobot3d.kinematics.chain": ["numpy", "cobot3d.steering", "cobot3d.robot", "matplotlib"],
@@ -58,7 +58,14 @@ ROOMS = {  # module -> packages it must not pull in
     "cobot3d.sim": ["cobot3d.record", "cobot3d.viz", "cobot3d.cli", "matplotlib", "pydantic"],
     "cobot3d.record": ["cobot3d.viz", "cobot3d.cli", "matplotlib"],
     "cobot3d.viz": ["cobot3d.cli", "matplotlib"],
-    "cobot3d.cli": ["matplotlib", "numpy", "pydantic"],
+    "cobot3d.cli": ["matplotlib", "numpy", "pydantic", "viser"],
+    # the MuJoCo check: mujoco only inside the functions that need it
+    "cobot3d.physics": ["mujoco", "cobot3d.cli", "cobot3d.record", "cobot3d.viz", "matplotlib"],
+    "cobot3d.kinematics.poses": ["numpy", "viser", "cobot3d.steering", "cobot3d.robot"],
+    "cobot3d.view.sources": ["viser", "numpy", "matplotlib", "cobot3d.cli"],
+    "cobot3d.view.human": ["viser", "numpy", "cobot3d.cli"],
+    # sweeps: Dask only inside the driver's functions (the `sweep` extra)
+    "cobot3d.sweep": ["dask", "distributed", "cobot3d.cli", "matplotlib"],
 }
 
 

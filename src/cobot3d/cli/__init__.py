@@ -11,7 +11,7 @@ import signal
 
 def _terminated_early(signum: int, frame: object) -> None:
     """SIGTERM before a command installs its own handler (while the CLI still imports):
-    nothing written yet, so exit 143 at once (contracts.md) rather than die by signal."""
+    nothing written yet, so exit 143 at once (docs/outputs.md) rather than die by signal."""
     raise SystemExit(143)
 
 
@@ -79,7 +79,7 @@ def _robot(path: Path | None):  # type: ignore[no-untyped-def]
     return Robot.prototype() if path is None else Robot.from_toml(path)
 
 
-#: "-1" is a number, not an option (contracts.md): click passes a token it does not know
+#: "-1" is a number, not an option (docs/outputs.md): click passes a token it does not know
 #: as an option on as an argument; :func:`_numbers` reads it (and names a mistyped option)
 NUMBERS = {"ignore_unknown_options": True}
 
@@ -368,6 +368,26 @@ def robustness(
         raise typer.Exit(code=code)
 
 
+@app.command()
+def sweep(
+    spec: Annotated[str, typer.Argument(help="Sweep TOML file or shipped name.")],
+    out: Annotated[Path, typer.Option(help="Sweep folder (resumable).")] = Path("out/sweep"),
+    scheduler: Annotated[
+        str, typer.Option(help="local (an embedded Dask LocalCluster) or tcp://HOST:PORT.")
+    ] = "local",
+    workers: Annotated[
+        int | None, typer.Option(help="Worker processes (default: one per core; 0: no Dask).")
+    ] = None,
+) -> None:
+    """Vary a scenario's parameters: one Parquet row per run, report.md with sensitivity
+    figures (docs/sweeps.md); a rerun resumes."""
+    from cobot3d.cli.sweep import run_sweep_command
+
+    code = run_sweep_command(spec, out, scheduler, workers)
+    if code:
+        raise typer.Exit(code=code)
+
+
 def _add_log_app() -> None:
     from cobot3d.cli.logcmd import log_app
 
@@ -375,6 +395,24 @@ def _add_log_app() -> None:
 
 
 _add_log_app()
+
+
+def _add_validate_app() -> None:
+    from cobot3d.cli.validate import validate_app
+
+    app.add_typer(validate_app, name="validate")
+
+
+_add_validate_app()
+
+
+def _add_view() -> None:
+    from cobot3d.cli.view import register  # typer only; viser is imported when it runs
+
+    register(app)
+
+
+_add_view()
 
 
 def _three(values: list[float], name: str) -> list[float]:
