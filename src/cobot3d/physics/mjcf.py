@@ -58,7 +58,7 @@ class ContactSettings:
 
     condim: int = 3
     friction: float = 1.0
-    impratio: float = 100.0
+    impratio: float = 1.0e4
     solref: tuple[float, float] = (0.001, 1.0)
     solimp: tuple[float, float, float] = (0.99, 0.999, 0.001)
     noslip_iterations: int = 0

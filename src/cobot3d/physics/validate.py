@@ -610,8 +610,8 @@ _CANNOT = """\
   robot's. Only the *breakaway* torque — a friction-cone limit — is physics here.
 - **Rolling contact of real rubber.** The wheels are rigid spheres with Coulomb
   friction μ (an estimate); real treads deform, creep (micro-slip) and heat. The axis
-  errors below are MuJoCo's discretisation (the constraint is solved at the step's start
-  configuration: an O(h) lag, halved by halving the step), not rubber.
+  errors above are MuJoCo's soft constraints (the rolling rows lag by J̇v/b, and creep
+  under load by R f; docs/physics.md), not rubber.
 - **The servos, the person, the encoders.** They are the project's own models in both
   plants; agreement with them is not evidence for them.
 - **The numbers the thesis does not give** (ball, wheels, preload, masses) are
