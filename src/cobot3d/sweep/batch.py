@@ -104,17 +104,20 @@ def allowed_motion_np(
     p2: F64,
     p3: F64,
     trig: tuple[F64, ...] | None = None,
+    ptrig: tuple[F64, ...] | None = None,
 ) -> tuple[F64, ...]:
     """:func:`cobot3d.steering.motion.allowed_motion` on arrays, the same operations in the
     same order: (q1, q2, q3, vx, vy, vz, nv, det, sigma, singular). ``trig``: sin, cos of
-    θ1, θ2 and θ2 + θ3 (``_trig``) if already computed."""
+    θ1, θ2 and θ2 + θ3 (``_trig``), ``ptrig``: cos, sin of φ1, φ2, φ3, if already computed."""
     (L1, L2, rho, a1, a2, a3, b1, b2, b3, e1, e2, e3, f1, f2, f3, g1, g2, g3, h1, h2, h3) = k
     cos, sin, sqrt, where = np.cos, np.sin, np.sqrt, np.where
-    c, s = cos(p1), sin(p1)
+    if ptrig is None:
+        ptrig = (cos(p1), sin(p1), cos(p2), sin(p2), cos(p3), sin(p3))
+    c, s = ptrig[0], ptrig[1]
     u1, u2, u3 = c * a1 + s * b1, c * a2 + s * b2, c * a3 + s * b3
-    c, s = cos(p2), sin(p2)
+    c, s = ptrig[2], ptrig[3]
     v1, v2, v3 = c * e1 + s * f1, c * e2 + s * f2, c * e3 + s * f3
-    c, s = cos(p3), sin(p3)
+    c, s = ptrig[4], ptrig[5]
     r1, r2, r3 = c * g1 + s * h1, c * g2 + s * h2, c * g3 + s * h3
     x12, y12, z12 = u2 * v3 - u3 * v2, u3 * v1 - u1 * v3, u1 * v2 - u2 * v1
     x23, y23, z23 = v2 * r3 - v3 * r2, v3 * r1 - v1 * r3, v1 * r2 - v2 * r1
@@ -287,19 +290,19 @@ class _SteeringStats:
         self.consistent = np.zeros(runs)
         self.smax = np.full(runs, -np.inf)
 
-    def add(self, phi: F64) -> None:
-        """``phi`` (3 wheels, block, runs)."""
-        c, s = np.cos(phi), np.sin(phi)
+    def add(self, c: F64, s: F64) -> None:
+        """cos φ, sin φ (3 wheels, block, runs); tan φ = sin φ / cos φ (within an ulp or
+        two of ``numpy.tan``, what the scalar metrics use)."""
         delta = c[0] * c[1] * c[2] + s[0] * s[1] * s[2]
         with np.errstate(all="ignore"):
-            tn = np.tan(phi)
+            tn = s / c
             iac = tn[0] * tn[1] * tn[2]
         self.iac_ok += np.sum(np.abs(iac + 1) <= 0.05, axis=0)
         ad = np.abs(delta)
         self.dmax = np.maximum(self.dmax, np.max(ad, axis=0))
         self.d2 += np.sum(delta * delta, axis=0)
         self.consistent += np.sum(ad <= 1e-3, axis=0)
-        self.n += phi.shape[1]
+        self.n += c.shape[1]
         self.smax = np.maximum(self.smax, np.max(_sigma_min(c, s, self.cvt), axis=0))
 
     def result(self) -> dict[str, F64]:
@@ -443,11 +446,12 @@ def run_batch(
     pos_keep = np.empty((steps, B, 3)) if keep_positions else None
     blk = min(BLOCK, steps)
     rec_pos = np.empty((blk, 3, B))
-    rec_phi = {k: np.empty((3, blk, B)) for k in ("cmd", "meas", "true")}
+    rec_phi = {"cmd": np.empty((3, blk, B))}  # angles (their trig at the flush)
+    rec_cs = {k: (np.empty((3, blk, B)), np.empty((3, blk, B))) for k in ("meas", "true")}
     cvt = [np.asarray(s.sim.robot.params.cvt, dtype=np.float64)[:, :2, :] for s in setups]
     same_cvt = all(np.array_equal(c, cvt[0]) for c in cvt)
     cvt_arr = cvt[0] if same_cvt else np.stack(cvt)
-    stats = {k: _SteeringStats(cvt_arr, B) for k in rec_phi}
+    stats = {k: _SteeringStats(cvt_arr, B) for k in ("cmd", "meas", "true")}
 
     def sense() -> tuple[list[F64], list[F64]]:
         """Encoder counts → angles (observe, then the estimator's angles_from_counts)."""
@@ -483,6 +487,7 @@ def run_batch(
         m = np.where(inside, s, np.mod(s, length))
         return np.where(m < length, m, 0.0)
 
+    mtrig = tuple(f(ma[i]) for i in range(3) for f in (np.cos, np.sin))  # the true wheels'
     # cycle.start(): the first sample, the estimator's and the law's state
     (e_t1, e_t2, e_t3), phi = sense()
     etrig = _trig(e_t1, e_t2, e_t3)
@@ -519,8 +524,8 @@ def run_batch(
             ttrig = _trig(th1, th2, th3)
             tr = _fk(L1, L2, ttrig)
             rec_pos[j, 0], rec_pos[j, 1], rec_pos[j, 2] = tr
-            rp = rec_phi["true"]
-            rp[0, j], rp[1, j], rp[2, j] = ma
+            rc, rs = rec_cs["true"]
+            rc[0, j], rs[0, j], rc[1, j], rs[1, j], rc[2, j], rs[2, j] = mtrig
             new, gone = c_state & ~c_logged, c_logged & ~c_state
             jl_events += (new != 0).astype(np.int64) + (gone != 0)
             c_logged = c_state
@@ -532,7 +537,15 @@ def run_batch(
                 vel[i] = vel[i] + a_e * ((R[i] - Rprev[i]) / dt_e - vel[i])
             t_prev = t
             Rprev = R
-            m = allowed_motion_np(mk_t, e_t1, e_t2, e_t3, phi[0], phi[1], phi[2], etrig)
+            ptrig = (
+                np.cos(phi[0]),
+                np.sin(phi[0]),
+                np.cos(phi[1]),
+                np.sin(phi[1]),
+                np.cos(phi[2]),
+                np.sin(phi[2]),
+            )
+            m = allowed_motion_np(mk_t, e_t1, e_t2, e_t3, phi[0], phi[1], phi[2], etrig, ptrig)
             vn = sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
             moving = (vn > rest) & np.logical_not(m[9])
             all_moving = bool(moving.all())
@@ -555,8 +568,8 @@ def run_batch(
                     speed = where(moving, along, 0.0)
             else:
                 speed = zeros_B
-            rp = rec_phi["meas"]
-            rp[0, j], rp[1, j], rp[2, j] = phi
+            rc, rs = rec_cs["meas"]
+            rc[0, j], rs[0, j], rc[1, j], rs[1, j], rc[2, j], rs[2, j] = ptrig
             # law.step: (5.1) with the previous s_p as base point, then (5.14)
             ev = evaluate(s_p)
             x, y, z = R
@@ -637,7 +650,15 @@ def run_batch(
                     new_v.append(nv_)
             ma, mv = new_a, new_v
             # the arm (KinematicCobot.advance)
-            am = allowed_motion_np(mk_t, th1, th2, th3, ma[0], ma[1], ma[2], ttrig)
+            mtrig = (
+                np.cos(ma[0]),
+                np.sin(ma[0]),
+                np.cos(ma[1]),
+                np.sin(ma[1]),
+                np.cos(ma[2]),
+                np.sin(ma[2]),
+            )  # the wheels' of the next row too
+            am = allowed_motion_np(mk_t, th1, th2, th3, ma[0], ma[1], ma[2], ttrig, mtrig)
             q1, q2, q3, avx, avy, avz, anv, _, asig, asing = am
             if asing.any():
                 flag(asing, "a singular allowed motion")
@@ -703,7 +724,7 @@ def run_batch(
             # the new state (a singular allowed motion: the arm stays, flagged anyway)
             th1, th2, th3, T, c_state = n1, n2, n3, tan, contact
             if j == blk - 1 or k == steps - 1:
-                _flush(k, j, rec_pos, rec_phi, stats, err, pos_keep, ctr, nrm, radius)
+                _flush(k, j, rec_pos, rec_phi, rec_cs, stats, err, pos_keep, ctr, nrm, radius)
                 if should_stop is not None and should_stop():
                     raise Stopped
     finally:
@@ -756,6 +777,7 @@ def _flush(
     j: int,
     rec_pos: F64,
     rec_phi: dict[str, F64],
+    rec_cs: dict[str, tuple[F64, F64]],
     stats: dict[str, _SteeringStats],
     err: F64,
     pos_keep: F64 | None,
@@ -776,5 +798,8 @@ def _flush(
     err[a : k + 1] = np.sqrt((rho - radius) ** 2 + h * h)
     if pos_keep is not None:
         pos_keep[a : k + 1] = np.moveaxis(rec_pos[:n], 1, 2)
-    for key, st in stats.items():
-        st.add(rec_phi[key][:, :n])
+    phi = rec_phi["cmd"][:, :n]
+    stats["cmd"].add(np.cos(phi), np.sin(phi))
+    for key in ("meas", "true"):
+        c, s = rec_cs[key]
+        stats[key].add(c[:, :n], s[:, :n])
