@@ -63,6 +63,8 @@ class SimRobotIO:
         #: the person sees the whole handle (``act(t, truth, orientation)``, e.g.
         #: ``cobot3d.sim.person.HumanModel``) rather than its speed alone
         self._sees = hasattr(human, "act")
+        self._truth_of: Any = None  # the state the cached truth is of
+        self._truth: Any = None
         self.theta0, self.steering0, self.tangent0 = theta0, steering0, tangent0
         self.power_on_counts = power_on_counts
         p = plant.params
@@ -123,8 +125,12 @@ class SimRobotIO:
         return s._replace(status=status) if status else s
 
     def truth(self) -> Truth:
-        """The plant's true state (for the log; never for a law)."""
-        truth: Truth = self.plant.truth(self._x)
+        """The plant's true state (for the log and the person; never for a law), computed
+        once per state."""
+        x = self._x
+        if self._truth_of is not x:
+            self._truth_of, self._truth = x, self.plant.truth(x)
+        truth: Truth = self._truth
         return truth
 
     @property
@@ -169,7 +175,7 @@ class SimRobotIO:
         x = self._x
         t = self._cycles * self.timing.control_period
         human: HumanInput = (
-            self.human.act(t, self.plant.truth(x), x.tangent)
+            self.human.act(t, self.truth(), x.tangent)
             if self._sees
             else self.human.input(t, x.speed, x.tangent)
         )
