@@ -332,3 +332,11 @@ def test_a_missing_extra_is_one_clear_error(monkeypatch, tmp_path):
     with pytest.raises(Cobot3dError, match=r"pip install 'cobot3d\[mujoco\]'"):
         run_validate_physics(tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+def test_a_robot_without_masses_gets_estimates(params):
+    """A kinematics-only robot (no [mass]) still compiles: light links, a bowling ball."""
+    p = dataclasses.replace(params, mass=None)
+    m = mujoco.MjModel.from_xml_string(build_mjcf(p))
+    ball = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "ball")
+    assert m.body_mass[ball] == pytest.approx(7.0)
