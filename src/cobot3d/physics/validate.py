@@ -737,7 +737,7 @@ def _figures(rep: PhysicsReport, folder: Path) -> list[Path]:
     ax.plot(pred, meas, "o", ms=4)
     lim = float(np.nanmax(np.abs(np.concatenate([pred, meas])))) * 1.1
     ax.plot([-lim, lim], [-lim, lim], color="0.35", ls="--", lw=0.8, label="equal")
-    ax.set_xlabel("predicted lateral force Nᵀλ = τ/r (N)")
+    ax.set_xlabel("predicted lateral force λ, Nᵀλ = τ/r_ball (N)")
     ax.set_ylabel("MuJoCo lateral force (N)")
     ax.set_title("Wheels' lateral forces, inconsistent steering")
     ax.legend()
