@@ -290,9 +290,11 @@ class _SteeringStats:
         self.consistent = np.zeros(runs)
         self.smax = np.full(runs, -np.inf)
 
-    def add(self, c: F64, s: F64) -> None:
+    def add(self, c: F64, s: F64, bound: F64 | None = None) -> None:
         """cos φ, sin φ (3 wheels, block, runs); tan φ = sin φ / cos φ (within an ulp or
-        two of ``numpy.tan``, what the scalar metrics use)."""
+        two of ``numpy.tan``, what the scalar metrics use). ``bound`` (block, runs): an
+        upper bound of σ_min(N) per sample (|det N| / max |d_i × d_j|): σ_min is then
+        computed only where the bound exceeds the running maximum."""
         delta = c[0] * c[1] * c[2] + s[0] * s[1] * s[2]
         with np.errstate(all="ignore"):
             tn = s / c
@@ -303,7 +305,14 @@ class _SteeringStats:
         self.d2 += np.sum(delta * delta, axis=0)
         self.consistent += np.sum(ad <= 1e-3, axis=0)
         self.n += c.shape[1]
-        self.smax = np.maximum(self.smax, np.max(_sigma_min(c, s, self.cvt), axis=0))
+        if bound is None or self.cvt.ndim != 3:
+            self.smax = np.maximum(self.smax, np.max(_sigma_min(c, s, self.cvt), axis=0))
+            return
+        cand = bound * (1.0 + 1e-12) + 1e-300 > self.smax[None, :]
+        if cand.any():
+            bi, ri = np.nonzero(cand)
+            sig = _sigma_min(c[:, bi, ri], s[:, bi, ri], self.cvt)
+            np.maximum.at(self.smax, ri, sig)
 
     def result(self) -> dict[str, F64]:
         n = max(self.n, 1)
@@ -448,6 +457,7 @@ def run_batch(
     rec_pos = np.empty((blk, 3, B))
     rec_phi = {"cmd": np.empty((3, blk, B))}  # angles (their trig at the flush)
     rec_cs = {k: (np.empty((3, blk, B)), np.empty((3, blk, B))) for k in ("meas", "true")}
+    rec_bound = {k: np.empty((blk, B)) for k in ("meas", "true")}
     cvt = [np.asarray(s.sim.robot.params.cvt, dtype=np.float64)[:, :2, :] for s in setups]
     same_cvt = all(np.array_equal(c, cvt[0]) for c in cvt)
     cvt_arr = cvt[0] if same_cvt else np.stack(cvt)
@@ -488,6 +498,9 @@ def run_batch(
         return np.where(m < length, m, 0.0)
 
     mtrig = tuple(f(ma[i]) for i in range(3) for f in (np.cos, np.sin))  # the true wheels'
+    # σ's upper bound |det N| / max |d_i × d_j| of the true wheels (allowed_motion's)
+    msig = allowed_motion_np(mk, th1, th2, th3, ma[0], ma[1], ma[2], None, mtrig)[8]
+    ev_next: tuple[F64, ...] | None = None
     # cycle.start(): the first sample, the estimator's and the law's state
     (e_t1, e_t2, e_t3), phi = sense()
     etrig = _trig(e_t1, e_t2, e_t3)
@@ -526,6 +539,7 @@ def run_batch(
             rec_pos[j, 0], rec_pos[j, 1], rec_pos[j, 2] = tr
             rc, rs = rec_cs["true"]
             rc[0, j], rs[0, j], rc[1, j], rs[1, j], rc[2, j], rs[2, j] = mtrig
+            rec_bound["true"][j] = msig
             new, gone = c_state & ~c_logged, c_logged & ~c_state
             jl_events += (new != 0).astype(np.int64) + (gone != 0)
             c_logged = c_state
@@ -570,11 +584,13 @@ def run_batch(
                 speed = zeros_B
             rc, rs = rec_cs["meas"]
             rc[0, j], rs[0, j], rc[1, j], rs[1, j], rc[2, j], rs[2, j] = ptrig
+            rec_bound["meas"][j] = m[8]
             # law.step: (5.1) with the previous s_p as base point, then (5.14)
-            ev = evaluate(s_p)
+            ev = evaluate(s_p) if ev_next is None else ev_next  # R_p(s_p) of the last period
             x, y, z = R
             s_p = wrap_closed(s_p + (x - ev[0]) * ev[3] + (y - ev[1]) * ev[4] + (z - ev[2]) * ev[5])
-            px, py, pz, tx, ty, tz, kx, ky, kz = evaluate(s_p)
+            ev_next = evaluate(s_p)
+            px, py, pz, tx, ty, tz, kx, ky, kz = ev_next
             ex, ey, ez = x - px, y - py, z - pz
             gerr[k] = sqrt(ex * ex + ey * ey + ez * ez)
             Tx, Ty, Tz = etan
@@ -660,6 +676,7 @@ def run_batch(
             )  # the wheels' of the next row too
             am = allowed_motion_np(mk_t, th1, th2, th3, ma[0], ma[1], ma[2], ttrig, mtrig)
             q1, q2, q3, avx, avy, avz, anv, _, asig, asing = am
+            msig = asig  # the next row's true wheels
             if asing.any():
                 flag(asing, "a singular allowed motion")
             if asing.any():
@@ -724,7 +741,20 @@ def run_batch(
             # the new state (a singular allowed motion: the arm stays, flagged anyway)
             th1, th2, th3, T, c_state = n1, n2, n3, tan, contact
             if j == blk - 1 or k == steps - 1:
-                _flush(k, j, rec_pos, rec_phi, rec_cs, stats, err, pos_keep, ctr, nrm, radius)
+                _flush(
+                    k,
+                    j,
+                    rec_pos,
+                    rec_phi,
+                    rec_cs,
+                    rec_bound,
+                    stats,
+                    err,
+                    pos_keep,
+                    ctr,
+                    nrm,
+                    radius,
+                )
                 if should_stop is not None and should_stop():
                     raise Stopped
     finally:
@@ -778,6 +808,7 @@ def _flush(
     rec_pos: F64,
     rec_phi: dict[str, F64],
     rec_cs: dict[str, tuple[F64, F64]],
+    rec_bound: dict[str, F64],
     stats: dict[str, _SteeringStats],
     err: F64,
     pos_keep: F64 | None,
@@ -802,4 +833,4 @@ def _flush(
     stats["cmd"].add(np.cos(phi), np.sin(phi))
     for key in ("meas", "true"):
         c, s = rec_cs[key]
-        stats[key].add(c[:, :n], s[:, :n])
+        stats[key].add(c[:, :n], s[:, :n], rec_bound[key][:n])
