@@ -185,6 +185,7 @@ def test_options_are_checked(params):
         "cobot3d.physics.mjcf",
         "cobot3d.physics.plant",
         "cobot3d.physics.validate",
+        "cobot3d.physics.report",
         "cobot3d.cli.validate",
     ],
 )

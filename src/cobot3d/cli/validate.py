@@ -39,7 +39,8 @@ def run_validate_physics(
     from cobot3d.cli.outputs import OutLock, finish_run, prepare_out, start_run
     from cobot3d.config import load_robot_params
     from cobot3d.physics.plant import import_mujoco
-    from cobot3d.physics.validate import validate_physics, write_report
+    from cobot3d.physics.report import write_report
+    from cobot3d.physics.validate import validate_physics
     from cobot3d.robot import Robot
 
     import_mujoco()  # the extra's error before anything is written

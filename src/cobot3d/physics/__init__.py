@@ -6,7 +6,8 @@
 * :mod:`cobot3d.physics.plant` — :class:`MujocoPlant`, a
   :class:`~cobot3d.sim.plants.Plant` in which the ball rolls on its wheels through
   contact friction;
-* :mod:`cobot3d.physics.validate` — the validation behind ``cobot3d validate physics``.
+* :mod:`cobot3d.physics.validate` — the validation behind ``cobot3d validate physics``;
+  :mod:`cobot3d.physics.report` — its report.md, metrics.json and figures.
 
 ``mujoco`` is the optional extra ``cobot3d[mujoco]``, imported only inside the functions
 and constructors that need it: importing this package does not import it.
