@@ -19,7 +19,11 @@ from cobot3d.types import HumanInput
 from cobot3d.view.human import DragHuman
 from cobot3d.view.sources import LogSource, SimSource, TelemetrySource, frame_from_row
 
-ON_PATH = {"start.position_mm": [300.0, 0.0, 400.0]}  # thesis-6.3's circle passes here
+ON_PATH = {  # thesis-6.3's circle passes here; guidance as the viewer's when pushing
+    "start.position_mm": [300.0, 0.0, 400.0],
+    "controller.direction": "follow",
+    "controller.path_parameter": "safeguarded",
+}  # thesis-6.3's circle passes here
 
 
 def _free_port(kind=socket.SOCK_STREAM):
@@ -163,7 +167,8 @@ def test_attach_reads_the_telemetry_of_a_run():
             end = time.monotonic() + 5.0
             while src.latest() is None and time.monotonic() < end:
                 pub.poll_commands()
-                pub.publish({"t_s": 1.5, "theta_rad": (0.1, 0.2, 0.3)}, force=True)
+                state = {"t_s": 1.5, "theta_rad[0]": 0.1, "theta_rad[1]": 0.2, "theta_rad[2]": 0.3}
+                pub.publish(state, force=True)  # flat fields, as `cobot3d run` sends
                 time.sleep(0.05)
             f = src.latest()
             assert f is not None and f["theta_rad"] == (0.1, 0.2, 0.3) and f["t_s"] == 1.5
@@ -203,6 +208,14 @@ def test_log_source_frames_and_guide(log_60s):
     sim = src.guide()
     assert sim is not None and sim.path.closed
     assert src.index(-5) == 0 and src.index(1e9) == len(src.t) - 1
+
+
+def test_frame_from_state_regroups_flat_fields():
+    from cobot3d.view.sources import frame_from_state
+
+    f = frame_from_state({"p[1]": 2.0, "p[0]": 1.0, "q": None, "r": [1, None], "mode_name": "PATH"})
+    assert f["p"] == (1.0, 2.0) and math.isnan(f["q"]) and f["mode_name"] == "PATH"
+    assert f["r"][0] == 1 and math.isnan(f["r"][1])
 
 
 def test_frame_from_row():
@@ -321,3 +334,52 @@ def test_the_scene_names_every_body(log_60s):
         v.pause()
     finally:
         v.close()
+
+
+def test_attach_to_a_running_cobot3d_run(tmp_path):
+    """`cobot3d run --telemetry` → TelemetrySource → (with the extra) the scene posed."""
+    port = _free_port(socket.SOCK_DGRAM)
+    run = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "cobot3d",
+            "run",
+            "thesis-6.3",
+            "--io",
+            "sim",
+            "--duration",
+            "6",
+            "--telemetry",
+            f"udp://127.0.0.1:{port}",
+            "--log",
+            str(tmp_path / "run.arrow"),
+            "--quiet",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    src = TelemetrySource(("127.0.0.1", port))
+    src.start()
+    try:
+        f = _wait(src, lambda f: f.get("t_s", 0) > 0.5, timeout=30.0)
+        assert f is not None, "no telemetry from the run"
+        assert len(f["theta_rad"]) == 3 and len(f["steering_meas_rad"]) == 3
+        assert f["mode_name"] in ("PATH", "SAFE")  # SAFE: a loaded machine tripped overruns
+        try:
+            import viser  # noqa: F401
+        except ImportError:
+            return
+        from cobot3d import Robot
+        from cobot3d.view.app import Viewer
+
+        v = Viewer(src, Robot.prototype().params, port=_free_port())
+        try:
+            assert v.step()
+            assert v.frame()["t_s"] >= f["t_s"]
+        finally:
+            v.server.stop()
+    finally:
+        src.close()
+        run.terminate()
+        run.wait(timeout=20)

@@ -94,6 +94,10 @@ def view(
     from cobot3d.cli import _overrides
 
     over = _overrides(set_)
+    if pushing:  # a person drags both ways: guidance that follows (under the user's --set)
+        from cobot3d.view.sources import DRAG_GUIDANCE
+
+        over = {**DRAG_GUIDANCE, **over}
     viewer = _open(kind, scenario, log, attach, host, port, pushing, operator, over)
     url_host = f"[{viewer.host}]" if ":" in viewer.host else viewer.host
     where = (

@@ -77,8 +77,8 @@ class Viewer:
         self.speed_in: Any = None
         self.server = viser.ViserServer(host=host, port=port, label=title, verbose=False)
         self.host, self.port = host, int(self.server.get_port())
-        self.server.initial_camera.position = (0.80, -0.72, 0.62)
-        self.server.initial_camera.look_at = (0.12, 0.0, 0.16)
+        self.server.initial_camera.position = (0.62, -0.56, 0.78)
+        self.server.initial_camera.look_at = (0.13, 0.0, 0.14)
         self.scene = CobotScene(self.server, params)
         self.scene.set_guide(guide_points(path) if path is not None else None)
         self._lock = threading.Lock()
@@ -236,6 +236,8 @@ class Viewer:
             return
         with self._lock:
             self._target = target
+        if target is not None and not self._dragging and self.scene.gizmo is not None:
+            self.scene.gizmo.position = target  # moved by the API: the gizmo shows where
         self.source.set_target(target)
 
     @property
@@ -327,7 +329,7 @@ class Viewer:
             f = src.frame(src.index(self._t_play))
         else:
             got = src.latest()
-            if got is None:
+            if got is None or "theta_rad" not in got or "steering_meas_rad" not in got:
                 return False
             f = got
         if f is self._last:

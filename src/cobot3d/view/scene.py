@@ -31,7 +31,7 @@ WHEEL_WIDTH = 0.016
 LINK_RADIUS = 0.012
 FLOOR_Z = -0.34
 ALLOWED_LENGTH = 0.12  # m: the allowed-direction arrow
-FORCE_SCALE = 0.004  # m per N: the force arrow
+FORCE_SCALE = 0.006  # m per N: the force arrow
 TRAIL_POINTS = 600
 
 _RX90: Mat3 = ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, -1.0, 0.0))  # Rx(−π/2): z → y
@@ -130,9 +130,10 @@ class CobotScene:
                 color=(120, 120, 130),
                 position=(0.0, 0.0, 2 * WHEEL_RADIUS + 0.02),
             )
+            side = (-0.04, 1.2 * WHEEL_WIDTH, WHEEL_RADIUS)  # beside the tyre, along d_i
             sc.add_arrows(
                 f"/wheel_{i + 1}/rolling",
-                np.array([[[0.0, 0.0, 0.0], [0.07, 0.0, 0.0]]]),
+                np.array([[side, (side[0] + 0.09, side[1], side[2])]]),
                 (250, 200, 40),
                 shaft_radius=0.003,
                 head_radius=0.008,
@@ -167,13 +168,13 @@ class CobotScene:
         sc.add_icosphere("/handle/knob", radius=0.02, color=(240, 120, 20))
         self.guide: Any = None
         self.trail = sc.add_line_segments(
-            "/trail", np.zeros((1, 2, 3)), (150, 60, 200), thickness=0.003
+            "/trail", np.zeros((1, 2, 3)), (150, 60, 200), thickness=0.006
         )
         self._trail: deque[Vec3] = deque(maxlen=TRAIL_POINTS)
         self.allowed = sc.add_arrows(
             "/arrows/allowed",
             np.array([[[0.0, 0.0, 0.0], [ALLOWED_LENGTH, 0.0, 0.0]]]),
-            (40, 120, 255),
+            (0, 170, 200),
             shaft_radius=0.004,
             head_radius=0.011,
             head_length=0.022,
@@ -181,7 +182,7 @@ class CobotScene:
         self.force = sc.add_arrows(
             "/arrows/force",
             np.array([[[0.0, 0.0, 0.0], [0.01, 0.0, 0.0]]]),
-            (230, 40, 40),
+            (200, 0, 160),
             shaft_radius=0.004,
             head_radius=0.011,
             head_length=0.022,
@@ -191,7 +192,7 @@ class CobotScene:
             "/drag_target", radius=0.012, color=(240, 120, 20), opacity=0.5, visible=False
         )
         self.spring = sc.add_line_segments(
-            "/spring", np.zeros((1, 2, 3)), (240, 120, 20), thickness=0.002, visible=False
+            "/spring", np.zeros((1, 2, 3)), (240, 120, 20), thickness=0.004, visible=False
         )
         self.gizmo: Any = None
 
@@ -232,18 +233,17 @@ class CobotScene:
             p = np.asarray(points)
             seg = np.stack([p[:-1], p[1:]], axis=1)
             self.guide = self.server.scene.add_line_segments(
-                "/guide", seg, (30, 170, 80), thickness=0.004
+                "/guide", seg, (30, 170, 80), thickness=0.003
             )
 
     def add_gizmo(self) -> Any:
         """The handle's transform gizmo (translations only)."""
         self.gizmo = self.server.scene.add_transform_controls(
             "/drag",
-            scale=0.15,
+            scale=0.10,
             line_width=4.0,
             disable_rotations=True,
-            depth_test=False,
-            opacity=0.9,
+            opacity=0.7,
         )
         return self.gizmo
 

@@ -33,16 +33,26 @@ from typing import Any
 from cobot3d.types import Vec3
 
 __all__ = [
+    "DRAG_GUIDANCE",
     "MODES",
     "LogSource",
     "SimSource",
     "TelemetrySource",
     "frame_from_row",
+    "frame_from_state",
     "guide_points",
 ]
 
 Columns = tuple[tuple[str, int], ...]
 Frame = dict[str, Any]
+
+#: Guidance for a person who drags both ways (docs/guidance.md): the direction of travel
+#: followed and the safeguarded path parameter. The thesis-* scenarios pin the thesis's
+#: forms (forward travel only); the viewer applies these under the user's ``--set``.
+DRAG_GUIDANCE: dict[str, Any] = {
+    "controller.direction": "follow",
+    "controller.path_parameter": "safeguarded",
+}
 
 #: Mode requests from the panel, as far as the runtime has them today: "guide" (follow the
 #: active guide: PATH), "lock" (safe state LOCK: the wheels brake the handle), "hold"
@@ -73,6 +83,25 @@ def frame_from_row(spec: Columns, row: Any) -> Frame:
         else:
             out[name] = tuple(float(v) for v in row[k : k + width])
         k += width
+    return out
+
+
+def frame_from_state(state: dict[str, Any]) -> Frame:
+    """A telemetry state as a frame: flat fields ``theta_rad[0]``, ``theta_rad[1]``, …
+    (as ``cobot3d run`` sends its row) regrouped into ``theta_rad`` = (…); lists as
+    tuples; ``null`` (a non-finite value) as NaN."""
+    out: Frame = {}
+    parts: dict[str, dict[int, float]] = {}
+    for key, value in state.items():
+        v = math.nan if value is None else value
+        if key.endswith("]") and "[" in key:
+            name, _, index = key[:-1].rpartition("[")
+            if index.isdigit():
+                parts.setdefault(name, {})[int(index)] = v
+                continue
+        out[key] = tuple(math.nan if x is None else x for x in v) if isinstance(v, list) else v
+    for name, items in parts.items():
+        out[name] = tuple(items[k] for k in sorted(items))
     return out
 
 
@@ -466,7 +495,7 @@ class TelemetrySource:
                 continue
             if msg is None:
                 continue
-            frame = {k: (tuple(v) if isinstance(v, list) else v) for k, v in msg.items()}
+            frame = frame_from_state(msg)
             frame["lateness_max_s"] = frame.get("lateness_p99_s")
             with self._lock:
                 self._last = frame
