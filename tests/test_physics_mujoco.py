@@ -341,3 +341,15 @@ def test_a_robot_without_masses_gets_estimates(params):
     m = mujoco.MjModel.from_xml_string(build_mjcf(p))
     ball = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "ball")
     assert m.body_mass[ball] == pytest.approx(7.0)
+
+
+def test_an_unstable_simulation_is_an_error_not_a_silent_reset(params, tmp_path, monkeypatch):
+    """MuJoCo resets the state after a NaN acceleration; the plant raises instead."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes MUJOCO_LOG.TXT into the working folder
+    stiff = ModelOptions(steer_kp=1e9, steer_kv=0.0)  # far too stiff for the step
+    plant = MujocoPlant(params, SteeringMotors.from_params(params), stiff)
+    x = plant.initial_state((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
+    cmd = SteeringCommand((0.5, 0.5, 0.5), (0.0, 0.0, 0.0))
+    with pytest.raises(FloatingPointError, match="unstable"):
+        for _ in range(1000):
+            x = plant.step(x, cmd, HumanInput(), 1e-3)

@@ -16,13 +16,14 @@ and constructors that need it: importing this package does not import it.
 from __future__ import annotations
 
 from cobot3d.physics.mjcf import ContactSettings, ModelOptions, build_mjcf
-from cobot3d.physics.plant import HandGains, MujocoPlant, build_mujoco_plant
+from cobot3d.physics.plant import HandGains, MujocoPlant, PhysicsUnstable, build_mujoco_plant
 
 __all__ = [
     "ContactSettings",
     "HandGains",
     "ModelOptions",
     "MujocoPlant",
+    "PhysicsUnstable",
     "build_mjcf",
     "build_mujoco_plant",
 ]

@@ -39,6 +39,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from cobot3d.errors import Cobot3dError
 from cobot3d.kinematics.reach import branch_of
 from cobot3d.params import RobotParams
 from cobot3d.physics.mjcf import (
@@ -54,11 +55,16 @@ from cobot3d.sim.plants import PlantState, _PlantBase
 from cobot3d.steering.motion import allowed_motion, motion_constants
 from cobot3d.types import Contact, HumanInput, SteeringCommand, Vec3
 
-__all__ = ["HandGains", "MujocoPlant", "build_mujoco_plant", "import_mujoco"]
+__all__ = ["HandGains", "MujocoPlant", "PhysicsUnstable", "build_mujoco_plant", "import_mujoco"]
 
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
 _JOINT = int(Contact.JOINT)
 _new = tuple.__new__
+
+
+class PhysicsUnstable(Cobot3dError, FloatingPointError):
+    """MuJoCo met a NaN or huge acceleration (and reset its state): the settings are too
+    stiff for the physics step."""
 
 
 def import_mujoco() -> Any:
@@ -66,8 +72,6 @@ def import_mujoco() -> Any:
     try:
         import mujoco
     except ImportError:  # pragma: no cover - depends on the install
-        from cobot3d.errors import Cobot3dError
-
         raise Cobot3dError(
             "the MuJoCo plant needs the mujoco extra: pip install 'cobot3d[mujoco]'"
         ) from None
@@ -97,6 +101,7 @@ class MujocoPlant(_PlantBase):
     held, the preload springs settling) precede the run's start."""
 
     __slots__ = (
+        "_bad",
         "_ball",
         "_d",
         "_drive",
@@ -148,6 +153,8 @@ class MujocoPlant(_PlantBase):
         mj = self._mj = import_mujoco()
         m = self._m = mj.MjModel.from_xml_string(self.xml)
         self._d = mj.MjData(m)
+        # a live view of MuJoCo's bad-acceleration counter
+        self._bad = self._d.warning[mj.mjtWarning.mjWARN_BADQACC]
         J = mj.mjtObj.mjOBJ_JOINT
 
         def qadr(name: str) -> int:
@@ -343,6 +350,12 @@ class MujocoPlant(_PlantBase):
             dx3 * Fx + fw * dw3,
         )
         mj.mj_step(m, d, n)
+        if self._bad.number:  # MuJoCo reset the state after a NaN/huge acceleration
+            raise PhysicsUnstable(
+                f"MuJoCo became unstable at t = {d.time:.4f} s (bad acceleration; it reset "
+                "the state): smaller physics steps or stiffer-than-the-step settings "
+                "(ModelOptions.timestep, steer_kp, contact.solref)"
+            )
         t1, t2, t3 = qpos[0:3].tolist()
         q1, q2, q3 = self._thd = qvel[0:3].tolist()
         c1, sn1, c2, sn2 = math.cos(t1), math.sin(t1), math.cos(t2), math.sin(t2)
