@@ -72,17 +72,20 @@ def write_report(rep: PhysicsReport, folder: Path) -> list[Path]:
         "",
         "## Rotation axis, steering moving (the thesis's runs)",
         "",
-        "Ideal servos, no slip, no wander, the person pushing the same way on both plants.",
+        "Ideal servos, no slip, no wander, the person pushing the same way on both plants; "
+        "judged while the handle moves (≥ 10 mm/s), from 50 ms after the push starts (the "
+        "largest angle in those first 50 ms is the start-up column: a person's speed step "
+        "slams the handle from rest).",
         "",
-        "| run | axis median (°) | axis max (°) | handle dir. max (°) | path distance "
-        "max (mm) | time-aligned max (mm) |",
-        "|---|---|---|---|---|---|",
+        "| run | axis median (°) | axis max (°) | start-up max (°) | handle dir. max (°) | "
+        "path distance max (mm) | time-aligned max (mm) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for p in rep.paths:
         lines.append(
             f"| {p.name} | {np.median(p.axis_deg):.2e} | {p.axis_deg.max():.2e} | "
-            f"{p.handle_deg.max():.2e} | {p.path_distance_mm.max():.3f} | "
-            f"{p.time_aligned_mm.max():.3f} |"
+            f"{p.startup_axis_max_deg:.2e} | {p.handle_deg.max():.2e} | "
+            f"{p.path_distance_mm.max():.3f} | {p.time_aligned_mm.max():.3f} |"
         )
     lk = m["breakaway"]["ratio_measured_to_predicted"]
     lf = m["lateral_force"]["relative_error"]

@@ -8,9 +8,10 @@ MuJoCo's contact solver (docs/physics.md).
    angular velocity as MuJoCo reports it and the model's allowed axis (the null vector
    of N), and between the handle's velocity and the model's allowed handle direction
    J_R J_B⁻¹ a at MuJoCo's θ; and |handle site − FK(θ)|.
-2. **Moving steering** (:func:`path_trials`): the thesis's runs (6.3, 6.4) on the MuJoCo
-   plant with ideal servos, no slip, no wander; the same two angles every step while the
-   wheels turn at the law's rates.
+2. **Moving steering** (:func:`path_trials`): the thesis's tangent-law runs (5.4, 6.3,
+   6.4: both circles) on the MuJoCo plant with ideal servos, no slip, no wander; the same
+   two angles every step while the wheels turn at the law's rates (from
+   :data:`STARTUP_S` after the push starts; the start-up apart).
 3. **Inconsistent steering** (:func:`lock_trials`): wheels set off the consistent set by
    a range of σ_min(N), gravity off, a torque on the ball along the right singular vector
    v_min of N (the direction it gives least), ramped slowly. Static prediction (no slip,
@@ -46,6 +47,7 @@ from cobot3d.types import HumanInput, SteeringCommand, Vec3
 
 __all__ = [
     "LIMITS",
+    "STARTUP_S",
     "HeldTrials",
     "LockTrials",
     "PathTrial",
@@ -234,17 +236,26 @@ def run_on_plant(sim: Any, plant: Any, estimator: str = "truth") -> Any:
     return rec.log
 
 
-class _Probe(MujocoPlant):
-    """A MuJoCo plant that measures the two angles after every step."""
+#: the start of a push (s from the first motion) judged apart: a person's speed step
+#: (thesis-5.4 starts at full speed) slams the handle from rest within a few ms
+STARTUP_S = 0.05
 
-    __slots__ = ("axis_deg", "handle_deg", "t")
+
+class _Probe(MujocoPlant):
+    """A MuJoCo plant that measures the two angles after every step while the handle
+    moves (≥ 10 mm/s), marking the samples within :data:`STARTUP_S` of the first motion."""
+
+    __slots__ = ("axis_deg", "handle_deg", "startup", "t", "t_moving")
     axis_deg: list[float]
     handle_deg: list[float]
+    startup: list[bool]
     t: list[float]
+    t_moving: float
 
     def __init__(self, params: RobotParams, motors: SteeringMotors, options: Any) -> None:
         super().__init__(params, motors, options)
-        self.axis_deg, self.handle_deg, self.t = [], [], []
+        self.axis_deg, self.handle_deg, self.t, self.startup = [], [], [], []
+        self.t_moving = math.inf
 
     def step(self, x: Any, applied: Any, human: Any, h: float) -> Any:
         out = super().step(x, applied, human, h)
@@ -253,13 +264,16 @@ class _Probe(MujocoPlant):
         phi = out.motors.angle
         w = np.asarray(self.ball_angular_velocity())
         if float(np.linalg.norm(w)) > 1e-6:
+            t = float(self.data.time)
+            self.t_moving = min(self.t_moving, t)
             self.axis_deg.append(_line_angle_deg(w, _model_axis(self.params, phi)))
             _, vel = self.handle_state()
             mo = allowed_motion(self._k, *out.theta, *phi)
             self.handle_deg.append(
                 _line_angle_deg(np.asarray(vel), np.array([mo.vx, mo.vy, mo.vz]))
             )
-            self.t.append(float(self.data.time))
+            self.t.append(t)
+            self.startup.append(t < self.t_moving + STARTUP_S)
         return out
 
 
@@ -268,11 +282,12 @@ class PathTrial:
     """One thesis run on the MuJoCo plant against the kinematic plant."""
 
     name: str
-    t_s: F64
+    t_s: F64  # the samples after the start-up (STARTUP_S)
     axis_deg: F64
     handle_deg: F64
     path_distance_mm: F64  # MuJoCo's handle to the kinematic plant's trajectory, per row
     time_aligned_mm: F64  # |R_mujoco(t) − R_kinematic(t)|
+    startup_axis_max_deg: float  # the largest axis angle within STARTUP_S of the push
 
 
 def comparable(sim: Any) -> Any:
@@ -311,14 +326,17 @@ def path_trials(
         mj = run_on_plant(sim, probe)
         pk, pm = kin["position_true_m"], mj["position_true_m"]
         dist, _ = cKDTree(pk).query(pm)
+        steady = ~np.asarray(probe.startup, dtype=bool)
+        axis = np.asarray(probe.axis_deg)
         out.append(
             PathTrial(
                 name,
-                np.asarray(probe.t),
-                np.asarray(probe.axis_deg),
-                np.asarray(probe.handle_deg),
+                np.asarray(probe.t)[steady],
+                axis[steady],
+                np.asarray(probe.handle_deg)[steady],
                 np.asarray(dist) * 1e3,
                 np.linalg.norm(pk - pm, axis=1) * 1e3,
+                float(axis[~steady].max()) if (~steady).any() else 0.0,
             )
         )
     return out
@@ -473,7 +491,9 @@ class PhysicsReport:
 def _metrics(rep: PhysicsReport) -> dict[str, Any]:
     mj = import_mujoco()
     held, obl, lock = rep.held, rep.oblique, rep.lock
-    moving = {p.name: _stats(p.axis_deg) for p in rep.paths}
+    moving = {
+        p.name: {**_stats(p.axis_deg), "startup_max": p.startup_axis_max_deg} for p in rep.paths
+    }
     rel = np.abs(lock.lateral_measured_n - lock.lateral_predicted_n).max(axis=1) / np.abs(
         lock.lateral_predicted_n
     ).max(axis=1)
@@ -582,7 +602,7 @@ def validate_physics(
     n_held: int = 30,
     n_lock: int = 8,
     seed: int = 0,
-    paths: Sequence[str] = ("thesis-6.3", "thesis-6.4"),
+    paths: Sequence[str] = ("thesis-5.4", "thesis-6.3", "thesis-6.4"),
     path_duration: float | None = None,
 ) -> PhysicsReport:
     """Run the three checks (module docstring) and compute the metrics."""
