@@ -177,7 +177,9 @@ def write_report(spec: Any, table: Any, out: Path, result: Any = None) -> Path:
         "",
         "η²: the share of the metric's variance explained by the parameter alone (the "
         "correlation ratio over its values or up to 8 equal-count bins of ≥ 20 runs); "
-        "ρ_s: Spearman's rank correlation. Ranked by η² per metric.",
+        "ρ_s: Spearman's rank correlation. Ranked by η² per metric. A parameter with no "
+        f"effect gets η² ≈ (bins − 1) / runs ≈ {max(1, min(8, n // 20) - 1) / max(n, 1):.2f} "
+        "here (the noise floor).",
     ]
     rankings: dict[str, list[dict[str, Any]]] = {}
     for metric in metrics:
