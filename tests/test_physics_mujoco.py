@@ -353,3 +353,15 @@ def test_an_unstable_simulation_is_an_error_not_a_silent_reset(params, tmp_path,
     with pytest.raises(FloatingPointError, match="unstable"):
         for _ in range(1000):
             x = plant.step(x, cmd, HumanInput(), 1e-3)
+
+
+def test_a_scenario_runs_on_the_mujoco_plant_from_its_plant_table():
+    """`[plant] model = "mujoco"` (the person's speed) and `mujoco_drive = "force"` (the
+    force operator) run through simulate() like any plant."""
+    from cobot3d.scenario import load_scenario
+    from cobot3d.sim import simulate
+
+    for extra in ({}, {"plant.mujoco_drive": "force"}):
+        sc = load_scenario("thesis-6.4", {"plant.model": "mujoco", "run.duration_s": 0.5, **extra})
+        r = simulate(sc.simulation)
+        assert len(r.log) == 500 and np.isfinite(r.log["position_true_m"]).all()

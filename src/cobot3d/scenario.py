@@ -21,14 +21,10 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from cobot3d.config import apply_overrides, read_toml, validate_mapping, where_key
 from cobot3d.control.laws import Gains, Guidance
+from cobot3d.control.modes import ModeSpec
 from cobot3d.errors import Cobot3dError, ConfigError
 from cobot3d.paths import Circle, Helix, Line, Path, PathError, Polyline, Spline
 from cobot3d.paths.shapes import Arc
-from cobot3d.paths.workspace import check_in_workspace, singular_distances
-from cobot3d.robot import Robot
-from cobot3d.sim.actuators import SteeringMotors
-from cobot3d.sim.operator import ForceOperator, PushWander, SpeedProfile
-from cobot3d.control.modes import ModeSpec
 from cobot3d.paths.surfaces import (
     Ball,
     Box,
@@ -41,6 +37,10 @@ from cobot3d.paths.surfaces import (
     SphereSurface,
     Surface,
 )
+from cobot3d.paths.workspace import check_in_workspace, singular_distances
+from cobot3d.robot import Robot
+from cobot3d.sim.actuators import SteeringMotors
+from cobot3d.sim.operator import ForceOperator, PushWander, SpeedProfile
 from cobot3d.sim.person import PRESETS, ArmImpedance, Person
 from cobot3d.sim.runner import DynamicConfig, Simulation
 from cobot3d.sim.sensors import ForceSensor
@@ -165,7 +165,9 @@ class _Actuators(_Strict):
 
 
 class _Plant(_Strict):
-    model: Literal["kinematic", "dynamic"] = "kinematic"
+    model: Literal["kinematic", "dynamic", "mujoco"] = "kinematic"
+    # mujoco model (docs/physics.md): the person's speed (as the kinematic plant) or force
+    mujoco_drive: Literal["speed", "force"] = "speed"
     creep_sigma: Pos = 0.01
     slip: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False)] = 0.0  # kinematic model
     damping_n_s_per_m: NonNeg = 2.0  # dynamic model
@@ -282,9 +284,7 @@ class _HalfSpacesRegion(_Strict):
     planes: Annotated[list[_HalfSpace], Field(min_length=1)]
 
 
-_AnyRegion = Annotated[
-    _BoxRegion | _BallRegion | _HalfSpacesRegion, Field(discriminator="type")
-]
+_AnyRegion = Annotated[_BoxRegion | _BallRegion | _HalfSpacesRegion, Field(discriminator="type")]
 
 
 class _ModeEntry(_Strict):
@@ -576,8 +576,10 @@ def _build(
                 limit_margin_deg=c.limit_margin_deg,
             ),
             name=raw.name,
+            plant_model=raw.plant.model,
             dynamics=None
             if raw.plant.model == "kinematic"
+            or (raw.plant.model == "mujoco" and raw.plant.mujoco_drive == "speed")
             else DynamicConfig(
                 damping=raw.plant.damping_n_s_per_m,
                 lock_damping=raw.plant.lock_damping_n_s_per_m,
@@ -705,9 +707,12 @@ def _build_extras(
                 raise ValueError("mode = 'surface' needs a surface = {type = ...} table")
             if m.mode == "wall" and m.region is None:
                 raise ValueError("mode = 'wall' needs a region = {type = ...} table")
-            if i and sum(
-                x is not None for x in (m.at_s, m.on_guide_mm, m.force_above_n)
-            ) + bool(m.path_end) != 1:
+            if (
+                i
+                and sum(x is not None for x in (m.at_s, m.on_guide_mm, m.force_above_n))
+                + bool(m.path_end)
+                != 1
+            ):
                 raise ValueError(
                     "give exactly one trigger: at_s, on_guide_mm, force_above_n or path_end"
                 )

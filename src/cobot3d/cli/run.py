@@ -50,6 +50,7 @@ def _mode_name(value: float) -> str:
     except ValueError:
         return str(int(value))
 
+
 #: lateness of the rows the writer process saw last (filled by :class:`_TappedRecorder` in
 #: that process, read by :class:`StatusHook` there): a rolling p99 for the status line
 _LATENESS: deque[float] = deque(maxlen=2000)
@@ -423,9 +424,7 @@ def _run(
     try:
         io.activate()
         offsets = io.home()
-        est = EncoderEstimator(
-            params, offsets, period=period, force_cutoff_hz=sim.force_filter_hz
-        )
+        est = EncoderEstimator(params, offsets, period=period, force_cutoff_hz=sim.force_filter_hz)
         cycle = ControlCycle(
             law,
             est,

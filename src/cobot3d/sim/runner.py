@@ -32,7 +32,7 @@ from cobot3d.sim.actuators import SteeringMotors
 from cobot3d.sim.human import PushingOperator
 from cobot3d.sim.operator import ForceOperator, PushWander, SpeedProfile
 from cobot3d.sim.person import HumanModel, Person
-from cobot3d.sim.plants import DynamicPlant, KinematicPlant
+from cobot3d.sim.plants import DynamicPlant, KinematicPlant, Plant
 from cobot3d.sim.sensors import ForceSensor, ForceSensorModel
 from cobot3d.step import ControlCycle, columns
 from cobot3d.types import EventKind, Recorder, Timing, Vec3
@@ -84,6 +84,9 @@ class Simulation:
     #: None: the kinematic plant; a DynamicCobot config: the constrained dynamics, pushed
     #: by ``force_operator`` (wanting the speed profile ``speed``)
     dynamics: DynamicConfig | None = None
+    #: "mujoco": the MuJoCo plant (cobot3d.physics, the ``mujoco`` extra), pushed by the
+    #: person's speed, or by ``dynamics.operator``'s force when ``dynamics`` is set
+    plant_model: Literal["kinematic", "dynamic", "mujoco"] = "kinematic"
     #: plant steps per control period (h = dt / physics_substeps)
     physics_substeps: int = 1
     #: the simulated joint encoders' counts at power-on (homing finds them)
@@ -228,14 +231,20 @@ def build_robot_io(sim: Simulation) -> tuple[SimRobotIO, float, Vec3]:
     # initial wheels: aligned with the path tangent at the start (docs/controllers.md)
     phi0 = robot.kernel.steering_for_tangent(*theta, *tangent, has_previous=False)
     params = robot.params
-    plant: KinematicPlant | DynamicPlant
+    plant: Plant
     force = None
     stops = {
         "elbow_margin_deg": sim.elbow_margin_deg,
         "axis_margin_m": sim.axis_margin,
         "joint_rate_max": sim.joint_rate_max,
     }
-    if sim.dynamics is None:
+    if sim.plant_model == "mujoco":
+        from cobot3d.physics import build_mujoco_plant  # the mujoco extra, lazily
+
+        drive: Literal["speed", "force"] = "speed" if sim.dynamics is None else "force"
+        plant = build_mujoco_plant(params, sim.motors, drive=drive)
+        force = None if sim.dynamics is None else sim.dynamics.operator
+    elif sim.dynamics is None:
         plant = KinematicPlant(params, sim.motors, sim.creep_sigma, sim.slip, **stops)
     else:
         d = sim.dynamics
@@ -311,9 +320,7 @@ def simulate(
     if estimator == "truth":
         est = TruthEstimator(params, io.truth, sim.speed)
     elif estimator == "encoders":
-        est = EncoderEstimator(
-            params, offsets, period=sim.dt, force_cutoff_hz=sim.force_filter_hz
-        )
+        est = EncoderEstimator(params, offsets, period=sim.dt, force_cutoff_hz=sim.force_filter_hz)
     else:
         raise ValueError(f"estimator = {estimator!r}: must be 'encoders' or 'truth'")
     rec: Recorder = MemoryRecorder() if recorder is None else recorder
