@@ -11,11 +11,11 @@ OUT    ?= out
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,plot]'
+	$(PY) -m pip install --quiet -e '.[dev,plot,mujoco,sweep]'
 	touch $@
 
 $(BENCH_STAMP): $(STAMP)
-	$(PY) -m pip install --quiet -e '.[dev,plot,bench]'
+	$(PY) -m pip install --quiet -e '.[dev,plot,mujoco,sweep,bench]'
 	touch $@
 
 ## demo: set up, then reproduce the thesis's runs (writes $(OUT)/report.md)
@@ -29,6 +29,8 @@ test: $(STAMP)
 ## bench: benchmarks, side by side with the reference implementations (Pinocchio)
 bench: $(BENCH_STAMP)
 	$(PY) benchmarks/run.py
+	$(PY) benchmarks/physics.py
+	$(PY) benchmarks/sweep.py
 
 ## lint: ruff (lint + format check) and mypy strict on the package
 lint: $(STAMP)
