@@ -42,14 +42,17 @@ def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 def workspace_cache() -> Iterator[None]:
     """Memoise the scenario builder's path-in-workspace check (≈ 90 % of a scenario's
     load: an IK per path sample) for the runs of a chunk, which mostly share path and
-    robot; keyed by the path's attributes and the robot's parameters."""
+    robot; keyed by the path's attributes and what the check reads of the robot (its
+    lengths and joint limits: ρ, the wheels and the masses do not enter it)."""
     import cobot3d.scenario as scenario_module
 
     original = scenario_module.check_in_workspace  # type: ignore[attr-defined]
     seen: dict[tuple[str, Any, Any], None] = {}
 
     def cached(curve: Any, params: Any, *rest: Any) -> None:
-        key = (repr(sorted(vars(curve).items())), params, rest)
+        # what the check reads of the robot (cobot3d.paths.workspace): L1, L2, the limits
+        robot = (params.L1, params.L2, params.joint_limits)
+        key = (repr(sorted(vars(curve).items())), robot, rest)
         try:
             hit = key in seen
         except TypeError:  # unhashable parameters: no cache

@@ -14,6 +14,7 @@ the same value in a TOML float field and hash alike).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -62,7 +63,21 @@ def _scenario_path(base: str) -> Path:
 def base_mapping(base: str) -> tuple[Path, dict[str, Any]]:
     """(the base scenario's file, its mapping)."""
     path = _scenario_path(base)
-    return path, read_toml(path)[0]
+    return path, _read(path)
+
+
+def _read(path: Path) -> dict[str, Any]:
+    """A TOML file's mapping, cached per (path, size, mtime): a sweep reads the same base
+    scenario and robot file for every run (callers get a fresh deep copy)."""
+    import copy
+
+    st = path.stat()
+    return copy.deepcopy(_read_cached(str(path.resolve()), st.st_size, st.st_mtime_ns))
+
+
+@functools.lru_cache(maxsize=32)
+def _read_cached(path: str, size: int, mtime: int) -> dict[str, Any]:
+    return read_toml(path)[0]
 
 
 def _robot_file(scenario_path: Path, robot: Any) -> Path:
@@ -79,7 +94,7 @@ def robot_mapping(
     rpath = _robot_file(scenario_path, data.get("robot", "prototype"))
     if not rpath.is_file():
         raise ConfigError(f"{scenario_path}: robot = {data.get('robot')!r}: no robot file {rpath}")
-    rdata = read_toml(rpath)[0]
+    rdata = _read(rpath)
     if robot_over:
         try:
             rdata = apply_overrides(rdata, robot_over)
@@ -164,7 +179,6 @@ def run_key(base: str, overrides: dict[str, Any]) -> str:
 def load_run(base: str, overrides: dict[str, Any]) -> Any:
     """The validated :class:`~cobot3d.scenario.Scenario` of one run (module docstring);
     :class:`ConfigError` naming the key for a bad value."""
-    from cobot3d.config import load_robot_params
     from cobot3d.scenario import load_scenario
 
     scen, robot_over = split_robot_overrides(overrides)
@@ -179,12 +193,11 @@ def load_run(base: str, overrides: dict[str, Any]) -> Any:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(text)
         keys = ", ".join(f"robot.{k}" for k in robot_over)
-        try:
-            load_robot_params(name)
+        try:  # the robot file is validated as one (its errors name the file we wrote)
+            sc = load_scenario(base, {**scen, "robot": name}, require_push=True)
         except ConfigError as exc:
             msg = str(exc).replace(name, f"{rpath} (--set {keys})")
             raise ConfigError(msg, exc.key) from None
-        sc = load_scenario(base, {**scen, "robot": name}, require_push=True)
     finally:
         Path(name).unlink(missing_ok=True)
     sc.resolved["robot"] = str(rpath.resolve())  # its text, overridden: sc.robot_toml
