@@ -95,12 +95,23 @@ def _wait(src, cond, timeout=10.0):
     return src.latest()
 
 
+def _modes():
+    from cobot3d.scenario import load_scenario
+    from cobot3d.view.modes import mode_names, viewer_modes
+
+    return mode_names(viewer_modes(load_scenario("thesis-6.3", ON_PATH).simulation))
+
+
 @pytest.fixture
 def sim_source():
-    src = SimSource("thesis-6.3", ON_PATH, push=True, operator=False)
+    src = SimSource("thesis-6.3", ON_PATH, push=True, operator=False, modes=_modes())
     src.start()
     yield src
     src.close()
+
+
+def test_the_panel_offers_every_mode_for_a_path_scenario():
+    assert _modes() == ("path", "free", "surface", "wall", "lock", "hold")
 
 
 def test_a_drag_moves_the_handle_along_the_guide(sim_source):
@@ -139,15 +150,33 @@ def test_a_drag_moves_the_handle_along_the_guide(sim_source):
     assert abs(sim_source.latest()["path_parameter_m"] - a) < 2e-3
 
 
-def test_panel_mode_requests_lock_and_release(sim_source):
-    _wait(sim_source, lambda f: f["t_s"] > 0.1)
+def test_panel_modes_switch_the_running_cobot(sim_source):
+    """lock (the LOCK mode), hold (the safe state HOLD), free (the caster: a drag takes the
+    handle off the path, to the target), back to path."""
+    from cobot3d.types import Mode, SafeState
+
+    _wait(sim_source, lambda f: f["t_s"] > 0.2)
     sim_source.request_mode("lock")
-    f = _wait(sim_source, lambda f: f["safe_state"] == 1.0)
-    assert f["safe_state"] == 1.0 and f["mode"] == 1.0  # SAFE, LOCK
-    sim_source.request_mode("guide")
-    f = _wait(sim_source, lambda f: f["safe_state"] == 0.0)
-    assert f["safe_state"] == 0.0 and f["mode"] == 0.0
-    assert "re-armed" in sim_source.last_event()
+    f = _wait(sim_source, lambda f: f["mode"] == Mode.LOCK)
+    assert f["mode"] == Mode.LOCK and f["safe_state"] == SafeState.NONE
+    _wait(sim_source, lambda f: abs(f["delta_meas"]) > 0.9)  # the wheels braking
+    assert abs(sim_source.latest()["delta_meas"]) > 0.9
+    sim_source.request_mode("hold")
+    f = _wait(sim_source, lambda f: f["safe_state"] == SafeState.HOLD)
+    assert f["safe_state"] == SafeState.HOLD and f["mode"] == Mode.SAFE
+    sim_source.request_mode("free")
+    f = _wait(sim_source, lambda f: f["mode"] == Mode.FREE and f["safe_state"] == 0)
+    assert f["mode"] == Mode.FREE and f["safe_state"] == SafeState.NONE
+    p = f["position_true_m"]
+    target = (p[0] + 0.03, p[1] - 0.02, p[2] + 0.02)  # off the circle and its plane
+    sim_source.set_target(target)
+    f = _wait(sim_source, lambda f: math.dist(f["position_true_m"], target) < 5e-3, 20.0)
+    assert math.dist(f["position_true_m"], target) < 5e-3, "free mode: the drag did not lead"
+    sim_source.set_target(None)
+    sim_source.request_mode("path")
+    f = _wait(sim_source, lambda f: f["mode"] == Mode.PATH)
+    assert f["mode"] == Mode.PATH
+    assert "path" in sim_source.last_event()  # the switch is logged
 
 
 def test_a_bad_scenario_fails_the_start_with_its_message():
@@ -383,3 +412,47 @@ def test_attach_to_a_running_cobot3d_run(tmp_path):
         src.close()
         run.terminate()
         run.wait(timeout=20)
+
+
+def test_the_panel_switches_the_guide():
+    """To thesis-6.4's YZ circle: the law restarts on it (the error is the distance to it)."""
+    src = SimSource(
+        "thesis-6.3", ON_PATH, push=True, operator=False, guides=("thesis-6.3", "thesis-6.4")
+    )
+    src.start()
+    try:
+        f = _wait(src, lambda f: f["t_s"] > 0.2)
+        assert f["guide_error_m"] < 1e-3
+        src.request_guide("thesis-6.4")
+        # (300, 0, 400) mm to the circle x = 250, centre (0, 320), radius 100: √(50² + 20²)
+        f = _wait(src, lambda f: f["guide_error_m"] > 0.04)
+        assert f["guide_error_m"] == pytest.approx(math.hypot(0.05, 0.02), abs=2e-3)
+        assert f["safe_state"] == 0  # guided again (the switch passes through HOLD)
+    finally:
+        src.close()
+
+
+def test_drag_sees_the_truth_like_the_human_model():
+    """``act(t, truth, orientation)``: the handle from the truth, the speed signed along the
+    orientation; the idle person asked through its own interface."""
+    from cobot3d.types import Truth
+
+    z3 = (0.0, 0.0, 0.0)
+    truth = Truth(z3, (0.30, 0.0, 0.40), z3, (0.0, -1.0, 0.0), 0.05, 0.0, z3, 0.0, False)
+    h = DragHuman(lambda: (9.0, 9.0, 9.0))  # not asked: the truth is used
+    h.target = (0.32, 0.03, 0.40)
+    out = h.act(0.0, truth, (0.0, 1.0, 0.0))  # moving backward along the orientation
+    assert out.force == pytest.approx((6.0, 9.0 + 1.0, 0.0))  # damper against v = −0.05 y
+    assert out.speed == pytest.approx(0.09)
+    seen = []
+
+    class Seer:
+        def reset(self):
+            pass
+
+        def act(self, t, truth, orientation):
+            seen.append(t)
+            return HumanInput(0.2)
+
+    h = DragHuman(lambda: (0.0, 0.0, 0.0), idle=Seer())
+    assert h.act(1.0, truth, (0.0, 1.0, 0.0)).speed == 0.2 and seen == [1.0]

@@ -81,11 +81,14 @@ def _project(camera, point, width, height):
 @pytest.fixture
 def viewer():
     from cobot3d.scenario import load_scenario
+    from cobot3d.types import Mode
     from cobot3d.view.app import Viewer
+    from cobot3d.view.modes import guide_of, mode_names, viewer_modes
     from cobot3d.view.sources import SimSource
 
     sc = load_scenario("thesis-6.3", ON_PATH)
-    src = SimSource("thesis-6.3", ON_PATH, push=True, operator=False)
+    specs = viewer_modes(sc.simulation)
+    src = SimSource("thesis-6.3", ON_PATH, push=True, operator=False, modes=mode_names(specs))
     src.start()
     v = Viewer(
         src,
@@ -94,6 +97,7 @@ def viewer():
         port=_free_port(),
         push=True,
         title="cobot3d — thesis-6.3",
+        mode_guides={int(Mode[x.mode.upper()]): guide_of(x) for x in specs},
     )
     stop = threading.Event()
     th = threading.Thread(target=v.run, args=(stop,), daemon=True)
@@ -189,6 +193,14 @@ def test_the_viewer_in_a_real_browser(viewer, tmp_path):
                 sphere_rotation(f0["theta_rad"], 1.0), sphere_rotation(f1["theta_rad"], 1.0)
             )
             assert turned > math.radians(2.0), "the sphere did not turn"
+
+            # the panel switches the mode: lock (the wheels brake), then back to the path
+            from cobot3d.types import Mode
+
+            for name, mode in (("lock", Mode.LOCK), ("path", Mode.PATH)):
+                page.locator("input.mantine-Select-input:visible").first.click()
+                page.get_by_role("option", name=name, exact=True).click()
+                _wait(lambda m=mode: v.frame()["mode"] == m, 20, f"the {name} mode")
 
             # pull 80 mm outward across the guide: the handle goes back along the guide to
             # its nearest point and stays on the guide; the person's pull shows

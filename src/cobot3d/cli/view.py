@@ -138,6 +138,7 @@ def _open(
     path: Any = None
     title = "cobot3d"
     guides: tuple[str, ...] = ()
+    mode_guides: dict[int, Any] = {}
     later: Any = None
     if kind == "--log":
         assert log is not None
@@ -168,8 +169,18 @@ def _open(
         params, path = sc.simulation.robot.params, sc.simulation.path
         shipped = tuple(n for n in builtin_scenarios() if n != sc.name)
         guides = (sc.name, *shipped) if scenario in (sc.name, *builtin_scenarios()) else ()
+        from cobot3d.types import Mode
+        from cobot3d.view.modes import guide_of, mode_names, viewer_modes
+
+        specs = viewer_modes(sc.simulation)
+        mode_guides = {int(Mode[s.mode.upper()]): guide_of(s) for s in specs}
         source = SimSource(
-            str(scenario), over, push=push, operator=operator, guides=guides or (str(scenario),)
+            str(scenario),
+            over,
+            push=push,
+            operator=operator,
+            guides=guides or (str(scenario),),
+            modes=mode_names(specs),
         )
         try:
             source.start()
@@ -178,7 +189,15 @@ def _open(
         title = f"cobot3d — {sc.name}"
     try:
         viewer = Viewer(
-            source, params, path=path, host=host, port=port, push=push, title=title, guides=guides
+            source,
+            params,
+            path=path,
+            host=host,
+            port=port,
+            push=push,
+            title=title,
+            guides=guides,
+            mode_guides=mode_guides,
         )
     except OSError as exc:
         if hasattr(source, "close"):

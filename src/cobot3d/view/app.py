@@ -28,7 +28,7 @@ import viser.uplot
 from cobot3d.params import RobotParams
 from cobot3d.types import Mode, SafeState, Vec3, WatchdogState
 from cobot3d.view.scene import CobotScene
-from cobot3d.view.sources import MODES, LogSource, SimSource, TelemetrySource, guide_points
+from cobot3d.view.sources import LogSource, SimSource, TelemetrySource, guide_points
 
 __all__ = ["SPEEDS", "Viewer"]
 
@@ -67,6 +67,7 @@ class Viewer:
         push: bool = False,
         title: str = "cobot3d",
         guides: tuple[str, ...] = (),
+        mode_guides: dict[int, Any] | None = None,
     ) -> None:
         self.source, self.params, self.push = source, params, push
         self.md: Any = None
@@ -81,6 +82,7 @@ class Viewer:
         self.server.initial_camera.look_at = (0.13, 0.0, 0.14)
         self.scene = CobotScene(self.server, params)
         self.scene.set_guide(guide_points(path) if path is not None else None)
+        self.scene.set_mode_guides(mode_guides or {})
         self._lock = threading.Lock()
         self._target: Vec3 | None = None
         self._dragging = False
@@ -125,7 +127,7 @@ class Viewer:
         self.md = gui.add_markdown("waiting for the first state…")
         if isinstance(src, SimSource):
             with gui.add_folder("Drive"):
-                self.mode_in = gui.add_dropdown("Mode", MODES, initial_value="guide")
+                self.mode_in = gui.add_dropdown("Mode", src.modes, initial_value=src.modes[0])
                 self.mode_in.on_update(lambda _: self.request_mode(self.mode_in.value))
                 if len(guides) > 1:
                     self.guide_in = gui.add_dropdown("Guide", guides, initial_value=guides[0])
@@ -246,7 +248,7 @@ class Viewer:
         return self._target
 
     def request_mode(self, name: str) -> None:
-        """A mode of :data:`cobot3d.view.sources.MODES` (simulation) or a
+        """A mode of the simulation's ``SimSource.modes`` or a
         :class:`~cobot3d.types.Mode` name (attached run)."""
         if isinstance(self.source, SimSource):
             self.source.request_mode(name)

@@ -85,7 +85,26 @@ class DragHuman:
             return HumanInput() if idle is None else idle.input(t, speed, direction)
         if idle is not None:
             idle.input(t, speed, direction)  # keep its seeded stream going
-        x, y, z = self.position()
+        return self._drag(target, self.position(), speed, direction)
+
+    def act(self, t: float, truth: Any, orientation: Vec3) -> HumanInput:
+        """The same, seeing the handle's truth (the simulated robot's seeing-person
+        interface, :class:`cobot3d.sim.person`): ``orientation`` is the allowed line's
+        (the kinematic plant's speed is signed along it)."""
+        idle = self.idle
+        target = self.target
+        (tx, ty, tz), (ox, oy, oz) = truth.tangent, orientation
+        speed = truth.speed * (1.0 if tx * ox + ty * oy + tz * oz >= 0.0 else -1.0)
+        idle_in: HumanInput | None = None
+        if idle is not None:  # asked every period: its stream goes on while we drag
+            sees = hasattr(idle, "act")
+            idle_in = idle.act(t, truth, orientation) if sees else idle.input(t, speed, orientation)
+        if target is None:
+            return HumanInput() if idle_in is None else idle_in
+        return self._drag(target, truth.position, speed, orientation)
+
+    def _drag(self, target: Vec3, handle: Vec3, speed: float, direction: Vec3) -> HumanInput:
+        x, y, z = handle
         k = self.k
         sx, sy, sz = k * (target[0] - x), k * (target[1] - y), k * (target[2] - z)
         dx, dy, dz = direction

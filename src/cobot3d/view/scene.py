@@ -195,6 +195,8 @@ class CobotScene:
             "/spring", np.zeros((1, 2, 3)), (240, 120, 20), thickness=0.004, visible=False
         )
         self.gizmo: Any = None
+        self._mode_nodes: dict[int, Any] = {}
+        self._mode = -1
 
     def _base(self, r: float) -> None:
         """The pyramid: three steering-motor housings on struts, on a triangular plate."""
@@ -236,6 +238,49 @@ class CobotScene:
                 "/guide", seg, (30, 170, 80), thickness=0.003
             )
 
+    def set_mode_guides(self, guides: dict[int, Any]) -> None:
+        """The guides of the non-path modes, by :class:`~cobot3d.types.Mode` number
+        (:func:`cobot3d.view.modes.guide_of`'s shapes), shown while their mode is on."""
+        for node in self._mode_nodes.values():
+            node.remove()
+        self._mode_nodes = {}
+        sc = self.server.scene
+        color = (30, 170, 80)
+        for mode, g in guides.items():
+            if g is None:
+                continue
+            kind, v = g
+            name = f"/guide_{mode}"
+            if kind == "plane":
+                R = _frame_from_z((v[3], v[4], v[5]))
+                node = sc.add_box(
+                    name,
+                    dimensions=(0.36, 0.36, 0.001),
+                    color=color,
+                    opacity=0.25,
+                    wxyz=_wxyz(R),
+                    position=(v[0], v[1], v[2]),
+                )
+            elif kind == "sphere":
+                node = sc.add_icosphere(
+                    name,
+                    radius=v[3],
+                    color=color,
+                    wireframe=True,
+                    subdivisions=2,
+                    position=(v[0], v[1], v[2]),
+                )
+            else:
+                node = sc.add_box(
+                    name,
+                    dimensions=(2 * v[3], 2 * v[4], 2 * v[5]),
+                    color=color,
+                    wireframe=True,
+                    position=(v[0], v[1], v[2]),
+                )
+            node.visible = False
+            self._mode_nodes[mode] = node
+
     def add_gizmo(self) -> Any:
         """The handle's transform gizmo (translations only)."""
         self.gizmo = self.server.scene.add_transform_controls(
@@ -263,6 +308,12 @@ class CobotScene:
             _set(self.link_1, poses.link_1)
             _set(self.link_2, poses.link_2)
             _set(self.handle, poses.handle)
+            mode = frame.get("mode")
+            mode = int(mode) if isinstance(mode, int | float) and math.isfinite(mode) else -1
+            if mode != self._mode:
+                for m, node in self._mode_nodes.items():
+                    node.visible = m == mode
+                self._mode = mode
             R = poses.handle.position
             T = frame.get("tangent_est")
             if T is not None and all(math.isfinite(v) for v in T):

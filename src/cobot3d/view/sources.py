@@ -34,7 +34,6 @@ from cobot3d.types import Vec3
 
 __all__ = [
     "DRAG_GUIDANCE",
-    "MODES",
     "LogSource",
     "SimSource",
     "TelemetrySource",
@@ -53,11 +52,6 @@ DRAG_GUIDANCE: dict[str, Any] = {
     "controller.direction": "follow",
     "controller.path_parameter": "safeguarded",
 }
-
-#: Mode requests from the panel, as far as the runtime has them today: "guide" (follow the
-#: active guide: PATH), "lock" (safe state LOCK: the wheels brake the handle), "hold"
-#: (steering frozen, the handle free along its last direction).
-MODES: tuple[str, ...] = ("guide", "lock", "hold")
 
 _MAX_FIELDS = 160
 _EVERY = 10  # rows between two slot writes (100 Hz at 1 kHz), and command reads
@@ -196,6 +190,7 @@ def _child(
     push: bool,
     operator: bool,
     guides: tuple[str, ...],
+    modes: tuple[str, ...],
 ) -> None:  # pragma: no cover - runs in the spawned process (tested through SimSource)
     """The simulated robot at real time: the one control cycle on the monotonic clock."""
     import signal
@@ -205,7 +200,7 @@ def _child(
     slot = _Slot(shm)
     f = slot.f
     try:
-        _run_child(source, overrides, slot, push, operator, guides)
+        _run_child(source, overrides, slot, push, operator, guides, modes)
     except Exception as exc:  # the viewer shows the message (no traceback for bad input)
         rec = _SlotRecorder(slot)
         rec.event(0.0, 0, f"the simulation failed: {exc}")
@@ -223,15 +218,17 @@ def _run_child(
     push: bool,
     operator: bool,
     guides: tuple[str, ...],
+    modes: tuple[str, ...],
 ) -> None:  # pragma: no cover - runs in the spawned process
     from cobot3d.estimation.state import EncoderEstimator
     from cobot3d.runtime.clock import MonotonicClock
     from cobot3d.runtime.loop import DeadlineLoop
     from cobot3d.scenario import load_scenario
-    from cobot3d.sim.runner import build_law, build_robot_io
+    from cobot3d.sim.runner import build_robot_io
     from cobot3d.step import ControlCycle, columns
     from cobot3d.types import EventKind, SafeState
     from cobot3d.view.human import DragHuman
+    from cobot3d.view.modes import HOLD, viewer_law
 
     f = slot.f
     sc = load_scenario(source, overrides)
@@ -254,7 +251,7 @@ def _run_child(
                 return HumanInput()
 
         io.human = _Still()
-    law = build_law(sim)
+    law = viewer_law(sim)
     io.configure()
     io.activate()
     offsets = io.home()
@@ -275,16 +272,20 @@ def _run_child(
                 drag.target = (f[_TARGET], f[_TARGET + 1], f[_TARGET + 2]) if active else None
         if f[_MODE_SEQ] != seen[1]:
             seen[1] = f[_MODE_SEQ]
-            name = MODES[int(f[_MODE]) % len(MODES)]
-            if name == "guide":
-                cycle.rearm(t)
+            name = modes[int(f[_MODE]) % len(modes)]
+            if name == HOLD:
+                cycle.enter_safe_state(SafeState.HOLD, t, "asked from the viewer")
             else:
-                cycle.enter_safe_state(SafeState[name.upper()], t, "asked from the viewer")
+                cycle.rearm(t)  # from a safe state: the law restarts (no-op otherwise)
+                request = getattr(cycle.law, "request", None)
+                if request is not None:
+                    request(name)
+                    rec.event(t, int(EventKind.MODE), f"{name} asked from the viewer")
         if f[_GUIDE_SEQ] != seen[2]:
             seen[2] = f[_GUIDE_SEQ]
             name = guides[int(f[_GUIDE]) % len(guides)]
             path = load_scenario(name).simulation.path
-            cycle.law = build_law(replace(sim, path=path, s_p0=None))
+            cycle.law = viewer_law(replace(sim, path=path, s_p0=None))
             # the law restarts from the handle's closest point on the new guide (rearm)
             was = cycle.safe
             cycle.enter_safe_state(SafeState.HOLD, t, f"guide switched to {name}")
@@ -306,7 +307,9 @@ class SimSource:
     ``push``: the person is a :class:`~cobot3d.view.human.DragHuman` driven by
     :meth:`set_target`; ``operator``: the scenario's person pushes while nobody drags
     (False: the handle rests until dragged). ``guides``: scenario names whose paths the
-    panel may switch to (:meth:`request_guide`).
+    panel may switch to (:meth:`request_guide`); ``modes``: the panel's mode names
+    (:func:`cobot3d.view.modes.mode_names` of the run's schedule,
+    :func:`~cobot3d.view.modes.viewer_modes`), for :meth:`request_mode`.
     """
 
     def __init__(
@@ -317,12 +320,14 @@ class SimSource:
         push: bool = True,
         operator: bool = True,
         guides: tuple[str, ...] = (),
+        modes: tuple[str, ...] = ("path", "hold"),
     ) -> None:
         from cobot3d.step import columns
 
         self.source, self.overrides = source, dict(overrides or {})
         self.push, self.operator = push, operator
         self.guides = guides or (source,)
+        self.modes = modes
         self.spec: Columns = columns(True)
         self._shm: SharedMemory | None = None
         self._slot: _Slot | None = None
@@ -349,6 +354,7 @@ class SimSource:
                 self.push,
                 self.operator,
                 self.guides,
+                self.modes,
             ),
             daemon=True,
             name="cobot3d-view-sim",
@@ -414,9 +420,9 @@ class SimSource:
         f[_CMD_SEQ] += 1.0
 
     def request_mode(self, name: str) -> None:
-        """Ask for a mode of :data:`MODES`."""
+        """Ask for one of ``modes`` (:func:`cobot3d.view.modes.mode_names`)."""
         f = self._f()
-        f[_MODE] = float(MODES.index(name))
+        f[_MODE] = float(self.modes.index(name))
         f[_MODE_SEQ] += 1.0
 
     def request_guide(self, name: str) -> None:
