@@ -13,7 +13,6 @@ batched) and ``error`` (a run whose values are refused: the message, no metrics)
 from __future__ import annotations
 
 import contextlib
-import math
 import time
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -205,10 +204,3 @@ def run_chunk(
         if progress is not None:
             progress(1)
     return [rows[i] for i, _, _ in runs]
-
-
-def finite_or_none(x: Any) -> Any:
-    """NaN/inf floats → None (for JSON)."""
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
