@@ -151,3 +151,18 @@ def test_neither_cobot3d_nor_its_cli_nor_the_sweep_package_imports_dask():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     loaded = set(json.loads(out.stdout))
     assert not {m for m in loaded if m.split(".")[0] in ("dask", "distributed")}
+
+
+def test_a_part_keeps_every_rows_columns_whatever_the_first_row_lacks(tmp_path):
+    from cobot3d.sweep.driver import _write_part, read_table
+
+    rows = [
+        {"run_index": 0, "run_key": "a", "on_path_s": None},  # never came on the path
+        {"run_index": 1, "run_key": "b", "on_path_s": 6.5, "error_after_convergence_mm.max": 9.0},
+    ]
+    _write_part(tmp_path, rows)
+    _write_part(tmp_path, [{"run_index": 1, "run_key": "b", "on_path_s": 6.5}])  # a rerun
+    table = read_table(tmp_path).to_pylist()
+    assert [r["run_key"] for r in table] == ["a", "b"]  # one row per key
+    assert table[0]["error_after_convergence_mm.max"] is None
+    assert table[1]["error_after_convergence_mm.max"] == 9.0

@@ -99,7 +99,11 @@ def _write_part(out: Path, rows: list[dict[str, Any]]) -> Path:
     tag = hashlib.sha256("".join(r["run_key"] for r in rows).encode()).hexdigest()[:16]
     path = d / f"chunk-{rows[0]['run_index']:08d}-{tag}.parquet"
     tmp = d / f".{path.name}.{os.getpid()}.tmp"
-    pq.write_table(pa.Table.from_pylist([_clean(r) for r in rows]), tmp)
+    # the schema from every row's keys (a run without a metric, e.g. one that never came
+    # on the path, lacks its keys: from_pylist would take the first row's keys only)
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    clean = [_clean(r) for r in rows]
+    pq.write_table(pa.Table.from_pylist([{k: r.get(k) for k in keys} for r in clean]), tmp)
     os.replace(tmp, path)
     return path
 

@@ -28,6 +28,7 @@ import numpy as np
 __all__ = ["DEFAULT_METRICS", "sensitivity", "write_report"]
 
 DEFAULT_METRICS = (
+    "error_mm.final",
     "error_after_convergence_mm.p95",
     "error_after_convergence_mm.max",
     "error_after_convergence_mm.median",
@@ -210,7 +211,10 @@ def write_report(spec: Any, table: Any, out: Path, result: Any = None) -> Path:
         m = _numeric(data[target])
         fin = m[np.isfinite(m)]
         lo, hi = float(band[0]), float(band[1])
-        inside = float(np.mean((fin >= lo) & (fin <= hi))) if fin.size else math.nan
+        ok = np.asarray([not e for e in errors], dtype=bool)
+        runs_ok = int(ok.sum())
+        inside = float(np.sum((fin >= lo) & (fin <= hi))) / runs_ok if runs_ok else math.nan
+        novalue = int(np.sum(ok & ~np.isfinite(m)))
         ranking = [r for r in rankings[target] if math.isfinite(r["eta2"])]
         total = sum(r["eta2"] for r in ranking)
         explain, acc = [], 0.0
@@ -230,6 +234,21 @@ def write_report(spec: Any, table: Any, out: Path, result: Any = None) -> Path:
             if fin.size
             else f"`{target}`: no values."
         )
+        if novalue:
+            reached = np.where(ok & np.isfinite(m), 1.0, np.where(ok, 0.0, math.nan))
+            fail = [r for r in sensitivity(params, reached) if math.isfinite(r["eta2"])][:3]
+            lines += [
+                "",
+                f"{novalue} runs have no `{target}` (they never came on the path: counted "
+                "outside the band). What decides whether a run comes on the path (η² of "
+                "the 0/1 outcome): "
+                + ", ".join(
+                    f"`{r['param']}` {r['eta2']:.2f} "
+                    f"({'higher' if r['spearman'] < 0 else 'lower'} fails)"
+                    for r in fail
+                )
+                + ".",
+            ]
         if explain:
             names = ", ".join(
                 f"`{r['param']}` (η² {r['eta2']:.2f}, {'up' if r['spearman'] > 0 else 'down'})"
