@@ -130,8 +130,12 @@ def _open(
     operator: bool,
     over: dict[str, Any],
 ) -> Any:
-    from cobot3d.scenario import builtin_scenarios, load_scenario
+    from cobot3d.types import Mode
     from cobot3d.view.app import Viewer
+    from cobot3d.view.modes import guide_of, mode_names, viewer_modes
+
+    if kind != "--log":  # (pydantic: a log's scenario is rebuilt after the replay starts)
+        from cobot3d.scenario import builtin_scenarios, load_scenario
     from cobot3d.view.sources import LogSource, SimSource, TelemetrySource
 
     source: Any
@@ -155,12 +159,16 @@ def _open(
 
         assert attach is not None
         address = parse_udp_address(attach)
+        run_modes: tuple[str, ...] = ()
         if scenario is not None:
             sc = load_scenario(scenario, over)
             params, path = sc.simulation.robot.params, sc.simulation.path
+            specs = sc.simulation.modes
+            run_modes = tuple(dict.fromkeys(s.mode.upper() for s in specs))
+            mode_guides = {int(Mode[s.mode.upper()]): guide_of(s) for s in specs}
         else:
             params = _prototype()
-        source = TelemetrySource(address)
+        source = TelemetrySource(address, run_modes)
         source.start()
         title = f"cobot3d — {attach}"
     else:
@@ -169,9 +177,6 @@ def _open(
         params, path = sc.simulation.robot.params, sc.simulation.path
         shipped = tuple(n for n in builtin_scenarios() if n != sc.name)
         guides = (sc.name, *shipped) if scenario in (sc.name, *builtin_scenarios()) else ()
-        from cobot3d.types import Mode
-        from cobot3d.view.modes import guide_of, mode_names, viewer_modes
-
         specs = viewer_modes(sc.simulation)
         mode_guides = {int(Mode[s.mode.upper()]): guide_of(s) for s in specs}
         source = SimSource(

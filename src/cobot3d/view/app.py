@@ -46,6 +46,13 @@ def _name(enum: Any, value: Any) -> str:
         return "?" if value is None else str(value)
 
 
+def _mode_guides(specs: Any) -> dict[int, Any]:
+    """The guides of a schedule's modes by :class:`Mode` number (:func:`guide_of`)."""
+    from cobot3d.view.modes import guide_of
+
+    return {int(Mode[s.mode.upper()]): guide_of(s) for s in specs}
+
+
 def _fmt(v: Any, scale: float = 1.0, digits: int = 2) -> str:
     if v is None or not isinstance(v, int | float) or not math.isfinite(v):
         return "–"
@@ -140,7 +147,7 @@ class Viewer:
                 )
         elif isinstance(src, TelemetrySource):
             with gui.add_folder("Run"):
-                names = tuple(m.name for m in Mode if m != Mode.SAFE)
+                names = src.modes
                 self.mode_in = gui.add_dropdown("Mode", names, initial_value=names[0])
                 self.mode_in.on_update(lambda _: src.command("mode", self.mode_in.value))
                 estop = gui.add_button("E-stop (LOCK)", color="red")
@@ -266,13 +273,14 @@ class Viewer:
         self.scene.clear_trail()
 
     def load_guide_later(self, simulation: Any) -> threading.Thread:
-        """Draw the guide of ``simulation()`` (a :class:`~cobot3d.sim.runner.Simulation`
+        """Draw the guides of ``simulation()`` (a :class:`~cobot3d.sim.runner.Simulation`
         or None) once a thread has built it: the replay starts without waiting for it."""
 
         def work() -> None:
             sim = simulation()
             if sim is not None:
                 self.scene.set_guide(guide_points(sim.path))
+                self.scene.set_mode_guides(_mode_guides(sim.modes))
 
         th = threading.Thread(target=work, daemon=True, name="guide")
         th.start()

@@ -468,8 +468,13 @@ class SimSource:
 class TelemetrySource:
     """The decimated telemetry of a running ``cobot3d run`` (module docstring)."""
 
-    def __init__(self, address: tuple[str, int]) -> None:
+    def __init__(self, address: tuple[str, int], modes: tuple[str, ...] = ()) -> None:
+        from cobot3d.types import Mode
+
         self.address = address
+        #: the :class:`~cobot3d.types.Mode` names the panel offers (the run's schedule's,
+        #: when known; else every mode but SAFE — the run refuses one not in its schedule)
+        self.modes = modes or tuple(m.name for m in Mode if m != Mode.SAFE)
         self._client: Any = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
