@@ -175,8 +175,8 @@ def _open(
         assert scenario is not None
         sc = load_scenario(scenario, over)
         params, path = sc.simulation.robot.params, sc.simulation.path
-        shipped = tuple(n for n in builtin_scenarios() if n != sc.name)
-        guides = (sc.name, *shipped) if scenario in (sc.name, *builtin_scenarios()) else ()
+        # the guides the panel switches to: this scenario's, then every shipped one's
+        guides = (str(scenario), *(n for n in builtin_scenarios() if n not in (sc.name, scenario)))
         specs = viewer_modes(sc.simulation)
         mode_guides = {int(Mode[s.mode.upper()]): guide_of(s) for s in specs}
         source = SimSource(
@@ -184,7 +184,7 @@ def _open(
             over,
             push=push,
             operator=operator,
-            guides=guides or (str(scenario),),
+            guides=guides,
             modes=mode_names(specs),
         )
         try:

@@ -563,6 +563,8 @@ class LogSource:
         for name, width in self.log.spec:
             col = self.log.columns[name]
             out[name] = float(col[i]) if width == 1 else tuple(float(v) for v in col[i])
+        dt = out.get("dt_meas_s", math.nan)
+        out["rate_hz"] = 1.0 / dt if isinstance(dt, float) and dt > 0 else math.nan
         return out
 
     def window(self, t: float, seconds: float, names: tuple[str, ...], n: int = 400) -> Any:
