@@ -13,6 +13,7 @@ with ``/drag_target`` and ``/spring`` while dragging.
 from __future__ import annotations
 
 import math
+import time
 from collections import deque
 from typing import Any
 
@@ -33,6 +34,7 @@ FLOOR_Z = -0.34
 ALLOWED_LENGTH = 0.12  # m: the allowed-direction arrow
 FORCE_SCALE = 0.006  # m per N: the force arrow
 TRAIL_POINTS = 600
+TRAIL_S = 0.2  # s between two updates of the trail
 
 _RX90: Mat3 = ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0), (0.0, -1.0, 0.0))  # Rx(−π/2): z → y
 
@@ -197,6 +199,8 @@ class CobotScene:
         self.gizmo: Any = None
         self._mode_nodes: dict[int, Any] = {}
         self._mode = -1
+        self._t_trail = 0.0
+        self._sent: dict[int, Any] = {}
 
     def _base(self, r: float) -> None:
         """The pyramid: three steering-motor housings on struts, on a triangular plate."""
@@ -302,12 +306,12 @@ class CobotScene:
         phi = frame["steering_meas_rad"]
         poses = body_poses(self.params, theta, phi)
         with self.server.atomic():
-            _set(self.sphere, poses.sphere)
+            self._set(self.sphere, poses.sphere)
             for node, pose in zip(self.wheels, poses.wheels, strict=True):
-                _set(node, pose)  # the wheel's frame at its contact point
-            _set(self.link_1, poses.link_1)
-            _set(self.link_2, poses.link_2)
-            _set(self.handle, poses.handle)
+                self._set(node, pose)  # the wheel's frame at its contact point
+            self._set(self.link_1, poses.link_1)
+            self._set(self.link_2, poses.link_2)
+            self._set(self.handle, poses.handle)
             mode = frame.get("mode")
             mode = int(mode) if isinstance(mode, int | float) and math.isfinite(mode) else -1
             if mode != self._mode:
@@ -328,10 +332,21 @@ class CobotScene:
             if trail:
                 if not self._trail or _dist(self._trail[-1], R) > 5e-4:
                     self._trail.append(R)
-                if len(self._trail) > 1:
+                now = time.monotonic()
+                if len(self._trail) > 1 and now - self._t_trail >= TRAIL_S:
+                    self._t_trail = now  # the whole trail is sent: a few times a second
                     p = np.asarray(self._trail)
                     self.trail.points = np.stack([p[:-1], p[1:]], axis=1)
         return poses
+
+    def _set(self, node: Any, pose: Pose) -> None:
+        """Pose a node; nothing is sent when its pose has not changed (a robot at rest)."""
+        key = (pose.position, pose.R)
+        if self._sent.get(id(node)) == key:
+            return
+        node.position = pose.position
+        node.wxyz = _wxyz(pose.R)
+        self._sent[id(node)] = key
 
     def show_drag(self, handle: Vec3, target: Vec3 | None) -> None:
         """The dragged target and the spring to it (hidden when not dragging)."""
@@ -343,11 +358,6 @@ class CobotScene:
         self.target.visible = True
         self.spring.points = np.array([[handle, target]])
         self.spring.visible = True
-
-
-def _set(node: Any, pose: Pose) -> None:
-    node.position = pose.position
-    node.wxyz = _wxyz(pose.R)
 
 
 def _dist(a: Vec3, b: Vec3) -> float:
