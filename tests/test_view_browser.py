@@ -225,3 +225,63 @@ def test_the_viewer_in_a_real_browser(viewer, tmp_path):
             browser.close()
     errors = [c for c in console if c[0] in ("error", "pageerror")]
     assert not errors, errors
+
+
+def test_the_replay_timeline_in_a_real_browser(tmp_path):
+    """Play, pause and the speed from the panel move the replay's time as they should."""
+    _ensure_chromium()
+    from cobot3d.record.stream import ArrowStreamRecorder
+    from cobot3d.scenario import load_scenario
+    from cobot3d.sim.runner import simulate
+    from cobot3d.view.app import Viewer
+    from cobot3d.view.sources import LogSource
+
+    log = tmp_path / "run.arrow"
+    sc = load_scenario("thesis-6.3", {"run.duration_s": 12.0})
+    simulate(sc.simulation, recorder=ArrowStreamRecorder(log), meta=sc.meta)
+    src = LogSource(log)
+    v = Viewer(src, sc.simulation.robot.params, path=sc.simulation.path, port=_free_port())
+    stop = threading.Event()
+    th = threading.Thread(target=v.run, args=(stop,), daemon=True)
+    th.start()
+    console = []
+    try:
+        with sync_api.sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+            try:
+                page = browser.new_page(viewport={"width": 1280, "height": 800})
+                page.on("console", lambda m: console.append((m.type, m.text)))
+                page.on("pageerror", lambda e: console.append(("pageerror", str(e))))
+                page.goto(f"http://127.0.0.1:{v.port}/")
+                _wait(lambda: v.server.get_clients(), 30, "the browser to connect")
+                page.get_by_role("button", name="Play").click()
+                _wait(lambda: v.time > src.t0 + 0.5, 20, "the replay to play")
+                page.get_by_role("button", name="Pause").click()
+                time.sleep(0.3)
+                t = v.time
+                time.sleep(0.8)
+                assert v.time == t, "paused, the time moved"
+                page.locator("input.mantine-Select-input:visible").first.click()
+                page.get_by_role("option", name="4×", exact=True).click()
+                _wait(lambda: v._speed == 4.0, 10, "the speed")
+                wall = time.monotonic()
+                page.get_by_role("button", name="Play").click()
+                _wait(lambda: v.time > t + 2.0, 20, "the replay at 4×")
+                rate = (v.time - t) / (time.monotonic() - wall)
+                assert rate > 2.0, f"at 4× the replay ran at {rate:.1f}× (loaded machine?)"
+                page.get_by_role("button", name="Pause").click()
+                box = page.locator("input.mantine-NumberInput-input:visible").first
+                box.fill("3.5")  # scrub: the slider's number field
+                box.press("Enter")
+                _wait(lambda: abs(v.time - 3.5) < 0.02, 10, "the scrub to 3.5 s")
+                v.step()
+                assert v.frame()["t_s"] == pytest.approx(3.5, abs=0.02)
+                page.screenshot(path=str(tmp_path / "replay.png"))
+            finally:
+                browser.close()
+    finally:
+        stop.set()
+        th.join(5)
+        v.close()
+    errors = [c for c in console if c[0] in ("error", "pageerror")]
+    assert not errors, errors
