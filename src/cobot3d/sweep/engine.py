@@ -39,33 +39,40 @@ def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 @contextlib.contextmanager
 def workspace_cache() -> Iterator[None]:
-    """Memoise the scenario builder's path-in-workspace check (≈ 90 % of a scenario's
-    load: an IK per path sample) for the runs of a chunk, which mostly share path and
-    robot; keyed by the path's attributes and what the check reads of the robot (its
-    lengths and joint limits: ρ, the wheels and the masses do not enter it)."""
+    """Memoise the scenario builder's path checks for the runs of a chunk, which mostly
+    share path and robot: the path-in-workspace check (≈ 90 % of a scenario's load: an
+    IK per path sample) and the distances to the singular sets, keyed by the path's
+    attributes and what they read of the robot (its lengths and joint limits: ρ, the
+    wheels and the masses do not enter them; ``cobot3d.paths.workspace``)."""
     import cobot3d.scenario as scenario_module
 
-    original = scenario_module.check_in_workspace  # type: ignore[attr-defined]
-    seen: dict[tuple[str, Any, Any], None] = {}
+    names = ("check_in_workspace", "singular_distances")
+    originals = {n: getattr(scenario_module, n) for n in names}
+    seen: dict[tuple[str, str, Any, Any], Any] = {}
 
-    def cached(curve: Any, params: Any, *rest: Any) -> None:
-        # what the check reads of the robot (cobot3d.paths.workspace): L1, L2, the limits
-        robot = (params.L1, params.L2, params.joint_limits)
-        key = (repr(sorted(vars(curve).items())), robot, rest)
-        try:
-            hit = key in seen
-        except TypeError:  # unhashable parameters: no cache
-            original(curve, params, *rest)
-            return
-        if not hit:
-            original(curve, params, *rest)
-            seen[key] = None
+    def memo(name: str) -> Any:
+        original = originals[name]
 
-    scenario_module.check_in_workspace = cached  # type: ignore[attr-defined,assignment]
+        def cached(curve: Any, params: Any, *rest: Any) -> Any:
+            robot = (params.L1, params.L2, params.joint_limits)
+            key = (name, repr(sorted(vars(curve).items())), robot, rest)
+            try:
+                if key in seen:
+                    return seen[key]
+            except TypeError:  # unhashable: no cache
+                return original(curve, params, *rest)
+            seen[key] = out = original(curve, params, *rest)
+            return out
+
+        return cached
+
+    for n in names:
+        setattr(scenario_module, n, memo(n))
     try:
         yield
     finally:
-        scenario_module.check_in_workspace = original  # type: ignore[attr-defined]
+        for n, f in originals.items():
+            setattr(scenario_module, n, f)
 
 
 def _scalar_metrics(sc: Any) -> dict[str, Any]:
