@@ -39,12 +39,15 @@ def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 @contextlib.contextmanager
 def workspace_cache() -> Iterator[None]:
-    """Memoise the scenario builder's path checks for the runs of a chunk, which mostly
-    share path and robot: the path-in-workspace check (≈ 90 % of a scenario's load: an
+    """Memoise the scenario builder's file reads and path checks for the runs of a
+    chunk, which mostly share them: the scenario and robot files (by path, size, mtime),
+    the path-in-workspace check (≈ 90 % of a scenario's load: an
     IK per path sample) and the distances to the singular sets, keyed by the path's
     attributes and what they read of the robot (its lengths and joint limits: ρ, the
     wheels and the masses do not enter them; ``cobot3d.paths.workspace``)."""
-    import cobot3d.scenario as scenario_module
+    import importlib
+
+    scenario_module: Any = importlib.import_module("cobot3d.scenario")
 
     names = ("check_in_workspace", "singular_distances")
     originals = {n: getattr(scenario_module, n) for n in names}
@@ -68,6 +71,50 @@ def workspace_cache() -> Iterator[None]:
 
     for n in names:
         setattr(scenario_module, n, memo(n))
+    # the robot file and the scenario file, parsed once per chunk (a Robot is immutable:
+    # the builder makes a new one with the run's limits; the mapping is copied per call)
+    originals["Robot"] = real = scenario_module.Robot
+    originals["read_toml"] = read = scenario_module.read_toml
+    robots: dict[tuple[Any, ...], Any] = {}
+    files: dict[tuple[Any, ...], Any] = {}
+
+    def stamp(path: Any) -> tuple[Any, ...]:
+        import os
+
+        st = os.stat(path)
+        return (os.path.abspath(path), st.st_size, st.st_mtime_ns)
+
+    class _Robots:
+        def __call__(self, params: Any) -> Any:
+            return real(params)
+
+        def prototype(self) -> Any:
+            if ("prototype",) not in robots:
+                robots[("prototype",)] = real.prototype()
+            return robots[("prototype",)]
+
+        def from_toml(self, path: Any, *, plausibility: bool = True) -> Any:
+            # by the file's text: a run's robot overrides are written to a new file
+            with open(path, encoding="utf-8") as f:
+                key = (f.read(), plausibility)
+            if key not in robots:
+                robots[key] = real.from_toml(path, plausibility=plausibility)
+            return robots[key]
+
+    def read_toml(path: Any) -> Any:
+        import copy
+
+        try:
+            key = stamp(path)
+        except OSError:
+            return read(path)
+        if key not in files:
+            files[key] = read(path)
+        data, text = files[key]
+        return copy.deepcopy(data), text
+
+    scenario_module.Robot = _Robots()
+    scenario_module.read_toml = read_toml
     try:
         yield
     finally:

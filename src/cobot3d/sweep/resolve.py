@@ -69,10 +69,18 @@ def base_mapping(base: str) -> tuple[Path, dict[str, Any]]:
 def _read(path: Path) -> dict[str, Any]:
     """A TOML file's mapping, cached per (path, size, mtime): a sweep reads the same base
     scenario and robot file for every run (callers get a fresh deep copy)."""
-    import copy
-
     st = path.stat()
-    return copy.deepcopy(_read_cached(str(path.resolve()), st.st_size, st.st_mtime_ns))
+    out: dict[str, Any] = _copy(_read_cached(str(path.resolve()), st.st_size, st.st_mtime_ns))
+    return out
+
+
+def _copy(x: Any) -> Any:
+    """A copy of TOML data (tables and arrays copied, values shared: they are immutable)."""
+    if isinstance(x, dict):
+        return {k: _copy(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_copy(v) for v in x]
+    return x
 
 
 @functools.lru_cache(maxsize=32)
