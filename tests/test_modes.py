@@ -51,40 +51,90 @@ def _mode_rows(log, mode):
     return np.asarray(log["mode"]).astype(int) == int(mode)
 
 
+def _speeds(log):
+    u = np.asarray(log["handle_speed_m_per_s"])
+    return float(np.percentile(u, 95)), float(u.max())
+
+
+#: the surface mode's gain: G_R U_ref Δt (the shipped scenarios: 0.09 mm⁻², 100 mm/s)
+K_FIELD = 0.09e6 * 0.1 * 1e-3
+
+
 @pytest.mark.parametrize("preset", ["gentle", "firm", "careless"])
-def test_surface_mode_keeps_the_handle_on_the_sphere(preset):
-    sc = load_scenario("mode-surface", {"human.preset": preset})
+@pytest.mark.parametrize("ideal", [True, False])
+def test_surface_mode_keeps_the_handle_on_the_sphere(preset, ideal):
+    """Ideal wheels: what the curvature feed-forward leaves is the sphere's turn within one
+    period, balanced by the lean k d: d ≤ κ U_max Δt / k (κ = 1/r). Servos: at most
+    the distance the handle runs along a stale heading while the wheels lag, U τ_lag."""
+    sc = load_scenario("mode-surface", {"human.preset": preset, "actuators.ideal": ideal})
     r = simulate(sc.simulation)
     log = r.log
-    rows = _mode_rows(log, Mode.SURFACE)
-    assert rows.all()
+    assert _mode_rows(log, Mode.SURFACE).all()
     surf = sc.simulation.modes[0].surface
     d = surf.distances(log["position_true_m"])
-    u_max = float(np.max(log["handle_speed_m_per_s"]))
-    assert u_max > 0.02  # the person moved the handle
-    assert d.max() <= u_max * TAU_LAG + 1e-3, (d.max(), u_max)
+    u95, u_max = _speeds(log)
+    assert u95 > 0.02  # the person moved the handle
+    dt = sc.simulation.dt
+    bound = (1 / surf.r) * u_max * dt / K_FIELD + 0.05e-3  # + the encoders' estimate
+    if not ideal:
+        bound += u95 * TAU_LAG
+    assert d.max() <= bound, (d.max(), bound)
     m = run_metrics(r, sc.thesis)
     assert m["by_mode"]["SURFACE"]["guide_error_mm"]["max"] == pytest.approx(d.max() * 1e3)
 
 
-@pytest.mark.parametrize("preset", ["gentle", "firm", "careless"])
-def test_wall_mode_keeps_the_handle_inside_the_box(preset):
-    sc = load_scenario("mode-wall", {"human.preset": preset})
-    r = simulate(sc.simulation)
-    log = r.log
+WALL_BOX = {"type": "box", "low_mm": [200.0, -60.0, 360.0], "high_mm": [300.0, 60.0, 440.0]}
+
+
+def _wall_run(preset, goal, ideal):
+    """mode-wall's box alone (no lock), a person pushing toward ``goal``, noise off."""
+    over = {
+        "modes": [{"mode": "wall", "region": WALL_BOX, "caster_length_mm": 20.0}],
+        "human.preset": preset,
+        "human.intent": "goal",
+        "human.points_mm": [goal],
+        "human.sideways": 0.0,
+        "human.force_noise_n": 0.0,
+        "force_sensor.noise_n": 0.0,
+        "actuators.ideal": ideal,
+    }
+    sc = load_scenario("mode-wall", over)
+    return sc, simulate(sc.simulation).log
+
+
+@pytest.mark.parametrize(
+    "goal",
+    [
+        [350.0, 0.0, 400.0],  # head-on into the face x = 300
+        [250.0, 100.0, 400.0],  # head-on into y = 60
+        [320.0, 100.0, 400.0],  # past an edge: two faces
+        [330.0, 80.0, 460.0],  # past a corner: three faces
+    ],
+)
+@pytest.mark.parametrize("ideal", [True, False])
+def test_wall_mode_holds_the_handle_inside_the_box(goal, ideal):
+    """At the wall the outward part of the motion is fully removed (a cone projection at
+    edges and corners; in a corner of three faces the wheels lock): with ideal wheels the
+    handle can cross by at most one period's travel, U_max Δt; with servos by what it
+    covers along a stale heading while the wheels lag, U τ_lag."""
+    sc, log = _wall_run("firm", goal, ideal)
     region = sc.simulation.modes[0].region
-    pen = region.penetrations(log["position_true_m"])
-    u_max = float(np.max(log["handle_speed_m_per_s"]))
-    # the person pushes toward points outside the box: the handle reaches the walls
-    assert max(region.distance(*p)[0] for p in log["position_true_m"][::50]) > -0.005
-    assert pen.max() <= u_max * TAU_LAG + 1e-3, (pen.max(), u_max)
+    pos = np.asarray(log["position_true_m"])
+    pen = region.penetrations(pos)
+    u95, u_max = _speeds(log)
+    # the person pushed the handle to the wall
+    assert max(region.distance(*p)[0] for p in pos[::50]) > -0.002
+    bound = u_max * sc.simulation.dt + 0.05e-3 + (0.0 if ideal else u95 * TAU_LAG)
+    assert pen.max() <= bound, (pen.max(), bound)
 
 
-def test_wall_mode_with_ideal_wheels_never_crosses_the_wall():
-    sc = load_scenario("mode-wall", {"actuators.ideal": True})
-    r = simulate(sc.simulation)
-    pen = sc.simulation.modes[0].region.penetrations(r.log["position_true_m"])
-    assert pen.max() < 1e-4  # the estimate's quantisation, not a crossing
+@pytest.mark.parametrize("preset", ["gentle", "firm", "careless"])
+def test_wall_mode_with_each_preset_and_its_schedule(preset):
+    sc = load_scenario("mode-wall", {"human.preset": preset})
+    log = simulate(sc.simulation).log
+    pen = sc.simulation.modes[0].region.penetrations(log["position_true_m"])
+    u95, u_max = _speeds(log)
+    assert pen.max() <= u_max * sc.simulation.dt + 0.05e-3 + u95 * TAU_LAG
 
 
 @pytest.mark.parametrize("plant", ["kinematic", "dynamic"])
@@ -400,9 +450,9 @@ def test_a_sampled_field_surface_guides_like_the_sphere(tmp_path):
     r = simulate(sc.simulation)
     sph = load_scenario("mode-surface").simulation.modes[0].surface
     d = sph.distances(r.log["position_true_m"])
-    u_max = float(np.max(r.log["handle_speed_m_per_s"]))
     # trilinear interpolation of |R − c| − r: error ≤ h²/(8 r) ≈ 0.03 mm
-    assert d.max() <= u_max * TAU_LAG + 1e-3 + h * h / (8 * rad) * 1e-3
+    u95 = float(np.percentile(r.log["handle_speed_m_per_s"], 95))
+    assert d.max() <= u95 * TAU_LAG + 0.05e-3 + h * h / (8 * rad) * 1e-3
 
 
 def test_the_caster_by_apparent_mass_bends_as_a_point_mass():

@@ -354,45 +354,113 @@ class WallMode(_Guided):
         return ModeState(s_p, steering, max(0.0, d), NO_TRACK, 1, 0, Mode.WALL, est.tangent)
 
     def step(self, state: ModeState, est: Estimate, dt: float) -> tuple[ModeState, Command]:
-        """Caster inside; along the wall where the push leads out."""
+        """Caster inside; along the wall where the push leads out (module docstring)."""
         u = self.caster.turn(state.v, est.force, est.speed, est.moving, dt)
         x, y, z = est.position
+        pen = max(0.0, self.region.distance(x, y, z)[0])
+        mg = self.margin
+        faces = [f for f in self.region.faces(x, y, z) if f[0] > -mg]
+        if not faces:  # well inside: the caster alone
+            _, cmd, near, _ = _steer_to(self, state.steering, est, u, dt)
+            return ModeState(state.s_p, cmd.steering, pen, NO_TRACK, 1, near, Mode.WALL, u), cmd
+        normals = [(f[1], f[2], f[3]) for f in faces]
         sg = _travel_sign(u, est)
-        tx, ty, tz = sg * u[0], sg * u[1], sg * u[2]  # where the handle goes
-        m = -self.margin
-        faces = [f for f in self.region.faces(x, y, z) if f[0] > m]
-        for _ in range(2 if len(faces) > 1 else 1):  # a corner: each face, twice
-            for d, nx, ny, nz in faces:
-                out = tx * nx + ty * ny + tz * nz
-                if out > 0.0:
-                    w = min(1.0, 1.0 + d / self.margin)
-                    tx, ty, tz = tx - w * out * nx, ty - w * out * ny, tz - w * out * nz
+        t: Vec3 = (sg * u[0], sg * u[1], sg * u[2])  # where the handle goes
+        # the nearest direction that leads out through no face, blended in from the
+        # margin's edge (weight 0) to the wall (weight 1)
+        p = _cone_project(t, normals)
+        w = 0.0
+        for d, nx, ny, nz in faces:
+            if t[0] * nx + t[1] * ny + t[2] * nz > 0.0:
+                w = max(w, min(1.0, 1.0 + d / mg))
+        vx, vy, vz = t[0] + w * (p[0] - t[0]), t[1] + w * (p[1] - t[1]), t[2] + w * (p[2] - t[2])
+        n = math.sqrt(vx * vx + vy * vy + vz * vz)
+        if n < 0.1:  # pushed (nearly) straight into the wall or a corner
+            along = _along_walls(normals, est.force, state.v)
+            if along is None:  # a corner of three faces: no line leads nowhere out
+                target = lock_setting(est.steering)
+                return (
+                    ModeState(state.s_p, target, pen, NO_TRACK, 1, 0, Mode.WALL, u),
+                    Command(target, ZERO3),
+                )
+            (vx, vy, vz), u = along, along
+            n = 1.0
         for d, nx, ny, nz in faces:
             if d > 0.0:  # beyond the wall: lean back in
-                c = -self._lean(d)
-                tx, ty, tz = tx + c * nx, ty + c * ny, tz + c * nz
-        n = math.sqrt(tx * tx + ty * ty + tz * tz)
-        pen = max(0.0, self.region.distance(x, y, z)[0])
-        if n < 0.1:  # pushed straight into the wall (or a corner): a line along it
-            tx, ty, tz = state.v
-            for _ in range(2):  # the last line with every near face's normal part removed
-                for _d, nx, ny, nz in faces:
-                    k = tx * nx + ty * ny + tz * nz
-                    tx, ty, tz = tx - k * nx, ty - k * ny, tz - k * nz
-            n = math.sqrt(tx * tx + ty * ty + tz * tz)
-            if n < 0.1 and len(faces) >= 2:  # a corner: along the edge of two faces
-                (_, ax, ay, az), (_, bx, by, bz) = faces[0], faces[1]
-                tx, ty, tz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-                n = math.sqrt(tx * tx + ty * ty + tz * tz)
-            if n < 0.1:
-                return (
-                    ModeState(state.s_p, state.steering, pen, NO_TRACK, 1, 0, Mode.WALL, u),
-                    Command(state.steering, ZERO3),
-                )
-            u = (tx / n, ty / n, tz / n)
-        v: Vec3 = (tx / n, ty / n, tz / n)
+                c = -self._lean(d) * n
+                vx, vy, vz = vx + c * nx, vy + c * ny, vz + c * nz
+        n = math.sqrt(vx * vx + vy * vy + vz * vz)
+        v: Vec3 = (vx / n, vy / n, vz / n)
         v, cmd, near, _ = _steer_to(self, state.steering, est, v, dt)
         return ModeState(state.s_p, cmd.steering, pen, NO_TRACK, 1, near, Mode.WALL, u), cmd
+
+
+def _dot(a: Vec3, b: Vec3) -> float:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _cone_project(t: Vec3, normals: list[Vec3]) -> Vec3:
+    """The vector nearest t with v·n ≤ 0 for every (unit) n: t itself, its projection on
+    one face's plane, or on the edge of two — whichever is feasible and nearest (the
+    zero vector when none is: a corner t points into)."""
+
+    def ok(v: Vec3) -> bool:
+        return all(_dot(v, n) <= 1e-12 for n in normals)
+
+    if ok(t):
+        return t
+    best: Vec3 = (0.0, 0.0, 0.0)
+    best_d = _dot(t, t)
+    for n in normals:
+        k = _dot(t, n)
+        q = (t[0] - k * n[0], t[1] - k * n[1], t[2] - k * n[2])
+        e = k * k  # |t − q|²
+        if e < best_d and ok(q):
+            best, best_d = q, e
+    for i, a in enumerate(normals):
+        for b in normals[i + 1 :]:
+            ex, ey, ez = (
+                a[1] * b[2] - a[2] * b[1],
+                a[2] * b[0] - a[0] * b[2],
+                a[0] * b[1] - a[1] * b[0],
+            )
+            m = math.sqrt(ex * ex + ey * ey + ez * ez)
+            if m < 1e-9:
+                continue
+            ex, ey, ez = ex / m, ey / m, ez / m
+            k = t[0] * ex + t[1] * ey + t[2] * ez
+            q = (k * ex, k * ey, k * ez)
+            dx, dy, dz = t[0] - q[0], t[1] - q[1], t[2] - q[2]
+            e = dx * dx + dy * dy + dz * dz
+            if e < best_d and ok(q):
+                best, best_d = q, e
+    return best
+
+
+def _along_walls(normals: list[Vec3], force: Vec3, previous: Vec3) -> Vec3 | None:
+    """A unit line along every face (both of its senses lead out through none): in one
+    face's plane the nearest to the push's lateral part, else to the previous line, else
+    any; along the edge of two faces; None in a corner of three (nothing is left)."""
+    if len(normals) >= 2:
+        a, b = normals[0], normals[1]
+        ex, ey, ez = a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
+        m = math.sqrt(ex * ex + ey * ey + ez * ez)
+        if m < 1e-9:  # parallel faces: one plane
+            normals = [a]
+        else:
+            e: Vec3 = (ex / m, ey / m, ez / m)
+            if all(abs(_dot(e, n)) <= 1e-9 for n in normals[2:]):
+                return e
+            return None
+    (nx, ny, nz) = normals[0]
+    for cand in (force, previous, (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)):
+        k = _dot(cand, normals[0])
+        qx, qy, qz = cand[0] - k * nx, cand[1] - k * ny, cand[2] - k * nz
+        q = math.sqrt(qx * qx + qy * qy + qz * qz)
+        c = math.sqrt(_dot(cand, cand))
+        if c > 0 and q > 0.2 * c:
+            return (qx / q, qy / q, qz / q)
+    return None  # unreachable: one of the two axes lies well off any plane's normal
 
 
 class LockMode:
