@@ -166,8 +166,10 @@ def test_the_lock_holds_against_a_firm_push(plant):
     assert hold is not None and math.isfinite(hold["max"]) and hold["max"] > 0
 
 
-def test_mode_switches_move_the_steering_at_most_the_rate_limit():
-    sc = load_scenario("mode-tour")
+@pytest.mark.parametrize("law", ["tangent", "general"])
+def test_mode_switches_move_the_steering_at_most_the_rate_limit(law):
+    over = {} if law == "tangent" else {"controller.type": "general", "controller.G_T_per_mm": 0.03}
+    sc = load_scenario("mode-tour", over)
     r = simulate(sc.simulation)
     log = r.log
     switches = [e for e in log.events if e.kind == EventKind.MODE]
@@ -214,6 +216,41 @@ def test_a_mode_is_requested_at_run_time_from_python():
     assert any(e.kind == EventKind.MODE and "lock" in e.message for e in log.events)
     with pytest.raises(ValueError, match="available: LOCK, PATH"):
         cycle.request_mode("surface")
+
+
+def test_a_requested_earlier_mode_stays():
+    """A request for an earlier entry is not undone by time triggers already past."""
+    sc = load_scenario("mode-tour", {"run.duration_s": 10.0})
+    cycle, rec = _cycle(sc)
+    dt = sc.simulation.dt
+    for k in range(10000):
+        if k == 9000:
+            cycle.request_mode("free")
+        cycle(k, k * dt, dt)
+    rec.close()
+    mode = np.asarray(rec.log["mode"]).astype(int)
+    assert (mode[9000:] == Mode.FREE).all()
+
+
+def test_on_guide_after_a_free_mode_waits_for_the_handle_to_near_the_guide():
+    """free → surface with on_guide_mm: the switch comes when the handle nears the
+    surface (a sphere 20 mm beyond the start, the person pushing toward it)."""
+    sphere = {"type": "sphere", "centre_mm": [200.0, 0.0, 400.0], "radius_mm": 40.0}
+    over = {
+        "modes": [
+            {"mode": "free", "caster_length_mm": 20.0},
+            {"mode": "surface", "on_guide_mm": 2.0, "surface": sphere},
+        ],
+        "human.intent": "goal",
+        "human.points_mm": [[200.0, 0.0, 400.0]],
+    }
+    sc = load_scenario("mode-surface", over)
+    log = simulate(sc.simulation).log
+    ev = [e for e in log.events if e.kind == EventKind.MODE]
+    assert len(ev) == 1 and ev[0].t_s > 0.6  # not after one period: the push starts at 0.5 s
+    k = int(np.searchsorted(log["t_s"], ev[0].t_s - 1e-12))
+    d = sc.simulation.modes[1].surface.distances(log["position_m"][k : k + 1])[0]
+    assert d <= 2e-3
 
 
 class _ConstantPush:

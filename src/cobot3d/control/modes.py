@@ -28,8 +28,9 @@ within the arm's reachable set (:meth:`~cobot3d.control.laws.Steering.guide`):
 ``at_s``, or when the guide error falls below ``on_guide`` (m), or the force exceeds
 ``force_above`` (N), or the path mode reaches its open path's end) and takes requests at
 run time (:meth:`ModeSwitcher.request`: from Python, and from the runtime's telemetry
-port). After a switch each wheel's command moves by at most the steering rate limit × Δt
-a period until the new mode's command is reached: no jump in the steering.
+port; a requested entry is not cut short by time triggers already past). After a switch
+each wheel's command moves by at most the steering rate limit × Δt a period until the
+new mode's own command is within that of the last one sent: no jump in the steering.
 
 Pure and scalar like the laws: state in, (state, command) out; floats and small tuples.
 """
@@ -40,7 +41,13 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple, Protocol
 
-from cobot3d.control.laws import Command, GeneralController, Steering, TangentController
+from cobot3d.control.laws import (
+    Command,
+    GeneralController,
+    Steering,
+    TangentController,
+    TangentState,
+)
 from cobot3d.kinematics.reach import Reach
 from cobot3d.paths.surfaces import Region, Surface
 from cobot3d.paths.tracking import TrackState
@@ -502,10 +509,12 @@ class PathMode:
 class ModeEntry:
     """One mode of a schedule and when it starts (the first entry starts the run).
 
-    Exactly one trigger for every entry but the first: ``at_s`` (controller time, s),
-    ``on_guide`` (the previous mode's guide error below this, m), ``force_above`` (the
-    estimated handle force above this, N) or ``path_end`` (the previous path mode reached
-    its open path's end)."""
+    Exactly one trigger for every entry but the first: ``at_s`` (controller time, s; not
+    when the previous entry started after it, e.g. on a request), ``on_guide`` (m: the
+    current mode's guide error below this when it is a path or a surface; else the
+    handle's distance to this entry's own guide — come near the surface, the path),
+    ``force_above`` (the estimated handle force above this, N) or ``path_end`` (the
+    previous path mode reached its open path's end)."""
 
     mode: Any
     name: str = ""
@@ -626,9 +635,14 @@ class ModeSwitcher:
             return False
         e = self.entries[i]
         if e.at_s is not None:
-            return est.t >= e.at_s
+            # an entry started after T (a request) is not cut short by it
+            return est.t >= e.at_s > s.since
         if e.on_guide is not None:
-            return est.t > s.since and s.error <= e.on_guide
+            if est.t <= s.since:
+                return False
+            if s.mode in (Mode.PATH, Mode.SURFACE):  # the current mode's guide error
+                return s.error <= e.on_guide
+            return self._distance_to(e.mode, s, est) <= e.on_guide  # the next one's
         if e.force_above is not None:
             fx, fy, fz = est.force
             return fx * fx + fy * fy + fz * fz > e.force_above * e.force_above
@@ -641,9 +655,27 @@ class ModeSwitcher:
             )
         return False
 
+    @staticmethod
+    def _distance_to(mode: Any, s: SwitchState, est: Estimate) -> float:
+        """The distance (m) from the handle to ``mode``'s guide: a surface's |d|, a wall's
+        penetration, a path's (a local search from the last known s_p); inf for free and
+        lock (nothing to come near)."""
+        x, y, z = est.position
+        if isinstance(mode, SurfaceMode):
+            return abs(mode.surface.distance(x, y, z)[0])
+        if isinstance(mode, WallMode):
+            return max(0.0, mode.region.distance(x, y, z)[0])
+        if isinstance(mode, PathMode):
+            path = mode.law.path
+            s_p = path.closest(x, y, z, s.s_p if math.isfinite(s.s_p) else None)
+            px, py, pz = path.evaluate(s_p)[:3]
+            return math.sqrt((x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2)
+        return math.inf
+
     def step(self, s: SwitchState, est: Estimate, dt: float) -> tuple[SwitchState, Command]:
         """One period: switch if due (or requested), the active mode's step, the command
-        moved by at most rate_max × dt per wheel while blending after a switch."""
+        moved by at most rate_max × dt per wheel while blending after a switch (until the
+        mode's own command is within that of the last one sent)."""
         req = self._request
         if req is not None:
             self._request = None
@@ -663,8 +695,10 @@ class ModeSwitcher:
                 a2 = p2 + max(-step, min(step, d2))
                 a3 = p3 + max(-step, min(step, d3))
                 cmd = Command((a1, a2, a3), ((a1 - p1) * inv, (a2 - p2) * inv, (a3 - p3) * inv))
-                # the mode goes on from the wheels' command actually sent
-                if hasattr(inner, "_replace") and m.kind != Mode.LOCK:
+                # the tangent law and the caster modes pick φ or φ + π nearest their last
+                # command: it is the one sent; the general law integrates its own φ (its
+                # state), which the sent command catches up with
+                if isinstance(inner, ModeState | TangentState) and m.kind != Mode.LOCK:
                     inner = inner._replace(steering=cmd.steering)
             else:
                 blending = False
