@@ -165,7 +165,7 @@ class Viewer:
                     step=0.01,
                     initial_value=src.t0,
                 )
-                self.time_in.on_update(lambda _: self._scrub(self.time_in.value))
+                self.time_in.on_update(self._on_slider)
                 self.speed_in = gui.add_dropdown("Speed", SPEEDS, initial_value="1×")
                 self.speed_in.on_update(
                     lambda _: setattr(self, "_speed", float(self.speed_in.value.rstrip("×")))
@@ -308,6 +308,12 @@ class Viewer:
             self.time_in.value = t  # the slider's callback scrubs
         self._scrub(t)
 
+    def _on_slider(self, event: Any) -> None:
+        """The timeline's slider moved in a browser (the server's own updates of it, while
+        playing, come with no client and are not scrubs)."""
+        if getattr(event, "client", None) is not None:
+            self._scrub(float(self.time_in.value))
+
     def _scrub(self, t: float) -> None:
         if isinstance(self.source, LogSource):
             if abs(t - self._t_play) > 0.05:
@@ -335,7 +341,6 @@ class Viewer:
                 self._t_play = t
                 if self.time_in is not None and now - self._t_panel >= _PANEL_S:
                     self.time_in.value = round(t, 2)
-                    self._t_play = t  # the slider's echo must not move the time
             f = src.frame(src.index(self._t_play))
         else:
             got = src.latest()
