@@ -25,6 +25,7 @@ Bounds, derived:
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -504,3 +505,53 @@ def test_the_caster_by_apparent_mass_bends_as_a_point_mass():
     assert turned == pytest.approx(math.hypot(10, 10) * math.sin(math.pi / 4) / (2.0 * U) * dt)
     with pytest.raises(ValueError, match="one of caster_length"):
         _Caster(0.05, 2.0)
+
+
+def test_a_law_that_fails_mid_run_locks_and_reproduce_exits_3(tmp_path):
+    """An implicit surface undefined where the person pushes the handle (sqrt of a
+    negative): the law fails, the cycle locks the wheels, the run's record is complete
+    (manifest) and the command exits 3 — stopped by the watchdog."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cobot3d.cli",
+            "simulate",
+            "mode-surface",
+            "--set",
+            'modes=[{mode="surface", surface={type="implicit", '
+            'expression="x - 262 + sqrt(y + 5)"}}]',
+            "--set",
+            "human.intent=goal",
+            "--set",
+            "human.points_mm=[[260.0, -50.0, 400.0]]",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 3, proc.stderr + proc.stdout
+    assert "Traceback" not in proc.stderr + proc.stdout
+    assert (out / "mode-surface" / "manifest.json").exists()
+    m = json.loads((out / "mode-surface" / "metrics.json").read_text())
+    assert m["events"]["WATCHDOG"] >= 1 and m["events"]["SAFE_STATE"] >= 1
+
+
+def test_metrics_of_a_log_alone_know_its_modes(tmp_path):
+    """run_metrics on the streamed log of a run folder (no Simulation at hand) rebuilds
+    the schedule from the log's metadata: the surface's guide error is there."""
+    from cobot3d.cli.reproduce import run_scenarios
+    from cobot3d.record.stream import read_log
+
+    run_scenarios([load_scenario("mode-surface", {"run.duration_s": 2.0})], tmp_path)
+    log = read_log(tmp_path / "mode-surface" / "log.arrow")
+    m = run_metrics(log)
+    assert m["by_mode"]["SURFACE"]["guide_error_mm"] is not None
+    saved = json.loads((tmp_path / "mode-surface" / "metrics.json").read_text())
+    assert m["guide_error_mm"]["max"] == pytest.approx(saved["guide_error_mm"]["max"])

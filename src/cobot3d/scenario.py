@@ -144,7 +144,7 @@ class _Operator(_Strict):
     period_s: Pos = 3.0
     wander: NonNeg = 0.0
     wander_tau_s: Pos = 1.0
-    seed: int = 0
+    seed: Annotated[int, Field(ge=0)] = 0
     force_gain_n_s_per_m: NonNeg = 20.0  # dynamic plant: the person pushes with a force
     force_feedforward_n_s_per_m: NonNeg = 2.0
     force_max_n: NonNeg = 40.0
@@ -212,7 +212,7 @@ class _Human(_Strict):
     force_noise_n: NonNeg | None = None
     sideways: NonNeg | None = None  # σ of the sideways push (relative to the wanted speed)
     force_max_n: Pos | None = None
-    seed: int | None = None  # default: operator.seed
+    seed: Annotated[int, Field(ge=0)] | None = None  # default: operator.seed
 
 
 class _ForceSensor(_Strict):
@@ -223,8 +223,8 @@ class _ForceSensor(_Strict):
     noise_n: NonNeg = 0.0
     saturation_n: Pos | None = None
     rate_hz: Pos = 1000.0
-    seed: int = 0
-    filter_hz: NonNeg = 0.0  # the estimator's first-order filter (0: none)
+    seed: Annotated[int, Field(ge=0)] = 0
+    filter_hz: NonNeg = 0.0  # the estimator's first-order filter (0: none; < the Nyquist rate)
 
 
 class _PlaneSurface(_Strict):
@@ -657,8 +657,8 @@ def _build_surface(g: Any, source: FilePath | None) -> Surface:
     import numpy as np
 
     f = FilePath(g.file)
-    if not f.is_absolute() and source is not None:
-        f = source.parent / f
+    if not f.is_absolute() and source is not None and (source.parent / f).exists():
+        f = source.parent / f  # beside the scenario file; else from the working folder
     try:
         with np.load(f) as data:
             values, origin, spacing = data["values"], data["origin_mm"], data["spacing_mm"]
@@ -699,6 +699,12 @@ def _build_extras(
                 fs.rate_hz,
                 fs.seed,
             )
+            nyquist = 0.5 / raw.run.dt_s
+            if fs.filter_hz >= nyquist:
+                raise ValueError(
+                    f"filter_hz = {fs.filter_hz:g}: must be below the control rate's Nyquist "
+                    f"frequency, {nyquist:g} Hz (0: no filter)"
+                )
             out["force_filter_hz"] = fs.filter_hz
         specs = []
         for i, m in enumerate(raw.modes):
@@ -716,10 +722,26 @@ def _build_extras(
                 raise ValueError(
                     "give exactly one trigger: at_s, on_guide_mm, force_above_n or path_end"
                 )
-            if i == 0 and (m.at_s or m.on_guide_mm or m.force_above_n or m.path_end):
+            if i == 0 and (
+                any(x is not None for x in (m.at_s, m.on_guide_mm, m.force_above_n)) or m.path_end
+            ):
                 raise ValueError("the first mode starts the run: it takes no trigger")
             if m.caster_length_mm is not None and m.apparent_mass_kg is not None:
                 raise ValueError("give caster_length_mm or apparent_mass_kg, not both")
+            if m.surface is not None and m.mode != "surface":
+                raise ValueError(f"mode = {m.mode!r} takes no surface (only mode = 'surface')")
+            if m.region is not None and m.mode != "wall":
+                raise ValueError(f"mode = {m.mode!r} takes no region (only mode = 'wall')")
+            if m.mode in ("path", "lock") and (
+                m.caster_length_mm is not None or m.apparent_mass_kg is not None
+            ):
+                raise ValueError(f"mode = {m.mode!r} has no caster (free, surface and wall do)")
+            surface = None if m.surface is None else _build_surface(m.surface, source)
+            if surface is not None:  # evaluable where the handle starts: a bad f shows now
+                key = f"modes[{i}].surface"
+                x0, y0, z0 = _mm(raw.start.position_mm)
+                surface.distance(x0, y0, z0)
+                surface.curvature(x0, y0, z0, 1.0, 0.0, 0.0)
             specs.append(
                 ModeSpec(
                     m.mode,
@@ -730,7 +752,7 @@ def _build_extras(
                     m.path_end,
                     None if m.caster_length_mm is None else m.caster_length_mm * 1e-3,
                     m.apparent_mass_kg,
-                    None if m.surface is None else _build_surface(m.surface, source),
+                    surface,
                     None if m.region is None else _build_region(m.region),
                     m.wall_margin_mm * 1e-3,
                 )

@@ -94,6 +94,7 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
     old = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
     code = 0
     done: list[str] = []
+    tripped: list[str] = []
     with outputs.OutLock(out):
         for sig in old:
             signal.signal(sig, on_signal)
@@ -124,6 +125,8 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
                         break  # <run>.incomplete/, without a manifest
                     outputs.finish_run(out, sc.name, work, _manifest_extra(sc, section))
                     done.append(sc.name)
+                    if result.tripped:  # a complete record of a run the safety stopped
+                        tripped.append(f"{sc.name}: {result.tripped}")
                     _rebuild_report(out, time.perf_counter() - wall0)
         except _Stopped:
             pass
@@ -133,14 +136,19 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
             report = _rebuild_report(out, time.perf_counter() - wall0)
             for sig, handler in old.items():
                 signal.signal(sig, handler)
+    if tripped and not code:
+        code = 3  # stopped by the watchdog: the robot went to its safe state
+        for line in tripped:
+            console.print(f"[red]stopped by the watchdog (safe state entered)[/red] {line}")
     total = time.perf_counter() - wall0
     runs = "run" if len(scenarios) == 1 else "runs"
     console.print(f"wrote {report} ({len(done)} of {len(scenarios)} {runs}, {total:.1f} s)")
-    if code:
+    if code in (130, 143):
         console.print(
             f"interrupted: the runs completed are in {out}; the partial run is in "
             f"{out}/<run>.incomplete/ (no manifest)"
         )
+    if code:
         raise typer.Exit(code=code)
     return report
 

@@ -80,9 +80,16 @@ class Surface(ABC):
         """Normal curvature κ_n (1/m) along the unit tangent u."""
 
     def distances(self, points: F64) -> F64:
-        """|d| for each row of ``points`` (n, 3) (m)."""
+        """|d| for each row of ``points`` (n, 3) (m); NaN where the surface has no
+        distance (an implicit f undefined there, a vanishing gradient)."""
         p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        return np.asarray(np.abs([self.distance(*map(float, r))[0] for r in p]), dtype=np.float64)
+        out = np.empty(len(p))
+        for i, r in enumerate(p):
+            try:
+                out[i] = abs(self.distance(float(r[0]), float(r[1]), float(r[2]))[0])
+            except InputError:
+                out[i] = math.nan
+        return out
 
 
 class Plane(Surface):
@@ -246,11 +253,37 @@ def compile_expression(text: str) -> Callable[[float, float, float], float]:
                 "expression",
                 text,
             )
+    # every number a float: ``**`` of integers would build unbounded integers
+    # (9**9**9 runs for minutes); of floats it overflows at once
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant):
+            if not isinstance(node.value, int | float) or isinstance(node.value, bool):
+                raise InputError(
+                    f"expression = {text!r}: {node.value!r} is not a number",
+                    "expression",
+                    text,
+                )
+            node.value = float(node.value)
     code = compile(tree, "<expression>", "eval")
     env: dict[str, object] = {"__builtins__": {}, **_FUNCS, **_CONSTS}
 
     def f(x: float, y: float, z: float) -> float:
-        return float(eval(code, env, {"x": x, "y": y, "z": z}))
+        try:
+            v = eval(code, env, {"x": x, "y": y, "z": z})
+        except (ArithmeticError, ValueError, TypeError) as exc:  # 1/0, sqrt(−1), overflow
+            raise InputError(
+                f"expression = {text!r} at ({x:.1f}, {y:.1f}, {z:.1f}) mm: {exc}",
+                "expression",
+                text,
+            ) from None
+        if not isinstance(v, float | int) or not math.isfinite(v):
+            raise InputError(
+                f"expression = {text!r} at ({x:.1f}, {y:.1f}, {z:.1f}) mm: the value {v!r} "
+                "is not a finite real number",
+                "expression",
+                text,
+            )
+        return float(v)
 
     return f
 

@@ -206,6 +206,8 @@ def settle_time(t: F64, e: F64, threshold: float) -> float | None:
 
 
 def _stats(x: F64) -> dict[str, float]:
+    """min/p5/median/p95/max/rms of the finite values ({} when there are none)."""
+    x = x[np.isfinite(x)]
     if x.size == 0:
         return {}
     return {
@@ -328,6 +330,18 @@ def mode_entries(log: RunLog) -> NDArray[np.int64]:
     return entry
 
 
+def _modes_from_meta(meta: Mapping[str, Any]) -> Sequence[Any] | None:
+    """The schedule of modes of the scenario a log's metadata carries (None: none)."""
+    scenario = meta.get("scenario")
+    if not isinstance(scenario, Mapping) or not scenario.get("modes"):
+        return None
+    from cobot3d.scenario import scenario_from_dict
+
+    robot_toml = meta.get("robot_toml")
+    sc = scenario_from_dict(dict(scenario), robot_toml if isinstance(robot_toml, str) else None)
+    return sc.simulation.modes or None
+
+
 def _positions(log: RunLog) -> F64:
     key = "position_true_m" if "position_true_m" in log else "position_m"
     return np.asarray(log[key], dtype=np.float64)
@@ -399,9 +413,12 @@ def _apparent_mass(params: RobotParams, theta: F64, tangent: F64) -> F64:
     return np.asarray(np.einsum("ni,nij,nj->n", q, M, q), dtype=np.float64)
 
 
-def holding_forces(params: RobotParams, theta: F64, steering: F64, force: F64) -> F64:
+def holding_forces(
+    params: RobotParams, theta: F64, steering: F64, force: F64, weight: bool = False
+) -> F64:
     """The largest lateral force (N) a wheel's contact must carry to hold the handle
-    force ``force`` still: the joint torques Q = J_Rᵀ F, the sphere's torque
+    force ``force`` still: the joint torques Q = J_Rᵀ F (− G(θ) with ``weight``: the arm's
+    own weight, on a dynamic plant without counterbalance), the sphere's torque
     τ = J_B⁻ᵀ Q, carried by the three contacts' lateral forces f with τ = r_ball Nᵀ f
     (N's rows the rolling directions d_i: a lateral force at wheel i turns the ball about
     d_i) — so f = N⁻ᵀ τ / r_ball, large when N is near-singular (σ_min small)."""
@@ -411,6 +428,10 @@ def holding_forces(params: RobotParams, theta: F64, steering: F64, force: F64) -
 
     JJ = ik_jacobian(params.L1, params.L2, theta)
     Q = np.linalg.solve(np.transpose(JJ, (0, 2, 1)), force[..., None])  # J_Rᵀ F = J_J⁻ᵀ F
+    if weight:
+        from cobot3d.dynamics.lagrange import gravity
+
+        Q = Q - gravity(params, theta)[..., None]
     JB = sphere_jacobian(params.rho, theta)
     tau = np.linalg.solve(np.transpose(JB, (0, 2, 1)), Q)
     N = no_slip_matrix(params, steering)
@@ -452,8 +473,10 @@ def _by_mode_stats(
             th = np.asarray(log["theta_true_rad"])[held]
             phi = np.asarray(log["steering_true_rad"])[held]
             F = np.asarray(log["handle_force_true_n"])[held]
+            plant = _mapping(_mapping(log.meta.get("scenario")).get("plant"))
+            weight = plant.get("model") == "dynamic" and not plant.get("counterbalance", False)
             d["holding_force_n"] = (
-                _stats(holding_forces(params, th, phi, F)) if held.any() else None
+                _stats(holding_forces(params, th, phi, F, weight)) if held.any() else None
             )
             d["handle_force_n"] = _stats(np.linalg.norm(F, axis=1))
             d["speed_max_mm_per_s"] = float(np.max(log["handle_speed_m_per_s"][rows]) * 1e3)
@@ -517,6 +540,8 @@ def run_metrics(
         window = t >= on_path
     if modes is None and _is_result(log_arg):
         modes = getattr(getattr(log_arg, "sim", None), "modes", None) or None
+    if modes is None:  # a log alone (a hardware log too): its scenario's schedule
+        modes = _modes_from_meta(log.meta)
     e_guide = guide_error_series(log, path, modes, e_m)
     mode_col = (
         np.asarray(log["mode"]).astype(np.int64) if "mode" in log else np.zeros(t.size, np.int64)

@@ -143,6 +143,9 @@ class SimResult:
     reached_end: bool = False  # an open path's end was reached (the run stopped there)
     interrupted: bool = False  # Ctrl-C: the samples up to then are all here
     cycles: int = 0
+    #: why the cycle stopped the run early, when it did: a watchdog trip (a law that
+    #: failed, a non-finite command) — the robot ended in its safe state (None: it did not)
+    tripped: str | None = None
 
     def _col(self, name: str) -> F64:
         if self.log is None:
@@ -365,7 +368,7 @@ def simulate(
     finished = False
     try:
         loop.run(body, cycles=n, should_stop=should_stop)
-        finished = loop.cycles >= n or cycle.reached_end
+        finished = loop.cycles >= n or cycle.reached_end or cycle.tripped
         interrupted = not finished
     except KeyboardInterrupt:  # Ctrl-C: keep every sample logged so far
         interrupted = True
@@ -382,4 +385,5 @@ def simulate(
     if cycle.cycles == 0 and not interrupted:
         raise ValueError("the run recorded no samples")
     log = rec.log if isinstance(rec, MemoryRecorder) else None
-    return SimResult(sim, log, wall, cycle.reached_end, interrupted, cycle.cycles)
+    tripped = (cycle.stop_reason or "tripped") if cycle.tripped else None
+    return SimResult(sim, log, wall, cycle.reached_end, interrupted, cycle.cycles, tripped)
