@@ -398,9 +398,16 @@ def scenario_dir() -> FilePath:
 
 
 def builtin_scenarios() -> list[str]:
-    """Names of the shipped scenarios (thesis runs first)."""
+    """Names of the shipped scenarios: the thesis's runs first, then their re-runs
+    pushed by a person (``thesis-*-human``), then the others."""
     names = sorted(p.stem for p in scenario_dir().glob("*.toml"))
-    return sorted(names, key=lambda n: (not n.startswith("thesis-"), n))
+
+    def order(n: str) -> tuple[int, str]:
+        if n.startswith("thesis-"):
+            return (1 if n.endswith("-human") else 0, n)
+        return (2, n)
+
+    return sorted(names, key=order)
 
 
 def load_scenario(
