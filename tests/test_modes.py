@@ -388,10 +388,9 @@ def test_the_force_sensor_statistics_are_recovered():
 
 
 def test_the_sensor_frame_change_by_hand():
-    """θ = (0, 0, 0): link 2 along +Y of {B} at the home pose, so R_BL2 takes link 2's
-    x (the link's normal in the arm plane) to {B}'s −Z... computed by hand: x = (s23,
-    −c23 s1, −c23 c1) = (0, 0, −1), y = (c23, s23 s1, s23 c1) = (1, 0, 0), z = (0, −c1,
-    s1) = (0, −1, 0)."""
+    """θ = (0, 0, 0): link 2 along +X of {B} at the home pose (its frame's y axis);
+    by hand, the columns of R_BL2: x = (s23, −c23 s1, −c23 c1) = (0, 0, −1),
+    y = (c23, s23 s1, s23 c1) = (1, 0, 0), z = (0, −c1, s1) = (0, −1, 0)."""
     from cobot3d.estimation.encoders import R_BL2, force_B_from_L2
 
     R = np.array(R_BL2((0.0, 0.0, 0.0)))

@@ -265,5 +265,8 @@ def test_a_mode_is_switched_over_the_telemetry_port(tmp_path):
     msgs = [e.message for e in rl.events if e.kind == EventKind.MODE]
     assert any("refused" in m and "WALL" in m.upper() for m in msgs), msgs
     assert any(m.startswith("mode 1: lock") for m in msgs), msgs
+    # the requested lock, not the schedule's own at 3 s
+    lock = next(e for e in rl.events if e.kind == EventKind.MODE and "lock" in e.message)
+    assert lock.t_s < 3.0
     mode = np.asarray(rl["mode"]).astype(int)
     assert mode[0] == Mode.PATH and mode[-1] == Mode.LOCK

@@ -12,8 +12,9 @@ The model (per control period Δt, the person sees the plant's true handle):
 * **reaction delay** — the voluntary part (the direction d, the goal's distance) works
   on what was seen ``reaction_delay`` seconds ago; the arm's impedance acts at once
   (muscle and tendon are springs and dampers).
-* **arm impedance** — the hand follows a virtual trajectory x_h (the equilibrium point
-  of Flash & Hogan 1985), x_h' = v_ref, through a mass–spring–damper:
+* **arm impedance** — the hand follows a virtual trajectory x_h, x_h' = v_ref (the
+  equilibrium-point hypothesis: Hogan 1984, J. Neurosci. 4:2745; Flash 1987, Biol.
+  Cybern. 57:257), through a mass–spring–damper:
   F = K (x_h − R) + B (v_ref − v) − m a + F_l, with a the handle's acceleration
   (low-passed over 20 ms) and F_l a force the person learns: F_l' = (K / τ_l)(x_h − R)
   while holding (the weight carried), its part along d while pushing (a drag, a slope),
@@ -35,7 +36,9 @@ Goto & Ito 1995, Biol. Cybern. 72:475), damping ≈ 5–40 N s/m and endpoint ma
 kg (Tsuji et al. 1995; Dolan, Friedman & Nagurka 1993, IEEE Trans. SMC 23:698); the
 reaction delays within the 0.1–0.25 s of visually guided corrections (Miall, Weir, Wolpert
 & Stein 1993, J. Motor Behavior 25:203); the speeds are the thesis's 50–100 mm/s pushes
-and a hurried 200 mm/s. They are plausible people, not measured ones.
+and a hurried 200 mm/s. The stiffnesses were measured on held postures (a moving arm is
+softer). The sideways push, the force noise and the force limits are our estimates, with
+no source. They are plausible people, not measured ones.
 """
 
 from __future__ import annotations
