@@ -166,3 +166,40 @@ def test_a_part_keeps_every_rows_columns_whatever_the_first_row_lacks(tmp_path):
     assert [r["run_key"] for r in table] == ["a", "b"]  # one row per key
     assert table[0]["error_after_convergence_mm.max"] is None
     assert table[1]["error_after_convergence_mm.max"] == 9.0
+
+
+SWEEP_MODULES = [
+    "cobot3d.sweep",
+    "cobot3d.sweep.spec",
+    "cobot3d.sweep.resolve",
+    "cobot3d.sweep.batch",
+    "cobot3d.sweep.engine",
+    "cobot3d.sweep.driver",
+    "cobot3d.sweep.report",
+    "cobot3d.cli.sweep",
+]
+
+
+@pytest.mark.parametrize("module", SWEEP_MODULES)
+def test_the_sweep_modules_document_their_public_names_and_take_no_kwargs(module):
+    """The meta-tests of tests/test_architecture.py (PUBLIC) applied to the sweep package."""
+    import importlib
+    import inspect
+
+    mod = importlib.import_module(module)
+    assert mod.__doc__, f"{module} has no docstring"
+    for name in mod.__all__:
+        obj = getattr(mod, name)
+        fns = [(name, obj)] if inspect.isfunction(obj) else []
+        if inspect.isclass(obj):
+            assert obj.__doc__, f"{module}.{name} has no docstring"
+            fns += [
+                (f"{name}.{m}", f)
+                for m, f in vars(obj).items()
+                if inspect.isfunction(f) and (not m.startswith("_") or m == "__init__")
+            ]
+        for qual, fn in fns:
+            if not qual.endswith("__init__"):
+                assert fn.__doc__, f"{module}.{qual} has no docstring"
+            kinds = {p.kind for p in inspect.signature(fn).parameters.values()}
+            assert inspect.Parameter.VAR_KEYWORD not in kinds, f"{module}.{qual} takes **kwargs"

@@ -37,7 +37,16 @@ from typing import Any
 
 from cobot3d.errors import ConfigError
 
-__all__ = ["SweepResult", "done_keys", "plan", "read_table", "run_sweep"]
+__all__ = [
+    "SweepResult",
+    "chunk_size",
+    "dask_client",
+    "done_keys",
+    "plan",
+    "read_table",
+    "run_sweep",
+    "write_table",
+]
 
 PARTS = "parts"
 TABLE = "runs.parquet"
