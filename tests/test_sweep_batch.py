@@ -41,36 +41,54 @@ def _variants(n: int, seed: int = 0) -> list[dict[str, object]]:
     ]
 
 
+def _scalar_run(over: dict[str, object]) -> tuple[np.ndarray, np.ndarray, dict, float]:
+    """One variant by the scalar cycle (in a worker process): positions, guide error,
+    metrics, wall time."""
+    sc = load_run("thesis-6.3", over)
+    result = simulate(sc.simulation, meta=sc.meta)
+    log = result.log
+    metrics = flatten(run_metrics(log, sc.simulation.path, sc.thesis))
+    return log["position_true_m"], log["guide_error_m"], metrics, result.wall_time
+
+
 def test_batched_engine_equals_the_scalar_cycle_over_whole_thesis_runs():
-    scenarios = [load_run("thesis-6.3", v) for v in _variants(N_RUNS)]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    variants = _variants(N_RUNS)
+    scenarios = [load_run("thesis-6.3", v) for v in variants]
     setups = [prepare(sc.simulation) for sc in scenarios]
     assert all(s.why is None for s in setups)
-    out = run_batch(setups, keep_positions=True)
-    assert out.flagged == [None] * N_RUNS
-    assert out.steps == 16000
-    worst = 0.0
-    for i, sc in enumerate(scenarios):
-        result = simulate(sc.simulation, meta=sc.meta)
-        log = result.log
-        pos = log["position_true_m"]
-        err = float(np.max(np.abs(pos - out.positions[:, i, :])))
-        worst = max(worst, err)
-        assert err <= 1e-9, f"run {i}: positions differ by {err:.3g} m"
-        ge = float(np.max(np.abs(log["guide_error_m"] - out.guide_error_m[:, i])))
-        assert ge <= 1e-9, f"run {i}: guide error differs by {ge:.3g} m"
-        if i < 3:  # the metrics, as reproduce computes them, against the batch's
-            scalar = flatten(run_metrics(log, sc.simulation.path, sc.thesis))
-            batch = flatten(_batch_metrics(sc, out, i, result.wall_time))
-            for key, want in scalar.items():
-                if key in ("wall_time_s", "realtime_factor"):
-                    continue
-                got = batch[key]
-                if isinstance(want, float) and math.isfinite(want):
-                    assert got == pytest.approx(want, rel=1e-9, abs=1e-9), key
-                else:
-                    assert got == want, key
-            assert set(batch) == set(scalar)
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        scalar_runs = pool.map(_scalar_run, variants)  # while the batch runs here
+        out = run_batch(setups, keep_positions=True)
+        assert out.flagged == [None] * N_RUNS
+        assert out.steps == 16000
+        worst = 0.0
+        for i, (pos, guide, scalar, wall) in enumerate(scalar_runs):
+            _check_run(i, scenarios[i], out, pos, guide, scalar, wall)
+            worst = max(worst, float(np.max(np.abs(pos - out.positions[:, i, :]))))
     assert worst <= 1e-9
+
+
+def _check_run(i, sc, out, pos, guide, scalar, wall):
+    """Run ``i``: the batch's positions and guide error against the scalar cycle's, and
+    (the first three) its metrics."""
+    err = float(np.max(np.abs(pos - out.positions[:, i, :])))
+    assert err <= 1e-9, f"run {i}: positions differ by {err:.3g} m"
+    ge = float(np.max(np.abs(guide - out.guide_error_m[:, i])))
+    assert ge <= 1e-9, f"run {i}: guide error differs by {ge:.3g} m"
+    if i < 3:  # the metrics, as reproduce computes them, against the batch's
+        batch = flatten(_batch_metrics(sc, out, i, wall))
+        for key, want in scalar.items():
+            if key in ("wall_time_s", "realtime_factor"):
+                continue
+            got = batch[key]
+            if isinstance(want, float) and math.isfinite(want):
+                assert got == pytest.approx(want, rel=1e-9, abs=1e-9), key
+            else:
+                assert got == want, key
+        assert set(batch) == set(scalar)
 
 
 def test_allowed_motion_twin_equals_the_scalar_core():
