@@ -64,6 +64,8 @@ def test_latin_hypercube_puts_one_run_in_each_stratum_of_each_parameter(tmp_path
         ("[vary]\nplant.slip = {grid = [1], uniform = [0, 1]}", r"exactly one of grid, uniform"),
         ("colour = 1\n[vary]\nplant.slip = {grid = [0.1]}", r"colour: unknown key"),
         ("[set]\nplant.slip = 0.1\n[vary]\nplant.slip = {grid = [0.1]}", r"both in \[set\]"),
+        ("[vary]\nplant.slip = {grid = [0.1]}\n[report]\nband = [0, 20]", r"report\.band: unknown"),
+        ("[vary]\nplant.slip = {grid = [0.1]}\n[report]\nband_mm = 20", r"must be \[lo, hi\]"),
     ],
 )
 def test_a_bad_sweep_file_is_one_line_naming_the_key(tmp_path, body, match):

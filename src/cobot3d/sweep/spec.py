@@ -48,6 +48,7 @@ __all__ = ["Param", "SweepSpec", "load_sweep", "sweep_dir"]
 
 _KINDS = ("grid", "uniform", "loguniform")
 _TOP = {"name", "title", "base", "design", "samples", "seed", "set", "vary", "report"}
+_REPORT = {"metric", "band_mm", "heading", "question", "metrics"}
 
 
 @dataclass(frozen=True)
@@ -247,6 +248,27 @@ def load_sweep(source: str | Path) -> SweepSpec:
     for table in ("set", "vary", "report"):
         if table in data and not isinstance(data[table], dict):
             raise ConfigError(f"{where(table)}: {table}: must be a table", table)
+    report = dict(data.get("report", {}))
+    unknown_r = sorted(set(report) - _REPORT)
+    if unknown_r:
+        k = unknown_r[0]
+        raise ConfigError(
+            f"{where('report.' + k)}: report.{k}: unknown key (allowed in [report]: "
+            f"{', '.join(sorted(_REPORT))})",
+            f"report.{k}",
+        )
+    band = report.get("band_mm")
+    if band is not None and not (
+        isinstance(band, list) and len(band) == 2 and all(_number(x) for x in band)
+    ):
+        raise ConfigError(f"{where('report.band_mm')}: report.band_mm = {band!r}: must be [lo, hi]")
+    for key in ("metric", "heading", "question"):
+        if key in report and not isinstance(report[key], str):
+            raise ConfigError(f"{where('report.' + key)}: report.{key}: must be a string")
+    if "metrics" in report and not (
+        isinstance(report["metrics"], list) and all(isinstance(m, str) for m in report["metrics"])
+    ):
+        raise ConfigError(f"{where('report.metrics')}: report.metrics: must be a list of names")
     fixed = _flatten(data.get("set", {}))
     vary = _flatten(data.get("vary", {}))
     if not vary:
@@ -270,5 +292,5 @@ def load_sweep(source: str | Path) -> SweepSpec:
         fixed=fixed,
         title=str(data.get("title", "")),
         source=path,
-        report=dict(data.get("report", {})),
+        report=report,
     )
