@@ -69,18 +69,35 @@ def _eta2(p: np.ndarray, m: np.ndarray) -> float:
 
 
 def sensitivity(params: dict[str, np.ndarray], m: np.ndarray) -> list[dict[str, Any]]:
-    """[{param, eta2, spearman, n}] for metric values ``m`` (NaN: no value), by η²."""
+    """[{param, eta2, eta2_rank, spearman, n}] for metric values ``m`` (NaN: no value),
+    by η²; ``eta2_rank``: η² of the metric's ranks (a heavy tail does not dominate it)."""
     out = []
     ok = np.isfinite(m)
     for name, p in params.items():
         sel = ok & np.isfinite(p)
         n = int(sel.sum())
         if n < 3 or np.ptp(p[sel]) == 0 or np.ptp(m[sel]) == 0:
-            out.append({"param": name, "eta2": math.nan, "spearman": math.nan, "n": n})
+            out.append(
+                {
+                    "param": name,
+                    "eta2": math.nan,
+                    "eta2_rank": math.nan,
+                    "spearman": math.nan,
+                    "n": n,
+                }
+            )
             continue
         rp, rm = _ranks(p[sel]), _ranks(m[sel])
         rho = float(np.corrcoef(rp, rm)[0, 1])
-        out.append({"param": name, "eta2": _eta2(p[sel], m[sel]), "spearman": rho, "n": n})
+        out.append(
+            {
+                "param": name,
+                "eta2": _eta2(p[sel], m[sel]),
+                "eta2_rank": _eta2(p[sel], rm),
+                "spearman": rho,
+                "n": n,
+            }
+        )
     return sorted(out, key=lambda r: -r["eta2"] if math.isfinite(r["eta2"]) else 1.0)
 
 
@@ -178,7 +195,8 @@ def write_report(spec: Any, table: Any, out: Path, result: Any = None) -> Path:
         "",
         "η²: the share of the metric's variance explained by the parameter alone (the "
         "correlation ratio over its values or up to 8 equal-count bins of ≥ 20 runs); "
-        "ρ_s: Spearman's rank correlation. Ranked by η² per metric. A parameter with no "
+        "η² of ranks: the same for the metric's ranks (a few large values do not dominate "
+        "it); ρ_s: Spearman's rank correlation. Ranked by η² per metric. A parameter with no "
         f"effect gets η² ≈ (bins − 1) / runs ≈ {max(1, min(8, n // 20) - 1) / max(n, 1):.2f} "
         "here (the noise floor).",
     ]
@@ -193,11 +211,14 @@ def write_report(spec: Any, table: Any, out: Path, result: Any = None) -> Path:
             "",
             f"### `{metric}` ({span})",
             "",
-            "| rank | parameter | η² | ρ_s |",
-            "|---|---|---|---|",
+            "| rank | parameter | η² | η² of ranks | ρ_s |",
+            "|---|---|---|---|---|",
         ]
         for i, r in enumerate(ranking, start=1):
-            lines.append(f"| {i} | `{r['param']}` | {_fmt(r['eta2'])} | {_fmt(r['spearman'])} |")
+            lines.append(
+                f"| {i} | `{r['param']}` | {_fmt(r['eta2'])} | {_fmt(r['eta2_rank'])} | "
+                f"{_fmt(r['spearman'])} |"
+            )
         if fin.size:
             name = metric.replace("/", "_") + ".png"
             try:
