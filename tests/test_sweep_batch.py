@@ -140,3 +140,28 @@ def test_a_run_that_meets_a_stop_is_flagged_and_rerun_by_the_scalar_cycle():
     assert rows[0]["engine"] == "scalar"
     assert rows[0]["engine_note"].startswith("flagged by the batch")
     assert rows[1]["engine"] == "batch"
+
+
+def test_the_joint_rate_cap_and_its_events_match_the_scalar_cycle():
+    # a person who cannot turn the joints faster than 0.25–0.5 rad/s: the cap cuts the
+    # handle's speed on and off (JOINT_LIMIT events "rate" from the truth's contact)
+    overs = [
+        {
+            "run.duration_s": 8.0,
+            "operator.start_s": 1.0,
+            "operator.speed_mm_per_s": 150.0,
+            "plant.joint_rate_max_rad_per_s": cap,
+            "operator.seed": i,
+        }
+        for i, cap in enumerate([0.25, 0.35, 0.5])
+    ]
+    scenarios = [load_run("thesis-6.3", o) for o in overs]
+    out = run_batch([prepare(sc.simulation) for sc in scenarios], keep_positions=True)
+    assert out.flagged == [None] * 3
+    assert all(out.joint_limit_events > 0)
+    for i, sc in enumerate(scenarios):
+        result = simulate(sc.simulation, meta=sc.meta)
+        pos, guide = result.log["position_true_m"], result.log["guide_error_m"]
+        scalar = flatten(run_metrics(result.log, sc.simulation.path, sc.thesis))
+        _check_run(i, sc, out, pos, guide, scalar, result.wall_time)
+        assert scalar["events.JOINT_LIMIT"] == out.joint_limit_events[i]
