@@ -30,12 +30,14 @@ import math
 from collections.abc import Callable
 from typing import NamedTuple
 
-from cobot3d.estimation.encoders import TWO_PI, force_B_from_L2
+from cobot3d.estimation.encoders import TWO_PI, force_B_from_L2_trig
 from cobot3d.params import RobotParams
-from cobot3d.steering.motion import allowed_motion, motion_constants
+from cobot3d.steering.motion import allowed_motion_from_trig, motion_constants
 from cobot3d.types import Estimate, RawSample, Truth, Vec3
 
 __all__ = ["EncoderEstimator", "EstimatorState", "TruthEstimator"]
+
+_new = tuple.__new__  # a NamedTuple without its Python-level __new__ (every period)
 
 
 class EstimatorState(NamedTuple):
@@ -133,24 +135,28 @@ class EncoderEstimator:
         stepped per command also keeps); ``dt`` (the measured period) only when the
         samples carry no usable time."""
         # angles_from_counts, inlined (same arithmetic): this runs every period
-        (c1, c2, c3), (n1, n2, n3), (d1, d2, d3), (o1, o2, o3) = (
+        (k1, k2, k3), (n1, n2, n3), (d1, d2, d3), (o1, o2, o3) = (
             sample.joint_counts,
             self._jq,
             self._jd,
             self._jo,
         )
-        t1, t2, t3 = d1 * (c1 - o1) * n1, d2 * (c2 - o2) * n2, d3 * (c3 - o3) * n3
+        t1, t2, t3 = d1 * (k1 - o1) * n1, d2 * (k2 - o2) * n2, d3 * (k3 - o3) * n3
         theta = (t1, t2, t3)
-        (c1, c2, c3), (n1, n2, n3), (d1, d2, d3), (o1, o2, o3) = (
+        (k1, k2, k3), (n1, n2, n3), (d1, d2, d3), (o1, o2, o3) = (
             sample.steering_counts,
             self._sq,
             self._sd,
             self._so,
         )
-        phi = (d1 * (c1 - o1) * n1, d2 * (c2 - o2) * n2, d3 * (c3 - o3) * n3)
+        phi = (d1 * (k1 - o1) * n1, d2 * (k2 - o2) * n2, d3 * (k3 - o3) * n3)
+        # θ's trigonometry, once: FK (4.5), the allowed motion and R_BL2 all use it
+        sin, cos = math.sin, math.cos
+        s1, c1, s2, c2 = sin(t1), cos(t1), sin(t2), cos(t2)
+        s23, c23 = sin(t2 + t3), cos(t2 + t3)
         L1, L2 = self.L1, self.L2
-        w = L2 * math.sin(t2 + t3) + L1 * math.cos(t2)
-        R = (L2 * math.cos(t2 + t3) - L1 * math.sin(t2), math.sin(t1) * w, math.cos(t1) * w)
+        w = L2 * s23 + L1 * c2
+        R = (L2 * c23 - L1 * s2, s1 * w, c1 * w)
         prev = state.position
         vx, vy, vz = state.velocity
         dts = sample.t - state.t
@@ -165,7 +171,7 @@ class EncoderEstimator:
             vx += a * ((R[0] - prev[0]) / dt - vx)
             vy += a * ((R[1] - prev[1]) / dt - vy)
             vz += a * ((R[2] - prev[2]) / dt - vz)
-        m = allowed_motion(self._k, t1, t2, t3, phi[0], phi[1], phi[2])
+        m = allowed_motion_from_trig(self._k, s1, c1, s2, c2, s23, c23, *phi)
         tangent = state.tangent
         speed = 0.0
         vn = math.sqrt(vx * vx + vy * vy + vz * vz)
@@ -181,7 +187,7 @@ class EncoderEstimator:
         fs = sample.force_L2
         fx, fy, fz = fs[0] - tx, fs[1] - ty, fs[2] - tz
         force = (
-            force_B_from_L2(theta, (fx, fy, fz))
+            force_B_from_L2_trig(s1, c1, s23, c23, (fx, fy, fz))
             if fx != 0.0 or fy != 0.0 or fz != 0.0
             else (0.0, 0.0, 0.0)
         )
@@ -194,10 +200,11 @@ class EncoderEstimator:
                     pf[1] + fa * (force[1] - pf[1]),
                     pf[2] + fa * (force[2] - pf[2]),
                 )
-            est = Estimate(sample.t, theta, R, phi, tangent, speed, moving, force, m.sigma, -m.det)
-            return EstimatorState(R, (vx, vy, vz), tangent, sample.t, force), est
-        est = Estimate(sample.t, theta, R, phi, tangent, speed, moving, force, m.sigma, -m.det)
-        return EstimatorState(R, (vx, vy, vz), tangent, sample.t), est
+        est = _new(
+            Estimate, (sample.t, theta, R, phi, tangent, speed, moving, force, m.sigma, -m.det)
+        )
+        kept = force if fa else None  # the filtered force, for the next period's filter
+        return _new(EstimatorState, (R, (vx, vy, vz), tangent, sample.t, kept)), est
 
 
 class TruthEstimator:

@@ -27,6 +27,7 @@ __all__ = ["MotorState", "SteeringMotors"]
 
 Vec3 = tuple[float, float, float]
 _HALF_PI = 0.5 * math.pi
+_new = tuple.__new__  # a NamedTuple without its Python-level __new__ (every step)
 
 
 def _wrap_half_pi(e: float) -> float:
@@ -119,7 +120,7 @@ class SteeringMotors:
         rates, the position loop closed on ``measured``. Never returns NaN: a non-finite
         command holds the motors (velocity 0)."""
         if self.ideal:
-            return MotorState(command, feedforward)
+            return _new(MotorState, (command, feedforward))
         tau = self.tau
         alpha = 1.0 - math.exp(-dt / tau) if tau > 0 else 1.0
         dv_max, vmax, kp = self.accel_max * dt, self.rate_max, self.kp
@@ -149,7 +150,5 @@ class SteeringMotors:
         vc = 0.0 if not isfinite(vc) else (vmax if vc > vmax else (-vmax if vc < -vmax else vc))
         d = alpha * (vc - v3)
         d3 = dv_max if d > dv_max else (-dv_max if d < -dv_max else d)
-        return MotorState(
-            (a1 + (v1 + 0.5 * d1) * dt, a2 + (v2 + 0.5 * d2) * dt, a3 + (v3 + 0.5 * d3) * dt),
-            (v1 + d1, v2 + d2, v3 + d3),
-        )
+        angle = (a1 + (v1 + 0.5 * d1) * dt, a2 + (v2 + 0.5 * d2) * dt, a3 + (v3 + 0.5 * d3) * dt)
+        return _new(MotorState, (angle, (v1 + d1, v2 + d2, v3 + d3)))

@@ -47,7 +47,7 @@ from typing import NamedTuple
 
 from cobot3d.kinematics.reach import Reach, branch_of
 from cobot3d.params import RobotParams
-from cobot3d.steering.motion import allowed_motion, motion_constants
+from cobot3d.steering.motion import allowed_motion_from_trig, motion_constants
 from cobot3d.types import Contact
 
 __all__ = ["ArmStep", "KinematicCobot", "PlantStep"]
@@ -162,11 +162,15 @@ class KinematicCobot:
         slips the handle when ``slip`` > 0), the arm on elbow ``branch`` (±1; 0: the
         branch of ``theta``). Module docstring: the rate cap and the stops."""
         t1, t2, t3 = theta
-        m = allowed_motion(self._k, t1, t2, t3, phi[0], phi[1], phi[2])
+        # θ's trigonometry, once: the allowed motion (J_B, J_R) and the slip's J_J use it
+        sin, cos = math.sin, math.cos
+        s1, c1, s2, c2 = sin(t1), cos(t1), sin(t2), cos(t2)
+        s23, c23 = sin(t2 + t3), cos(t2 + t3)
+        m = allowed_motion_from_trig(self._k, s1, c1, s2, c2, s23, c23, phi[0], phi[1], phi[2])
         det, sigma = m.det, m.sigma
         if m.singular:
             return ArmStep(theta, direction, 0.0, -det, sigma, True, 0)
-        q1, q2, q3, vx, vy, vz, nv = m.q1, m.q2, m.q3, m.vx, m.vy, m.vz, m.nv
+        q1, q2, q3, vx, vy, vz, nv = m[:7]  # θ′, J_R θ′ and its norm
         if vx * direction[0] + vy * direction[1] + vz * direction[2] < 0:
             nv = -nv
         tangent = (vx / nv, vy / nv, vz / nv)
@@ -185,9 +189,7 @@ class KinematicCobot:
                 g * (lz - a * tangent[2]),
             )
             # θ += J_J (slip displacement), J_J in the arm frame (4.7)
-            s1, c1, s2, c2 = math.sin(t1), math.cos(t1), math.sin(t2), math.cos(t2)
-            s23, c23 = math.sin(t2 + t3), math.cos(t2 + t3)
-            L1, L2 = self.params.L1, self.params.L2
+            L1, L2 = self._L1, self._L2
             x = L2 * c23 - L1 * s2
             w = L2 * s23 + L1 * c2
             sw = s1 * sy + c1 * sz

@@ -155,14 +155,14 @@ class _PlantBase:
         )
         fx, fy, fz = x.force
         if fx == 0.0 and fy == 0.0 and fz == 0.0:
-            return RawSample(t, seq, joints, steer, tare, 0)
+            return _new(RawSample, (t, seq, joints, steer, tare, 0))
         (a, b, c), (d, e, f), (g, hh, i) = R_BL2(x.theta)
         F_L2 = (  # R_BL2ᵀ F_B
             a * fx + d * fy + g * fz + tare[0],
             b * fx + e * fy + hh * fz + tare[1],
             c * fx + f * fy + i * fz + tare[2],
         )
-        return RawSample(t, seq, joints, steer, F_L2, 0)
+        return _new(RawSample, (t, seq, joints, steer, F_L2, 0))
 
     def truth(self, x: PlantState) -> Truth:
         """The true state, for the log: the direction of travel tangent × sign(speed)
@@ -173,18 +173,22 @@ class _PlantBase:
             tangent: Vec3 = (-tx, -ty, -tz)
         else:
             tangent = x.tangent
-        return Truth(
-            x.theta,
-            self.position(x.theta),
-            x.motors.angle,
-            tangent,
-            abs(v),
-            x.sigma,
-            x.force,
-            x.push,
-            x.stopped,
-            x.contact,
-            x.branch or branch_of(x.theta[2]),
+        theta = x.theta
+        return _new(
+            Truth,
+            (
+                theta,
+                self.position(theta),
+                x.motors.angle,
+                tangent,
+                abs(v),
+                x.sigma,
+                x.force,
+                x.push,
+                x.stopped,
+                x.contact,
+                x.branch or branch_of(theta[2]),
+            ),
         )
 
 

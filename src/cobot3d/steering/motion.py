@@ -8,6 +8,10 @@ along θ′ = J_B⁻¹ ω̂ (closed form of the inverse of 4.19) and the handle 
 Ṙ = J_R θ′ (4.7). Also returned: det N (= −δ for the thesis's layout, 5.12) and
 σ ≈ σ_min(N) estimated as |det N| / max |d_i × d_j| — the d_i × d_j are the columns of
 adj(N)ᵀ, so σ_min ≤ σ ≤ √3 σ_min.
+
+:func:`allowed_motion_from_trig` is the same core given θ's trigonometry (sin/cos of θ1,
+θ2 and θ2 + θ3, the terms of FK (4.5) and of J_B, J_R): the per-period callers that also
+need FK or R_BL2 of the same θ (the estimator, the plant) compute it once and share it.
 """
 
 from __future__ import annotations
@@ -17,7 +21,9 @@ from typing import NamedTuple
 
 from cobot3d.params import RobotParams
 
-__all__ = ["AllowedMotion", "allowed_motion", "motion_constants"]
+__all__ = ["AllowedMotion", "allowed_motion", "allowed_motion_from_trig", "motion_constants"]
+
+_new = tuple.__new__  # a NamedTuple without its Python-level __new__ (twice a period)
 
 
 class AllowedMotion(NamedTuple):
@@ -47,14 +53,36 @@ def allowed_motion(
     k: tuple[float, ...], t1: float, t2: float, t3: float, p1: float, p2: float, p3: float
 ) -> AllowedMotion:
     """The allowed motion at joint angles θ with the wheels at φ (module docstring)."""
+    sin, cos = math.sin, math.cos
+    return allowed_motion_from_trig(
+        k, sin(t1), cos(t1), sin(t2), cos(t2), sin(t2 + t3), cos(t2 + t3), p1, p2, p3
+    )
+
+
+def allowed_motion_from_trig(
+    k: tuple[float, ...],
+    s1: float,
+    c1: float,
+    s2: float,
+    c2: float,
+    s23: float,
+    c23: float,
+    p1: float,
+    p2: float,
+    p3: float,
+) -> AllowedMotion:
+    """:func:`allowed_motion` with θ given by its trigonometry: s1, c1 = sin, cos θ1;
+    s2, c2 = sin, cos θ2; s23, c23 = sin, cos (θ2 + θ3)."""
     (L1, L2, rho, a1, a2, a3, b1, b2, b3, e1, e2, e3, f1, f2, f3, g1, g2, g3, h1, h2, h3) = k
     cos, sin = math.cos, math.sin
+    # the rows d_i = cos φ_i x_i + sin φ_i y_i of N (5.3–5.5)
     c, s = cos(p1), sin(p1)
     u1, u2, u3 = c * a1 + s * b1, c * a2 + s * b2, c * a3 + s * b3
     c, s = cos(p2), sin(p2)
     v1, v2, v3 = c * e1 + s * f1, c * e2 + s * f2, c * e3 + s * f3
     c, s = cos(p3), sin(p3)
     r1, r2, r3 = c * g1 + s * h1, c * g2 + s * h2, c * g3 + s * h3
+    # the pairwise cross products (the columns of adj(N)ᵀ); the largest gives the axis ω̂
     x12, y12, z12 = u2 * v3 - u3 * v2, u3 * v1 - u1 * v3, u1 * v2 - u2 * v1
     x23, y23, z23 = v2 * r3 - v3 * r2, v3 * r1 - v1 * r3, v1 * r2 - v2 * r1
     x31, y31, z31 = r2 * u3 - r3 * u2, r3 * u1 - r1 * u3, r1 * u2 - r2 * u1
@@ -71,13 +99,13 @@ def allowed_motion(
     w1, w2, w3 = w1 / n, w2 / n, w3 / n
     det = u1 * x23 + u2 * y23 + u3 * z23  # d1·(d2×d3)
     sigma = abs(det) / n
-    s1, c1, s2, c2 = sin(t1), cos(t1), sin(t2), cos(t2)
     if abs(c2) < 1e-6:
-        return AllowedMotion(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, det, sigma, True)
+        return _new(AllowedMotion, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, det, sigma, True))
+    # θ′ = J_B⁻¹ ω̂ (the inverse of 4.19 in closed form)
     q2 = -(c1 * w2 - s1 * w3)
     q3 = -(s1 * w2 + c1 * w3) / (rho * c2)
     q1 = -w1 + rho * s2 * q3
-    s23, c23 = sin(t2 + t3), cos(t2 + t3)
+    # Ṙ = J_R θ′ (4.7) in the arm frame (e_x, e_w, e_1), then in {B}
     x = L2 * c23 - L1 * s2
     w = L2 * s23 + L1 * c2
     vx = -w * q2 - L2 * s23 * q3
@@ -87,5 +115,5 @@ def allowed_motion(
     vz = c1 * vw - s1 * vl
     nv = math.sqrt(vx * vx + vy * vy + vz * vz)
     if nv < 1e-12:
-        return AllowedMotion(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, det, sigma, True)
-    return AllowedMotion(q1, q2, q3, vx, vy, vz, nv, det, sigma, False)
+        return _new(AllowedMotion, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, det, sigma, True))
+    return _new(AllowedMotion, (q1, q2, q3, vx, vy, vz, nv, det, sigma, False))
