@@ -296,3 +296,13 @@ def test_the_robot_files_steering_limits_are_the_default(tmp_path):
     assert sim.robot.params.steering_rate_max == 5.0
     over = load_scenario(tmp_path / "s.toml", {"actuators.rate_max_rad_per_s": 9.0}).simulation
     assert over.motors.rate_max == 9.0 and over.motors.accel_max == 123.0
+
+
+def test_set_reaches_the_robot_file(tmp_path):
+    """`--set robot.<section>.<key>` overrides the robot file the scenario names,
+    validated as the robot file (the error names the file and the --set)."""
+    sc = load_scenario("thesis-6.3", {"robot.geometry.rho": 1.2})
+    assert sc.simulation.robot.params.rho == 1.2
+    assert "rho = 1.2" in sc.robot_toml
+    with pytest.raises(ConfigError, match=r"prototype.toml \(--set robot.geometry.rho\).*rho"):
+        load_scenario("thesis-6.3", {"robot.geometry.rho": -1.0})

@@ -8,9 +8,11 @@ line where the key is written, the value and the rule.
 
 from __future__ import annotations
 
+import json
 import math
 import re
 import tomllib
+from importlib import resources
 from pathlib import Path
 from types import UnionType
 from typing import Annotated, Any, TypeVar, Union, get_args, get_origin
@@ -596,3 +598,75 @@ def _check_contacts(path: Path, text: str, cvt: _Cvt) -> None:
     which = ", ".join(f"R{m}" for m in names)
     hint = f"one of {which} is turned" if len(names) == 2 else f"at least two of {which} are turned"
     raise ConfigError(f"{where}: cvt: contact directions {pairs}: {rule} ({hint})", keys[0])
+
+
+# --- robot-file overrides (`--set robot.<section>.<key>`) --------------------------
+
+
+def robot_file_of(scenario_path: Path, robot: Any) -> Path:
+    """The robot file a scenario's ``robot`` names (relative to the scenario's folder;
+    ``"prototype"``: the shipped prototype's)."""
+    if robot == "prototype" or robot is None:
+        return Path(str(resources.files("cobot3d") / "robots" / "prototype.toml"))
+    p = Path(str(robot))
+    return p if p.is_absolute() else scenario_path.parent / p
+
+
+def robot_mapping(
+    scenario_path: Path, data: dict[str, Any], robot_over: dict[str, Any]
+) -> tuple[Path, dict[str, Any]]:
+    """(the robot file the scenario ``data`` names, its mapping with ``robot_over`` set)."""
+    rpath = robot_file_of(scenario_path, data.get("robot", "prototype"))
+    if not rpath.is_file():
+        raise ConfigError(f"{scenario_path}: robot = {data.get('robot')!r}: no robot file {rpath}")
+    rdata = read_toml(rpath)[0]
+    if robot_over:
+        try:
+            rdata = apply_overrides(rdata, robot_over)
+        except ConfigError as exc:
+            raise ConfigError(str(exc).replace("--set ", "--set robot."), exc.key) from None
+    return rpath, rdata
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    raise ConfigError(f"cannot write {v!r} as a TOML value")
+
+
+def _key(k: str) -> str:
+    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k)
+
+
+def toml_text(data: dict[str, Any]) -> str:
+    """A TOML text of ``data`` (values, then one ``[table]`` per nested table)."""
+    lines: list[str] = []
+    tables: list[tuple[str, dict[str, Any]]] = []
+
+    def walk(prefix: str, node: dict[str, Any]) -> None:
+        own = [(k, v) for k, v in node.items() if not isinstance(v, dict)]
+        if prefix:
+            lines.append(f"[{prefix}]")
+        for k, v in own:
+            lines.append(f"{_key(k)} = {_value(v)}")
+        for k, v in node.items():
+            if isinstance(v, dict):
+                tables.append((f"{prefix}.{_key(k)}" if prefix else _key(k), v))
+        while tables:
+            name, sub = tables.pop(0)
+            walk(name, sub)
+
+    walk("", data)
+    return "\n".join(lines) + "\n"

@@ -19,7 +19,14 @@ from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
-from cobot3d.config import apply_overrides, read_toml, validate_mapping, where_key
+from cobot3d.config import (
+    apply_overrides,
+    read_toml,
+    robot_mapping,
+    toml_text,
+    validate_mapping,
+    where_key,
+)
 from cobot3d.control.laws import Gains, Guidance
 from cobot3d.control.modes import ModeSpec
 from cobot3d.errors import Cobot3dError, ConfigError
@@ -437,9 +444,32 @@ def load_scenario(
             )
     data, text = read_toml(path)
     overrides = overrides or {}
-    if overrides:
-        data = apply_overrides(data, overrides)
-    return _build(path, text, data, frozenset(overrides), require_push, strict)
+    robot_over = {k[6:]: v for k, v in overrides.items() if k.startswith("robot.")}
+    scenario_over = {k: v for k, v in overrides.items() if not k.startswith("robot.")}
+    if scenario_over:
+        data = apply_overrides(data, scenario_over)
+    if not robot_over:
+        return _build(path, text, data, frozenset(overrides), require_push, strict)
+    # ``robot.<section>.<key>``: the robot file the scenario names, with those set,
+    # validated as a robot file (its errors name the file and the --set)
+    import tempfile
+
+    rpath, rdata = robot_mapping(path, data, robot_over)
+    fd, name = tempfile.mkstemp(suffix=".toml", prefix="cobot3d-robot-")
+    try:
+        with open(fd, "w", encoding="utf-8") as f:
+            f.write(toml_text(rdata))
+        try:
+            sc = _build(
+                path, text, {**data, "robot": name}, frozenset(overrides), require_push, strict
+            )
+        except ConfigError as exc:
+            keys = ", ".join(f"robot.{k}" for k in robot_over)
+            raise ConfigError(str(exc).replace(name, f"{rpath} (--set {keys})"), exc.key) from None
+    finally:
+        FilePath(name).unlink(missing_ok=True)
+    sc.resolved["robot"] = str(rpath.resolve())  # its overridden text: sc.robot_toml
+    return sc
 
 
 def scenario_from_dict(

@@ -17,14 +17,10 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-import math
-import os
-import tempfile
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from cobot3d.config import apply_overrides, read_toml
+from cobot3d.config import apply_overrides, read_toml, robot_mapping, toml_text
 from cobot3d.errors import ConfigError
 
 __all__ = [
@@ -88,75 +84,6 @@ def _read_cached(path: str, size: int, mtime: int) -> dict[str, Any]:
     return read_toml(path)[0]
 
 
-def _robot_file(scenario_path: Path, robot: Any) -> Path:
-    if robot == "prototype" or robot is None:
-        return Path(str(resources.files("cobot3d") / "robots" / "prototype.toml"))
-    p = Path(str(robot))
-    return p if p.is_absolute() else scenario_path.parent / p
-
-
-def robot_mapping(
-    scenario_path: Path, data: dict[str, Any], robot_over: dict[str, Any]
-) -> tuple[Path, dict[str, Any]]:
-    """(the robot file the scenario ``data`` names, its mapping with ``robot_over`` set)."""
-    rpath = _robot_file(scenario_path, data.get("robot", "prototype"))
-    if not rpath.is_file():
-        raise ConfigError(f"{scenario_path}: robot = {data.get('robot')!r}: no robot file {rpath}")
-    rdata = _read(rpath)
-    if robot_over:
-        try:
-            rdata = apply_overrides(rdata, robot_over)
-        except ConfigError as exc:
-            raise ConfigError(str(exc).replace("--set ", "--set robot."), exc.key) from None
-    return rpath, rdata
-
-
-def _value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
-    raise ConfigError(f"cannot write {v!r} as a TOML value")
-
-
-def _key(k: str) -> str:
-    import re
-
-    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k)
-
-
-def toml_text(data: dict[str, Any]) -> str:
-    """A TOML text of ``data`` (values, then one ``[table]`` per nested table)."""
-    lines: list[str] = []
-    tables: list[tuple[str, dict[str, Any]]] = []
-
-    def walk(prefix: str, node: dict[str, Any]) -> None:
-        own = [(k, v) for k, v in node.items() if not isinstance(v, dict)]
-        if prefix:
-            lines.append(f"[{prefix}]")
-        for k, v in own:
-            lines.append(f"{_key(k)} = {_value(v)}")
-        for k, v in node.items():
-            if isinstance(v, dict):
-                tables.append((f"{prefix}.{_key(k)}" if prefix else _key(k), v))
-        while tables:
-            name, sub = tables.pop(0)
-            walk(name, sub)
-
-    walk("", data)
-    return "\n".join(lines) + "\n"
-
-
 def _canonical(x: Any) -> Any:
     if isinstance(x, dict):
         return {str(k): _canonical(v) for k, v in sorted(x.items())}
@@ -185,31 +112,12 @@ def run_key(base: str, overrides: dict[str, Any]) -> str:
 
 
 def load_run(base: str, overrides: dict[str, Any]) -> Any:
-    """The validated :class:`~cobot3d.scenario.Scenario` of one run (module docstring);
+    """The validated :class:`~cobot3d.scenario.Scenario` of one run (module docstring):
+    ``load_scenario`` with its overrides, ``robot.*`` ones included;
     :class:`ConfigError` naming the key for a bad value."""
     from cobot3d.scenario import load_scenario
 
-    scen, robot_over = split_robot_overrides(overrides)
-    if not robot_over:
-        return load_scenario(base, scen, require_push=True)
-    path, data = base_mapping(base)
-    resolved = apply_overrides(data, scen) if scen else data
-    rpath, rdata = robot_mapping(path, resolved, robot_over)
-    text = toml_text(rdata)
-    fd, name = tempfile.mkstemp(suffix=".toml", prefix="cobot3d-robot-")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        keys = ", ".join(f"robot.{k}" for k in robot_over)
-        try:  # the robot file is validated as one (its errors name the file we wrote)
-            sc = load_scenario(base, {**scen, "robot": name}, require_push=True)
-        except ConfigError as exc:
-            msg = str(exc).replace(name, f"{rpath} (--set {keys})")
-            raise ConfigError(msg, exc.key) from None
-    finally:
-        Path(name).unlink(missing_ok=True)
-    sc.resolved["robot"] = str(rpath.resolve())  # its text, overridden: sc.robot_toml
-    return sc
+    return load_scenario(base, overrides, require_push=True)
 
 
 def check_spec(spec: Any) -> None:
