@@ -41,6 +41,11 @@ from cobot3d.types import (
 __all__ = ["ControlCycle", "columns"]
 
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
+# looked up once: an enum member read from its class costs a descriptor call (~50 ns), and
+# the period reads these every time
+_NOT_SAFE = SafeState.NONE
+_ARMED = WatchdogState.ARMED
+_clock = time.perf_counter
 
 
 def columns(with_truth: bool) -> tuple[tuple[str, int], ...]:
@@ -249,7 +254,7 @@ class ControlCycle:
         """Run period ``k`` at controller time ``t`` with measured period ``dt``; return
         False when the run should stop (an open path's end; a link fault; a watchdog trip
         when ``stop_on_trip``) — :attr:`stop_reason` says which."""
-        c0 = time.perf_counter()
+        c0 = _clock()
         io = self.io
         if k == 0 and self._first is not None:
             sample, self._first = self._first, None
@@ -260,17 +265,17 @@ class ControlCycle:
                 return self._link_lost(t, exc)
         truth = self.truth() if self.truth is not None else None
         self._es, est = self.estimator.step(self._es, sample, dt)
-        wd = WatchdogState.ARMED
+        wd = _ARMED
         if self.watchdog is not None:
             why = self.watchdog.check(sample, self.last_applied, est.steering, self.overrun_streak)
-            if why is not None and self.safe == SafeState.NONE:
+            if why is not None and self.safe == _NOT_SAFE:
                 self.recorder.event(t, EventKind.WATCHDOG, why)
                 self.enter_safe_state(SafeState.LOCK, t, why)
                 self.tripped = True
             wd = self.watchdog.state
         self._last_est = est
         ls = self._ls
-        if self.safe == SafeState.NONE:
+        if self.safe == _NOT_SAFE:
             try:
                 ls, cmd = self.law.step(ls, est, dt)
             except (Cobot3dError, ValueError, ArithmeticError) as exc:
@@ -342,7 +347,7 @@ class ControlCycle:
             wd,
             dt,
             lateness,
-            time.perf_counter() - c0,
+            _clock() - c0,
         )
         if truth is not None:
             row += (

@@ -57,6 +57,8 @@ __all__ = [
     "update_path_parameter",
 ]
 
+_new = tuple.__new__  # a NamedTuple without its Python-level __new__ (every cycle)
+
 
 @dataclass(frozen=True, slots=True)
 class Gains:
@@ -453,13 +455,16 @@ class TangentController(_PathFollower):
             v, near, hold = self.guide(meas.theta, v, meas.tangent)
             if hold:
                 return (
-                    TangentState(track.s_p, state.steering, track.error, track, D, near),
-                    Command(state.steering, (0.0, 0.0, 0.0)),
+                    _new(TangentState, (track.s_p, state.steering, track.error, track, D, near, 0)),
+                    _new(Command, (state.steering, (0.0, 0.0, 0.0))),
                 )
         phi = self._steer(t1, t2, t3, v[0], v[1], v[2], p1, p2, p3, 1.0)
         inv = 1.0 / dt
         rates = ((phi[0] - p1) * inv, (phi[1] - p2) * inv, (phi[2] - p3) * inv)
-        return TangentState(track.s_p, phi, track.error, track, D, near), Command(phi, rates)
+        return (
+            _new(TangentState, (track.s_p, phi, track.error, track, D, near, 0)),
+            _new(Command, (phi, rates)),
+        )
 
 
 class GeneralController(_PathFollower):
@@ -550,6 +555,6 @@ class GeneralController(_PathFollower):
         if self.projection:
             phi = project_consistent(phi[0], phi[1], phi[2])
         return (
-            GeneralState(track.s_p, phi, rates, track.error, track, D, near),
-            Command(phi, rates),
+            _new(GeneralState, (track.s_p, phi, rates, track.error, track, D, near, 0)),
+            _new(Command, (phi, rates)),
         )

@@ -40,6 +40,7 @@ from cobot3d.types import (
 __all__ = ["SimRobotIO"]
 
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
+_NOT_SAFE = SafeState.NONE  # looked up once (an enum member read from its class is slow)
 
 
 class SimRobotIO:
@@ -73,6 +74,7 @@ class SimRobotIO:
         self._rmax = p.steering_rate_max
         self._x: Any = None
         self._cycles = 0
+        self._set_timing()
         self._safe = SafeState.NONE
         self._last: SteeringCommand = SteeringCommand(steering0, ZERO3)
         self._homed = False
@@ -84,11 +86,21 @@ class SimRobotIO:
         """Place the arm at the start, wheels at ``steering0``, at rest."""
         self._x = self.plant.initial_state(self.theta0, self.steering0, self.tangent0)
         self._cycles = 0
+        self._set_timing()
         self._safe = SafeState.NONE
         self._last = SteeringCommand(self.steering0, ZERO3)
         self.human.reset()
         if self.force_sensor is not None:
             self.force_sensor.reset()
+
+    def _set_timing(self) -> None:
+        """The period and the physics substeps of ``timing``, read once per run."""
+        t = self.timing
+        self._period, self._substeps, self._h = (
+            t.control_period,
+            t.physics_substeps,
+            t.physics_step,
+        )
 
     def activate(self) -> None:
         """Enable the (simulated) steering drives."""
@@ -114,12 +126,12 @@ class SimRobotIO:
         """The sensors at the current state."""
         x = self._x
         s: RawSample = self.plant.observe(
-            x, self._cycles * self.timing.control_period, self._cycles, self.power_on_counts
+            x, self._cycles * self._period, self._cycles, self.power_on_counts
         )
         fs = self.force_sensor
         if fs is not None:
             s = s._replace(force_L2=fs.read(s.t, s.force_L2))
-        status = 0 if self._safe == SafeState.NONE else int(SampleStatus.SAFE_STATE)
+        status = 0 if self._safe == _NOT_SAFE else int(SampleStatus.SAFE_STATE)
         if not self._homed:
             status |= int(SampleStatus.NOT_HOMED)
         return s._replace(status=status) if status else s
@@ -173,13 +185,13 @@ class SimRobotIO:
         applied = command if self._fast_ok(command) else self._applied(command)
         self._last = applied
         x = self._x
-        t = self._cycles * self.timing.control_period
+        t = self._cycles * self._period
         human: HumanInput = (
             self.human.act(t, self.truth(), x.tangent)
             if self._sees
             else self.human.input(t, x.speed, x.tangent)
         )
-        n, h, step = self.timing.physics_substeps, self.timing.physics_step, self.plant.step
+        n, h, step = self._substeps, self._h, self.plant.step
         if n == 1:
             x = step(x, applied, human, h)
         else:

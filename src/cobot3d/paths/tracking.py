@@ -113,6 +113,7 @@ _FLAT_GT = 1e-12
 _REFINE_TOL = 1e-13
 #: elements per chunk of the (rows × samples) distance matrix in :func:`true_distance`
 _CHUNK_ELEMENTS = 1 << 18
+_new = tuple.__new__  # a NamedTuple without its Python-level __new__ (every cycle)
 
 
 class TrackState(NamedTuple):
@@ -363,7 +364,7 @@ class PathTracker:
             s = path.wrap(s + (x - px) * tx + (y - py) * ty + (z - pz) * tz)
             ev = path.evaluate(s)
             ex, ey, ez = x - ev[0], y - ev[1], z - ev[2]
-            return TrackState(s, math.sqrt(ex * ex + ey * ey + ez * ez), 0, 0), ev
+            return _new(TrackState, (s, math.sqrt(ex * ex + ey * ey + ez * ez), 0, 0)), ev
         s, ev, e2, _ = _descend(path, s, ev, x, y, z)
         reacquired = st.reacquired
         countdown = st.countdown - 1
@@ -377,7 +378,7 @@ class PathTracker:
                 reacquired += 1
                 far = e2 > self._rd2
             countdown = self._far if far else self.check_period
-        return TrackState(s, math.sqrt(e2), reacquired, countdown), ev
+        return _new(TrackState, (s, math.sqrt(e2), reacquired, countdown)), ev
 
     def _global(self, e2: float, x: float, y: float, z: float) -> tuple[float, Eval, float] | None:
         """The global check: (s, Eval, e²) of a candidate closer than the current point
