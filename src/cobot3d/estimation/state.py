@@ -171,13 +171,16 @@ class EncoderEstimator:
             vx += a * ((R[0] - prev[0]) / dt - vx)
             vy += a * ((R[1] - prev[1]) / dt - vy)
             vz += a * ((R[2] - prev[2]) / dt - vz)
-        m = allowed_motion_from_trig(self._k, s1, c1, s2, c2, s23, c23, *phi)
+        # the motion the measured wheels allow: J_R θ′ (its norm an), det N, σ (AllowedMotion)
+        _, _, _, ax, ay, az, an, det, sigma, singular = allowed_motion_from_trig(
+            self._k, s1, c1, s2, c2, s23, c23, *phi
+        )
         tangent = state.tangent
         speed = 0.0
         vn = math.sqrt(vx * vx + vy * vy + vz * vz)
-        moving = vn > self.rest_speed and not m.singular
+        moving = vn > self.rest_speed and not singular
         if moving:
-            ux, uy, uz = m.vx / m.nv, m.vy / m.nv, m.vz / m.nv
+            ux, uy, uz = ax / an, ay / an, az / an
             along = ux * vx + uy * vy + uz * vz
             if along < 0:
                 ux, uy, uz, along = -ux, -uy, -uz, -along
@@ -200,9 +203,7 @@ class EncoderEstimator:
                     pf[1] + fa * (force[1] - pf[1]),
                     pf[2] + fa * (force[2] - pf[2]),
                 )
-        est = _new(
-            Estimate, (sample.t, theta, R, phi, tangent, speed, moving, force, m.sigma, -m.det)
-        )
+        est = _new(Estimate, (sample.t, theta, R, phi, tangent, speed, moving, force, sigma, -det))
         kept = force if fa else None  # the filtered force, for the next period's filter
         return _new(EstimatorState, (R, (vx, vy, vz), tangent, sample.t, kept)), est
 

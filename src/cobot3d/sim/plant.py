@@ -166,11 +166,12 @@ class KinematicCobot:
         sin, cos = math.sin, math.cos
         s1, c1, s2, c2 = sin(t1), cos(t1), sin(t2), cos(t2)
         s23, c23 = sin(t2 + t3), cos(t2 + t3)
-        m = allowed_motion_from_trig(self._k, s1, c1, s2, c2, s23, c23, phi[0], phi[1], phi[2])
-        det, sigma = m.det, m.sigma
-        if m.singular:
-            return ArmStep(theta, direction, 0.0, -det, sigma, True, 0)
-        q1, q2, q3, vx, vy, vz, nv = m[:7]  # θ′, J_R θ′ and its norm
+        # θ′, J_R θ′ (its norm nv), det N, σ: the fields of AllowedMotion
+        q1, q2, q3, vx, vy, vz, nv, det, sigma, singular = allowed_motion_from_trig(
+            self._k, s1, c1, s2, c2, s23, c23, phi[0], phi[1], phi[2]
+        )
+        if singular:
+            return _new(ArmStep, (theta, direction, 0.0, -det, sigma, True, 0))
         if vx * direction[0] + vy * direction[1] + vz * direction[2] < 0:
             nv = -nv
         tangent = (vx / nv, vy / nv, vz / nv)

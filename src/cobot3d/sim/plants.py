@@ -139,19 +139,20 @@ class _PlantBase:
         """Encoder counts of θ and φ (nearest count), the force in link 2's frame + tare."""
         (q1, q2, q3), (d1, d2, d3), (s1, s2, s3), (e1, e2, e3), (o1, o2, o3), tare = self._sensors
         floor = math.floor
-        # counts_from_angles, inlined (same arithmetic): this runs every period
+        # counts_from_angles, inlined (same arithmetic; math.floor returns an int): this
+        # runs every period
         a1, a2, a3 = x.theta
         j1, j2, j3 = joint_offsets
         joints = (
-            j1 + int(floor(d1 * a1 / q1 + 0.5)),
-            j2 + int(floor(d2 * a2 / q2 + 0.5)),
-            j3 + int(floor(d3 * a3 / q3 + 0.5)),
+            j1 + floor(d1 * a1 / q1 + 0.5),
+            j2 + floor(d2 * a2 / q2 + 0.5),
+            j3 + floor(d3 * a3 / q3 + 0.5),
         )
         a1, a2, a3 = x.motors.angle
         steer = (
-            o1 + int(floor(e1 * a1 / s1 + 0.5)),
-            o2 + int(floor(e2 * a2 / s2 + 0.5)),
-            o3 + int(floor(e3 * a3 / s3 + 0.5)),
+            o1 + floor(e1 * a1 / s1 + 0.5),
+            o2 + floor(e2 * a2 / s2 + 0.5),
+            o3 + floor(e3 * a3 / s3 + 0.5),
         )
         fx, fy, fz = x.force
         if fx == 0.0 and fy == 0.0 and fz == 0.0:
