@@ -75,7 +75,7 @@ def allowed_motion_from_trig(
     s2, c2 = sin, cos θ2; s23, c23 = sin, cos (θ2 + θ3)."""
     (L1, L2, rho, a1, a2, a3, b1, b2, b3, e1, e2, e3, f1, f2, f3, g1, g2, g3, h1, h2, h3) = k
     cos, sin = math.cos, math.sin
-    # the rows d_i = cos φ_i x_i + sin φ_i y_i of N (5.3–5.5)
+    # the rows d_i = cos φ_i x_i + sin φ_i y_i of the no-slip matrix N
     c, s = cos(p1), sin(p1)
     u1, u2, u3 = c * a1 + s * b1, c * a2 + s * b2, c * a3 + s * b3
     c, s = cos(p2), sin(p2)
