@@ -57,6 +57,7 @@ __all__ = ["PRESETS", "ArmImpedance", "HumanModel", "Person"]
 
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
 _CHUNK = 4096
+_new = tuple.__new__  # a NamedTuple without its Python-level __new__ (every period)
 #: correlation time of the force noise (s)
 NOISE_TAU = 0.05
 #: the low-pass of the handle's acceleration the hand's mass reacts to (s)
@@ -174,6 +175,7 @@ class HumanModel:
         "_fa",
         "_fb",
         "_i",
+        "_k",
         "_learned",
         "_noise",
         "_prev_v",
@@ -195,6 +197,26 @@ class HumanModel:
         self._fa = math.exp(-period / NOISE_TAU)
         self._fb = person.force_noise * math.sqrt(1.0 - self._fa * self._fa)
         self._delay = max(1, round(person.reaction_delay / period))
+        imp = person.impedance
+        K, B = imp.stiffness, imp.damping
+        # per period: K, B, M, K/B, F_max, the hand's lead (at most what it covers in a
+        # reaction time: a blocked person pushes harder but does not run ahead), the
+        # learning gain, |F_l| max, the acceleration filter's gain, the push's start
+        self._k = (
+            K,
+            B,
+            imp.mass,
+            K / B,
+            person.force_max,
+            min(
+                person.force_max / K,
+                max(person.speed.speed, 0.02) * max(person.reaction_delay, 0.05),
+            ),
+            K / person.learn_time * period,
+            0.5 * person.force_max,
+            period / (ACCEL_TAU + period),
+            person.speed.start,
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -258,14 +280,15 @@ class HumanModel:
     def act(self, t: float, truth: Truth, orientation: Vec3) -> HumanInput:
         """The push for the period starting at ``t``, seeing the handle's truth;
         ``orientation``: the kinematic plant's allowed line (its speed's sign)."""
-        p, dt = self.person, self.period
-        imp = p.impedance
+        dt = self.period
+        K, B, M, kb, fmax, lim, g_learn, lmax, g_acc, start = self._k
         R = truth.position
+        Rx, Ry, Rz = R
         Tx, Ty, Tz = truth.tangent
         s = truth.speed
-        v: Vec3 = (Tx * s, Ty * s, Tz * s)
+        vx, vy, vz = Tx * s, Ty * s, Tz * s
         seen = self._seen
-        seen.append((R, v))
+        seen.append((R, (vx, vy, vz)))
         R_seen, v_seen = seen[0]
         if self._xh is None:
             self._xh = R
@@ -273,75 +296,73 @@ class HumanModel:
         # carried with the handle; a finite difference of the velocity alone is too
         # rough where the wheels turn the allowed direction)
         pv = self._prev_v
-        a = self._acc
+        ax, ay, az = self._acc
         if pv is not None:
-            g = dt / (ACCEL_TAU + dt)
-            a = tuple(a[k] + g * ((v[k] - pv[k]) / dt - a[k]) for k in range(3))
-            self._acc = a
-        self._prev_v = v
+            ax += g_acc * ((vx - pv[0]) / dt - ax)
+            ay += g_acc * ((vy - pv[1]) / dt - ay)
+            az += g_acc * ((vz - pv[2]) / dt - az)
+            self._acc = (ax, ay, az)
+        self._prev_v = (vx, vy, vz)
         n1, n2, n3, m1, m2, m3 = self._normals()
         # the sideways push (OU, ⊥ d) and the force noise (OU)
         ca, cb = self._a, self._b
         sx, sy, sz = self._side
-        self._side = (ca * sx + cb * n1, ca * sy + cb * n2, ca * sz + cb * n3)
+        lx, ly, lz = ca * sx + cb * n1, ca * sy + cb * n2, ca * sz + cb * n3
+        self._side = (lx, ly, lz)
         fa, fb = self._fa, self._fb
         ex, ey, ez = self._noise
-        self._noise = (fa * ex + fb * m1, fa * ey + fb * m2, fa * ez + fb * m3)
-        if t <= p.speed.start:  # holding where the handle was grabbed
-            vr: Vec3 = ZERO3
+        nx, ny, nz = fa * ex + fb * m1, fa * ey + fb * m2, fa * ez + fb * m3
+        self._noise = (nx, ny, nz)
+        holding = t <= start
+        if holding:  # holding where the handle was grabbed
+            wx = wy = wz = 0.0
             lateral = ZERO3
         else:
             d, u = self._wanted(t, R, v_seen, R_seen)
-            lx, ly, lz = self._side
-            k = lx * d[0] + ly * d[1] + lz * d[2]
-            lateral = (lx - k * d[0], ly - k * d[1], lz - k * d[2])
-            wx, wy, wz = d[0] + lateral[0], d[1] + lateral[1], d[2] + lateral[2]
+            d0, d1, d2 = d
+            k = lx * d0 + ly * d1 + lz * d2
+            lateral = (lx - k * d0, ly - k * d1, lz - k * d2)
+            wx, wy, wz = d0 + lateral[0], d1 + lateral[1], d2 + lateral[2]
             wn = math.sqrt(wx * wx + wy * wy + wz * wz)
-            vr = (u * wx / wn, u * wy / wn, u * wz / wn)
-        K, B, M = imp.stiffness, imp.damping, imp.mass
-        # the virtual trajectory, within the arm's stretch of the handle
-        xh = self._xh
-        xh = (xh[0] + vr[0] * dt, xh[1] + vr[1] * dt, xh[2] + vr[2] * dt)
-        ox, oy, oz = xh[0] - R[0], xh[1] - R[1], xh[2] - R[2]
+            wx, wy, wz = u * wx / wn, u * wy / wn, u * wz / wn  # the wanted velocity
+        # the virtual trajectory, within the hand's lead of the handle
+        hx, hy, hz = self._xh
+        hx, hy, hz = hx + wx * dt, hy + wy * dt, hz + wz * dt
+        ox, oy, oz = hx - Rx, hy - Ry, hz - Rz
         off = math.sqrt(ox * ox + oy * oy + oz * oz)
-        # the hand leads the handle by at most what it covers in a reaction time (a
-        # person blocked pushes harder, but does not run ahead of the handle)
-        lim = min(p.force_max / K, max(p.speed.speed, 0.02) * max(p.reaction_delay, 0.05))
         if off > lim:
             f = lim / off
             ox, oy, oz = ox * f, oy * f, oz * f
-            xh = (R[0] + ox, R[1] + oy, R[2] + oz)
-        self._xh = xh
+            hx, hy, hz = Rx + ox, Ry + oy, Rz + oz
+        self._xh = (hx, hy, hz)
         # the learned force: while holding, the whole deflection (the weight carried);
         # while pushing, only its part along the wanted direction (a drag, a slope) — a
         # sideways deflection is the guide's doing, not a load to learn
-        g = K / p.learn_time * dt
-        lf = self._learned
-        if vr is ZERO3:
-            lf = (lf[0] + g * ox, lf[1] + g * oy, lf[2] + g * oz)
+        fx, fy, fz = self._learned
+        if holding:
+            fx, fy, fz = fx + g_learn * ox, fy + g_learn * oy, fz + g_learn * oz
         else:
             ux, uy, uz = self._d
-            k = g * (ox * ux + oy * uy + oz * uz)
-            lf = (lf[0] + k * ux, lf[1] + k * uy, lf[2] + k * uz)
-        ln = math.sqrt(lf[0] ** 2 + lf[1] ** 2 + lf[2] ** 2)
-        lmax = 0.5 * p.force_max
+            k = g_learn * (ox * ux + oy * uy + oz * uz)
+            fx, fy, fz = fx + k * ux, fy + k * uy, fz + k * uz
+        ln = math.sqrt(fx * fx + fy * fy + fz * fz)
         if ln > lmax:
-            lf = (lf[0] * lmax / ln, lf[1] * lmax / ln, lf[2] * lmax / ln)
-        self._learned = lf
-        nx, ny, nz = self._noise
-        F = (
-            K * ox + B * (vr[0] - v[0]) - M * a[0] + lf[0] + nx,
-            K * oy + B * (vr[1] - v[1]) - M * a[1] + lf[1] + ny,
-            K * oz + B * (vr[2] - v[2]) - M * a[2] + lf[2] + nz,
-        )
-        fn = math.sqrt(F[0] ** 2 + F[1] ** 2 + F[2] ** 2)
-        if fn > p.force_max:
-            F = (F[0] * p.force_max / fn, F[1] * p.force_max / fn, F[2] * p.force_max / fn)
+            f = lmax / ln
+            fx, fy, fz = fx * f, fy * f, fz * f
+        self._learned = (fx, fy, fz)
+        Fx = K * ox + B * (wx - vx) - M * ax + fx + nx
+        Fy = K * oy + B * (wy - vy) - M * ay + fy + ny
+        Fz = K * oz + B * (wz - vz) - M * az + fz + nz
+        fn = math.sqrt(Fx * Fx + Fy * Fy + Fz * Fz)
+        if fn > fmax:
+            f = fmax / fn
+            Fx, Fy, Fz = Fx * f, Fy * f, Fz * f
+        F = (Fx, Fy, Fz)
         self._F = F
         # the kinematic plant: the speed along o at which the push along o vanishes
         o1, o2, o3 = orientation
-        push = (vr[0] + K / B * ox) * o1 + (vr[1] + K / B * oy) * o2 + (vr[2] + K / B * oz) * o3
-        return HumanInput(push, lateral, F)
+        push = (wx + kb * ox) * o1 + (wy + kb * oy) * o2 + (wz + kb * oz) * o3
+        return _new(HumanInput, (push, lateral, F))
 
     @property
     def force(self) -> Vec3:
