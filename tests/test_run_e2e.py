@@ -71,6 +71,15 @@ def _periods(stderr: str) -> int:
     return int(m.group(1))
 
 
+def _free_udp_port() -> int:
+    """A UDP port on loopback that was free a moment ago (for a telemetry address)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
 def _stop(proc):
     if proc.poll() is None:
         proc.kill()
@@ -155,12 +164,8 @@ def test_bad_robot_address_is_a_clear_error(tmp_path):
 
 def test_no_plant_listening_is_a_watchdog_stop_not_a_traceback(tmp_path):
     # a free port with nobody behind it
-    import socket
 
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
+    port = _free_udp_port()
     run = _run(
         ["thesis-6.3", "--io", f"udp://127.0.0.1:{port}", "--log", str(tmp_path / "x.arrow")]
     )
@@ -172,14 +177,10 @@ def test_no_plant_listening_is_a_watchdog_stop_not_a_traceback(tmp_path):
 
 
 def test_telemetry_streams_state_and_accepts_a_stop(tmp_path):
-    import socket
 
     from cobot3d.runtime.telemetry import TelemetryClient
 
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
+    port = _free_udp_port()
     log = tmp_path / "run.arrow"
     run = _run(
         [
@@ -225,15 +226,11 @@ def test_a_mode_is_switched_over_the_telemetry_port(tmp_path):
     """`cobot3d run` of a mode schedule: a ``mode`` command on the telemetry port switches
     the running cycle (a MODE event and the mode column); an unknown one is refused in the
     log, and the run goes on."""
-    import socket
 
     from cobot3d.runtime.telemetry import TelemetryClient
     from cobot3d.types import Mode
 
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
+    port = _free_udp_port()
     log = tmp_path / "run.arrow"
     run = _run(
         [
