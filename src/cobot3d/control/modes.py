@@ -28,9 +28,9 @@ within the arm's reachable set (:meth:`~cobot3d.control.laws.Steering.guide`):
 ``at_s``, or when the guide error falls below ``on_guide`` (m), or the force exceeds
 ``force_above`` (N), or the path mode reaches its open path's end) and takes requests at
 run time (:meth:`ModeSwitcher.request`: from Python, and from the runtime's telemetry
-port; a requested entry is not cut short by time triggers already past). After a switch
-each wheel's command moves by at most the steering rate limit × Δt a period until the
-new mode's own command is within that of the last one sent: no jump in the steering.
+port; a requested entry is not cut short by time triggers already past). Each wheel's
+command moves by at most the steering rate limit × Δt a period — at a switch and within
+a mode alike: no jump in the steering.
 
 Pure and scalar like the laws: state in, (state, command) out; floats and small tuples.
 """
@@ -557,14 +557,14 @@ class SwitchState(NamedTuple):
     mode: int  # the active mode's Mode
     entry: int  # the active schedule entry's index
     inner: Any  # the active mode's own state
-    blending: bool  # after a switch, until the new mode's command is reached
+    blending: bool  # the command was held back by the rate limit this period
     since: float  # controller time the entry started (s)
 
 
 @dataclass
 class ModeSwitcher:
     """Runs a schedule of :class:`ModeEntry` (module docstring). ``rate_max``: the
-    steering rate limit (rad/s) the command moves at after a switch; ``path_length``:
+    steering rate limit (rad/s) the command moves at most at (inf: ideal wheels); ``path_length``:
     the open path's length (m) for ``path_end`` triggers (None: a closed path)."""
 
     entries: tuple[ModeEntry, ...]
@@ -582,8 +582,8 @@ class ModeSwitcher:
                     f"modes[{i}]: give exactly one of at_s, on_guide, force_above, path_end "
                     f"(it has {e.triggers})"
                 )
-        if not (math.isfinite(self.rate_max) and self.rate_max > 0):
-            raise ValueError(f"rate_max = {self.rate_max!r}: must be > 0 rad/s")
+        if not (self.rate_max > 0):  # inf: ideal wheels, nothing to hold back
+            raise ValueError(f"rate_max = {self.rate_max!r}: must be > 0 rad/s (inf: no limit)")
 
     # requests from outside the cycle (Python, telemetry) --------------------------------
     def request(self, mode: Mode | int | str) -> int:
@@ -674,8 +674,7 @@ class ModeSwitcher:
 
     def step(self, s: SwitchState, est: Estimate, dt: float) -> tuple[SwitchState, Command]:
         """One period: switch if due (or requested), the active mode's step, the command
-        moved by at most rate_max × dt per wheel while blending after a switch (until the
-        mode's own command is within that of the last one sent)."""
+        moved by at most rate_max × dt per wheel from the last one sent."""
         req = self._request
         if req is not None:
             self._request = None
@@ -684,24 +683,25 @@ class ModeSwitcher:
             s = self.enter(s.entry + 1, est, s.steering, s.s_p, est.t, blending=True)
         m = self.entries[s.entry].mode
         inner, cmd = m.step(s.inner, est, dt)
-        blending = s.blending
-        if blending:
-            step = self.rate_max * dt
-            (p1, p2, p3), (c1, c2, c3) = s.steering, cmd.steering
-            d1, d2, d3 = c1 - p1, c2 - p2, c3 - p3
-            if abs(d1) > step or abs(d2) > step or abs(d3) > step:
-                inv = 1.0 / dt
-                a1 = p1 + max(-step, min(step, d1))
-                a2 = p2 + max(-step, min(step, d2))
-                a3 = p3 + max(-step, min(step, d3))
-                cmd = Command((a1, a2, a3), ((a1 - p1) * inv, (a2 - p2) * inv, (a3 - p3) * inv))
-                # the tangent law and the caster modes pick φ or φ + π nearest their last
-                # command: it is the one sent; the general law integrates its own φ (its
-                # state), which the sent command catches up with
-                if isinstance(inner, ModeState | TangentState) and m.kind != Mode.LOCK:
-                    inner = inner._replace(steering=cmd.steering)
-            else:
-                blending = False
+        # every period, not only after a switch: a mode's own shortcuts (the caster at
+        # rest turns the line at once) must not jump the wheels either — they could not
+        # follow faster than rate_max anyway
+        blending = False
+        step = self.rate_max * dt
+        (p1, p2, p3), (c1, c2, c3) = s.steering, cmd.steering
+        d1, d2, d3 = c1 - p1, c2 - p2, c3 - p3
+        if abs(d1) > step or abs(d2) > step or abs(d3) > step:
+            inv = 1.0 / dt
+            a1 = p1 + max(-step, min(step, d1))
+            a2 = p2 + max(-step, min(step, d2))
+            a3 = p3 + max(-step, min(step, d3))
+            cmd = Command((a1, a2, a3), ((a1 - p1) * inv, (a2 - p2) * inv, (a3 - p3) * inv))
+            # the tangent law and the caster modes pick φ or φ + π nearest their last
+            # command: it is the one sent; the general law integrates its own φ (its
+            # state), which the sent command catches up with
+            if isinstance(inner, ModeState | TangentState) and m.kind != Mode.LOCK:
+                inner = inner._replace(steering=cmd.steering)
+            blending = True  # held back by the rate limit this period
         track = inner.track
         return (
             SwitchState(

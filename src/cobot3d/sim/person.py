@@ -26,8 +26,9 @@ The model (per control period Δt, the person sees the plant's true handle):
   the person holds the arm (against its weight, through F_l).
 
 For the kinematic plant (massless handle, HumanInput.speed its speed along the allowed
-line o), the speed is the one at which the force along o vanishes:
-v·o = v_ref·o + (K / B)(x_h − R)·o; the force sensor then reads the sideways part.
+line o), the speed is the one at which the force along o vanishes,
+v·o = v_ref·o + (K / B)(x_h − R)·o, reached with the hand's time constant M/B; the force
+sensor then reads the sideways part.
 
 Presets (:data:`PRESETS`: ``gentle``, ``firm``, ``careless``). The impedance values lie
 within the ranges measured for the human hand holding a posture and moving: stiffness
@@ -174,11 +175,13 @@ class HumanModel:
         "_delay",
         "_fa",
         "_fb",
+        "_g_push",
         "_i",
         "_k",
         "_learned",
         "_noise",
         "_prev_v",
+        "_push",
         "_rng",
         "_seen",
         "_side",
@@ -217,6 +220,8 @@ class HumanModel:
             period / (ACCEL_TAU + period),
             person.speed.start,
         )
+        tau_m = imp.mass / B
+        self._g_push = period / (tau_m + period)
         self.reset()
 
     def reset(self) -> None:
@@ -230,6 +235,7 @@ class HumanModel:
         self._learned = ZERO3
         self._prev_v: Vec3 | None = None
         self._acc: tuple[float, ...] = ZERO3
+        self._push = 0.0
         self._seen: deque[tuple[Vec3, Vec3]] = deque(maxlen=self._delay)
         self._d = self.direction0
         self._target = 0
@@ -359,9 +365,13 @@ class HumanModel:
             Fx, Fy, Fz = Fx * f, Fy * f, Fz * f
         F = (Fx, Fy, Fz)
         self._F = F
-        # the kinematic plant: the speed along o at which the push along o vanishes
+        # the kinematic plant: the speed along o at which the push along o vanishes,
+        # reached through the hand's mass and damping (time constant M/B): a massless
+        # handle would jump to it when the line turns toward the spring's deflection
         o1, o2, o3 = orientation
         push = (wx + kb * ox) * o1 + (wy + kb * oy) * o2 + (wz + kb * oz) * o3
+        # the speed is signed along o, whose sense the plant keeps continuous
+        self._push = push = self._push + self._g_push * (push - self._push)
         return _new(HumanInput, (push, lateral, F))
 
     @property

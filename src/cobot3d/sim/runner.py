@@ -279,7 +279,13 @@ def build_law(sim: Simulation) -> TangentController | GeneralController | ModeSw
     if not sim.modes:
         return law
     return build_switcher(
-        sim.modes, sim.robot, sim.dt, law, sim.robot.params.steering_rate_max, sim.reach()
+        sim.modes,
+        sim.robot,
+        sim.dt,
+        law,
+        # ideal wheels turn in one period (the thesis's simulations): no rate to respect
+        math.inf if sim.motors.ideal else sim.robot.params.steering_rate_max,
+        sim.reach(),
     )
 
 
