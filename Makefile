@@ -11,11 +11,11 @@ OUT    ?= out
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,plot,mujoco,sweep,view,browser-test]'
+	$(PY) -m pip install --quiet -e '.[dev,plot,mujoco,sweep,numba,view,browser-test]'
 	touch $@
 
 $(BENCH_STAMP): $(STAMP)
-	$(PY) -m pip install --quiet -e '.[dev,plot,mujoco,sweep,view,browser-test,bench]'
+	$(PY) -m pip install --quiet -e '.[dev,plot,mujoco,sweep,numba,view,browser-test,bench]'
 	touch $@
 
 ## demo: set up, then reproduce the thesis's runs (writes $(OUT)/report.md)
