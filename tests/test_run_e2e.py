@@ -267,3 +267,78 @@ def test_a_mode_is_switched_over_the_telemetry_port(tmp_path):
     assert lock.t_s < 3.0
     mode = np.asarray(rl["mode"]).astype(int)
     assert mode[0] == Mode.PATH and mode[-1] == Mode.LOCK
+
+
+def _drag_run(tmp_path, accept: bool):
+    """thesis-6.3 from a point on its circle (the person waits until 30 s); from the
+    telemetry port, a drag to 30 mm ahead along the start tangent for 1.5 s, then let go
+    and stop. Returns (log, the run's error replies, its stderr)."""
+    from cobot3d.runtime.telemetry import TelemetryClient
+
+    port = _free_udp_port()
+    log = tmp_path / "run.arrow"
+    args = [
+        "thesis-6.3",
+        "--io",
+        "sim",
+        "--duration",
+        "40",
+        "--log",
+        str(log),
+        "--telemetry",
+        f"udp://127.0.0.1:{port}",
+        "--set",
+        "start.position_mm=[300, 0, 400]",
+        "--set",
+        "operator.start_s=30",
+        "--set",
+        "run.duration_s=40",
+    ]
+    run = _run([*args, *(["--accept-push"] if accept else [])])
+    errors: list[str] = []
+    try:
+        _wait_rows(log, 300)
+        with TelemetryClient(("127.0.0.1", port)) as client:
+            client.subscribe()
+            t_end = time.monotonic() + 1.5
+            while time.monotonic() < t_end:  # the browser's drag: ~50 updates a second
+                client.push((0.300, 0.030, 0.400))
+                time.sleep(0.02)
+            client.push(None)
+            time.sleep(0.3)
+            client.command("stop")
+            while (msg := client.receive(0.3)) is not None:
+                if msg.get("type") == "error":
+                    errors.append(msg["error"])
+            _, err = run.communicate(timeout=30)
+    finally:
+        _stop(run)
+    assert run.returncode == 0, err
+    return read_log(log), errors, err
+
+
+def test_a_push_over_telemetry_drags_the_handle_along_the_guide(tmp_path):
+    """`cobot3d run --io sim --accept-push`: the telemetry's ``push`` is the person's hand
+    (a spring toward the target, docs/viewer.md). The handle goes along the circle to the
+    guide's point nearest the target and stops there — s* = r atan(30 mm / r) = 29.15 mm
+    for r = 100 mm (the spring's pull along the motion vanishes there; time constant
+    b/k = 0.33 s, so 1.5 s of drag leaves < 1 %) — held on the circle within the servo lag's
+    bound U_max τ = (k · 30 mm / b) · 30 ms = 2.7 mm."""
+    rl, errors, _ = _drag_run(tmp_path, accept=True)
+    assert errors == []
+    assert any("pushes accepted" in e.message for e in rl.events)
+    s = np.asarray(rl["path_parameter_m"])
+    err = np.asarray(rl["guide_error_m"])
+    s_star = 0.1 * np.arctan2(0.03, 0.1)
+    assert abs(s[-1] - s_star) < 2e-3, (s[-1], s_star)
+    assert np.max(np.abs(s)) < s_star + 2e-3  # no overshoot past the nearest point
+    assert np.max(err) < 2.7e-3
+    p = np.asarray(rl["position_true_m"])
+    assert np.linalg.norm(p[-1] - p[0]) > 0.02  # the handle itself moved
+
+
+def test_a_push_is_refused_by_a_run_without_accept_push(tmp_path):
+    rl, errors, _ = _drag_run(tmp_path, accept=False)
+    assert errors and all("--accept-push" in e for e in errors), errors
+    p = np.asarray(rl["position_true_m"])
+    assert np.max(np.linalg.norm(p - p[0], axis=1)) < 1e-6  # the handle stayed at rest

@@ -202,3 +202,76 @@ def test_closed_endpoints_refuse_to_work_and_close_twice():
 def test_rate_must_be_positive():
     with pytest.raises(ConfigError, match="rate_hz"):
         TelemetryPublisher(rate_hz=0.0)
+
+
+# -- push (the browser's drag on a simulated robot) ------------------------------------------
+def _replies(raw, pub, n):
+    replies, deadline = [], time.monotonic() + TIMEOUT
+    commands = []
+    while len(replies) < n and time.monotonic() < deadline:
+        commands += pub.poll_commands(timeout=0.05)
+        with contextlib.suppress(TimeoutError):
+            replies.append(json.loads(raw.recv(65535)))
+    return replies, commands
+
+
+def test_a_push_is_refused_unless_the_owner_accepts_pushes(pub, client):
+    client.push((0.3, 0.0, 0.4))
+    assert pub.poll_commands(timeout=TIMEOUT) == []  # read, answered, not queued
+    reply = client.receive(TIMEOUT)
+    assert reply["type"] == "error"
+    assert reply["error"].startswith("push: this run does not accept pushes")
+
+
+def test_an_accepted_push_carries_its_target_in_metres_and_null_lets_go():
+    with (
+        TelemetryPublisher(("127.0.0.1", 0), accept_push=True) as p,
+        TelemetryClient(p.address) as c,
+    ):
+        c.push((0.3, -0.02, 0.4))
+        c.push(None)
+        commands = []
+        while len(commands) < 2:
+            batch = p.poll_commands(timeout=TIMEOUT)
+            assert batch, "no push arrived"
+            commands += batch
+        me = c.address
+        assert commands[0].kind == "push" and commands[0].sender == me
+        assert commands[0].target == pytest.approx((0.3, -0.02, 0.4), abs=1e-15)
+        assert commands[1] == TelemetryCommand("push", None, me, None)
+        assert [c.receive(TIMEOUT)["cmd"] for _ in range(2)] == ["push", "push"]
+
+
+def test_malformed_push_targets_are_refused_naming_the_field():
+    bad = [
+        {"cmd": "push"},
+        {"cmd": "push", "target_mm": [1, 2]},
+        {"cmd": "push", "target_mm": [1, 2, "3"]},
+        {"cmd": "push", "target_mm": [1, 2, True]},
+        {"cmd": "push", "target_mm": [1, 2, 1e9]},
+        {"cmd": "push", "target_mm": 5},
+    ]
+    datagrams = [json.dumps(b).encode() for b in bad]
+    datagrams.append(b'{"cmd": "push", "target_mm": [NaN, 0, 0]}')  # Python's json reads NaN
+    with (
+        TelemetryPublisher(("127.0.0.1", 0), accept_push=True) as p,
+        socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw,
+    ):
+        raw.bind(("127.0.0.1", 0))
+        raw.settimeout(0.05)
+        for data in datagrams:
+            raw.sendto(data, p.address)
+        replies, commands = _replies(raw, p, len(datagrams))
+    assert commands == []
+    assert len(replies) == len(datagrams)
+    for r in replies:
+        assert r["type"] == "error" and "push target_mm" in r["error"], r
+        assert "[x, y, z] in mm" in r["error"]
+
+
+def test_the_client_sends_pushes_only_through_push():
+    with TelemetryClient(("127.0.0.1", 9)) as c:
+        with pytest.raises(ValueError, match="push: push"):
+            c.command("push")
+        with pytest.raises(ValueError, match="three finite numbers"):
+            c.push((0.0, math.nan, 0.0))

@@ -211,6 +211,30 @@ def test_attach_reads_the_telemetry_of_a_run():
             src.close()
 
 
+def test_attached_drag_updates_are_paced_and_the_let_go_always_goes_out():
+    from cobot3d.runtime.telemetry import TelemetryPublisher
+
+    with TelemetryPublisher(("127.0.0.1", 0), accept_push=True) as pub:
+        src = TelemetrySource(pub.address)
+        src.start()
+        try:
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < 0.2:
+                src.set_target((0.3, 0.0, 0.4))  # a drag's updates, far above 50 a second
+                time.sleep(0.001)
+            elapsed = time.monotonic() - t0
+            assert src.set_target(None)  # let go: never dropped
+            assert not src.set_target(None)  # nothing held: nothing to send
+            got, end = [], time.monotonic() + 2.0
+            while (not got or got[-1].target is not None) and time.monotonic() < end:
+                got += [c for c in pub.poll_commands(0.05) if c.kind == "push"]
+            assert got[-1].target is None
+            assert 2 <= len(got) - 1 <= elapsed / 0.02 + 1
+            assert all(c.target == pytest.approx((0.3, 0.0, 0.4)) for c in got[:-1])
+        finally:
+            src.close()
+
+
 @pytest.fixture(scope="module")
 def log_60s(tmp_path_factory):
     """A 60-s simulated log (thesis-6.3), streamed as the runs stream theirs."""
@@ -259,7 +283,6 @@ def test_frame_from_row():
         ([], "give one of --scenario"),
         (["--log", "a.arrow", "--attach", "udp://127.0.0.1:1"], "--log and --attach"),
         (["--attach", "udp://nohost"], "expected udp://HOST:PORT"),
-        (["--attach", "udp://127.0.0.1:9", "--push"], "pushing a running robot"),
         (["--log", "missing.arrow"], "missing.arrow: no such file"),
         (["--scenario", "nope"], "no scenario named 'nope'"),
         (["--scenario", "thesis-6.3", "--port", "70000"], "--port 70000"),
@@ -406,6 +429,53 @@ def test_attach_to_a_running_cobot3d_run(tmp_path):
         try:
             assert v.step()
             assert v.frame()["t_s"] >= f["t_s"]
+        finally:
+            v.server.stop()
+    finally:
+        src.close()
+        run.terminate()
+        run.wait(timeout=20)
+
+
+def test_attached_with_push_the_drag_moves_the_runs_handle(tmp_path):
+    """`cobot3d view --attach … --push` on `cobot3d run --io sim --accept-push`: the viewer's
+    drag goes out as telemetry ``push`` commands (at most 50 a second) and the run's handle
+    goes along its circle toward the guide's point nearest the target (s* = 29.15 mm for
+    a target 30 mm ahead, see tests/test_run_e2e.py); letting go is sent at once."""
+    pytest.importorskip("viser")
+    from cobot3d import Robot
+    from cobot3d.view.app import Viewer
+
+    port = _free_port(socket.SOCK_DGRAM)
+    run = subprocess.Popen(
+        [
+            *(sys.executable, "-m", "cobot3d", "run", "thesis-6.3", "--io", "sim"),
+            *("--duration", "40", "--log", str(tmp_path / "run.arrow"), "--quiet"),
+            *("--telemetry", f"udp://127.0.0.1:{port}", "--accept-push"),
+            *("--set", "start.position_mm=[300, 0, 400]", "--set", "operator.start_s=30"),
+            *("--set", "run.duration_s=40", "--link-timeout-s", "1.0"),
+            *("--overrun-streak", "100000"),
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    src = TelemetrySource(("127.0.0.1", port))
+    src.start()
+    try:
+        assert _wait(src, lambda f: f.get("t_s", 0) > 0.3, timeout=30.0) is not None
+        v = Viewer(src, Robot.prototype().params, port=_free_port(), push=True)
+        try:
+            t_end = time.monotonic() + 2.0
+            while time.monotonic() < t_end:
+                v.set_drag_target((0.300, 0.030, 0.400))
+                time.sleep(0.005)
+            assert src._pushed == (0.300, 0.030, 0.400)
+            v.set_drag_target(None)
+            assert src._pushed is None  # the let-go went out
+            f = _wait(src, lambda f: f.get("path_parameter_m", 0) > 0.02, timeout=10.0)
+            assert f is not None and f.get("path_parameter_m", 0) > 0.02, f
+            assert f["path_parameter_m"] < 0.1 * math.atan2(0.03, 0.1) + 2e-3
+            assert src.error == ""
         finally:
             v.server.stop()
     finally:

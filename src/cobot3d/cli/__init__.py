@@ -300,13 +300,26 @@ def run(
     overrun_streak: Annotated[
         int, typer.Option(help="Trip after this many overrun periods in a row.")
     ] = 10,
+    accept_push: Annotated[
+        bool,
+        typer.Option(
+            "--accept-push",
+            help="--io sim with --telemetry: telemetry `push` commands (the browser's drag, "
+            "`cobot3d view --attach … --push`) pull the simulated person's hand.",
+        ),
+    ] = False,
     set_: SetOpt = None,
     strict: StrictOpt = False,
 ) -> None:
     """Run the controller at 1 kHz against a robot (exit 3: the watchdog stopped it)."""
     from cobot3d.cli.run import run_robot
 
-    sc = _load(scenario, _overrides(set_), strict)
+    over = _overrides(set_)
+    if accept_push:  # a person drags both ways: guidance that follows (under the user's --set)
+        from cobot3d.view.sources import DRAG_GUIDANCE
+
+        over = {**DRAG_GUIDANCE, **over}
+    sc = _load(scenario, over, strict)
     out = run_robot(
         sc,
         io,
@@ -318,6 +331,7 @@ def run(
         overwrite,
         link_timeout_s=link_timeout_s,
         overrun_streak=overrun_streak,
+        accept_push=accept_push,
     )
     st = out.stats
     if st is not None:

@@ -35,8 +35,13 @@ __all__ = ["RunOutcome", "StatusHook", "run_robot", "serve_plant", "watchdog_con
 #: the command slot shared with the writer process: (estop count, command seq, command
 #: code). The writer writes the code before the seq; the loop reads seq, code, seq and
 #: takes the command only when both seq reads agree (no torn read). An estop only ever
-#: increments its own word, so no later command can hide it.
+#: increments its own word, so no later command can hide it. Then the push (``--accept-push``):
+#: a seqlock word (odd while the writer writes) and the target (x, y, z in m, active 0/1),
+#: read by the loop every ``_PUSH_EVERY`` periods.
 _SLOT = struct.Struct("<QQQ")
+_PUSH = struct.Struct("<Q4d")
+_PUSH_AT = _SLOT.size
+_PUSH_EVERY = 10
 _CODES = {"stop": 1, "rearm": 2, "mode": 3, "estop": 4}
 _WATCHDOG = ("ARMED", "TRIPPED", "DISARMED")
 
@@ -120,9 +125,11 @@ class StatusHook:
         telemetry: tuple[str, int] | None,
         slot_name: str | None,
         quiet: bool = False,
+        accept_push: bool = False,
     ) -> None:
         self.names, self.period, self.telemetry = names, period, telemetry
-        self.slot_name, self.quiet = slot_name, quiet
+        self.slot_name, self.quiet, self.accept_push = slot_name, quiet, accept_push
+        self._push_seq = 0
         self._pub: Any = None
         self._slot: SharedMemory | None = None
         self._t_status = 0.0
@@ -158,7 +165,13 @@ class StatusHook:
 
         if self._pub is None:
             assert self.telemetry is not None
-            self._pub = TelemetryPublisher(self.telemetry, rate_hz=50.0).open()
+            self._pub = TelemetryPublisher(
+                self.telemetry,
+                rate_hz=50.0,
+                accept_push=self.accept_push,
+                push_refusal="this run does not accept pushes (start it with `cobot3d run "
+                "--io sim --telemetry … --accept-push`)",
+            ).open()
             if self.slot_name is not None:
                 self._slot = SharedMemory(self.slot_name)  # the runner unlinks it
         state: dict[str, Any] = {
@@ -172,7 +185,16 @@ class StatusHook:
         buf = None if self._slot is None else self._slot.buf
         for cmd in self._pub.poll_commands():
             code = _CODES.get(cmd.kind, 0)
-            if not code or buf is None:
+            if buf is None:
+                continue
+            if cmd.kind == "push":  # seqlock: odd while writing
+                x, y, z = cmd.target or (0.0, 0.0, 0.0)
+                self._push_seq += 1
+                struct.pack_into("<Q", buf, _PUSH_AT, 2 * self._push_seq - 1)
+                struct.pack_into("<4d", buf, _PUSH_AT + 8, x, y, z, float(cmd.target is not None))
+                struct.pack_into("<Q", buf, _PUSH_AT, 2 * self._push_seq)
+                continue
+            if not code:
                 continue
             if cmd.kind == "mode" and cmd.mode is not None:
                 code |= int(cmd.mode) << 8  # the mode rides above the command's code
@@ -252,6 +274,7 @@ def run_robot(
     overwrite: bool = False,
     link_timeout_s: float = 0.02,
     overrun_streak: int = 10,
+    accept_push: bool = False,
 ) -> RunOutcome:
     """Run ``scenario``'s controller against the robot ``io_url`` (see module doc).
 
@@ -261,7 +284,10 @@ def run_robot(
     each period (they never interrupt a period half-way). A watchdog trip keeps the
     cycle running in LOCK until the wheels are at the lock setting, then stops (exit 3);
     with ``telemetry`` the run stays locked, waiting for ``rearm`` or ``stop`` (exit 3 if
-    it ends locked)."""
+    it ends locked). ``accept_push`` (with ``telemetry`` and the in-process simulated
+    robot only): the telemetry's ``push`` commands drag the handle — the simulated
+    person becomes a :class:`~cobot3d.view.human.DragHuman` whose idle input is the
+    scenario's person (docs/viewer.md)."""
     from cobot3d.errors import ConfigError
     from cobot3d.sim.runner import build_robot_io, start_reference
 
@@ -282,11 +308,24 @@ def run_robot(
 
         check_budget(math.ceil(duration / sim.dt), log_path.parent, "--duration", in_memory=False)
         tel_addr = None if telemetry is None else _check_telemetry(telemetry)
+        if accept_push and (tel_addr is None or io_url != "sim"):
+            raise ConfigError(
+                "--accept-push: only with --telemetry udp://HOST:PORT and --io sim (a push "
+                "from the browser drags the simulated person's hand; a robot behind --io "
+                f"udp:// is pushed by the person at its handle), got --io {io_url!r}"
+                + ("" if tel_addr is not None else " and no --telemetry")
+            )
         truth = None
+        drag: Any = None
         io: Any
         if io_url == "sim":
             io, s_p0, tangent0 = build_robot_io(sim)
             truth = io.truth
+            if accept_push:
+                from cobot3d.view.human import DragHuman
+
+                drag = DragHuman(lambda: io.truth().position, idle=io.human)
+                io.human = drag
         elif io_url.startswith("udp://"):
             from cobot3d.hw.udp import UdpRobotIO, parse_udp_address
 
@@ -316,6 +355,7 @@ def run_robot(
             realtime,
             signals,
             watchdog_config(sim, overrun_streak),
+            drag,
         )
     finally:
         for sig, handler in old.items():
@@ -336,6 +376,7 @@ def _run(
     realtime: bool,
     signals: list[int],
     watchdog_cfg: Any,
+    drag: Any = None,
 ) -> RunOutcome:
     from cobot3d.errors import Cobot3dError, ConfigError, LinkFault
     from cobot3d.estimation.state import EncoderEstimator
@@ -352,9 +393,12 @@ def _run(
     params = sim.robot.params
     cols = columns(truth is not None)
     names = log_column_names(cols)
-    slot = SharedMemory(create=True, size=_SLOT.size) if tel_addr is not None else None
+    size = _SLOT.size + _PUSH.size
+    slot = SharedMemory(create=True, size=size) if tel_addr is not None else None
     slot_buf: Any = None if slot is None else slot.buf
-    hook = StatusHook(names, period, tel_addr, None if slot is None else slot.name, quiet)
+    hook = StatusHook(
+        names, period, tel_addr, None if slot is None else slot.name, quiet, drag is not None
+    )
     recorder = RingRecorder(
         partial(_TappedRecorder, log_path, names.index("lateness_s")),
         on_rows=hook,
@@ -417,7 +461,7 @@ def _run(
     code, reason = 0, "done"
     cycle: Any = None
     loop = DeadlineLoop(MonotonicClock(), period)
-    seen_estop = seen_cmd = 0
+    seen_estop = seen_cmd = seen_push = 0
     last_t = 0.0
     stop: list[tuple[int, str]] = []
     crash: BaseException | None = None
@@ -440,11 +484,15 @@ def _run(
         )
         cycle.start()
         recorder.event(0.0, EventKind.START, f"run {scenario.name} against {io_url}")
+        if drag is not None:
+            recorder.event(
+                0.0, EventKind.START, "pushes accepted over telemetry: a drag is the person's hand"
+            )
         writer = recorder.writer
         missed_seen = 0
 
         def body(k: int, t: float, dt: float, late: float) -> bool:
-            nonlocal seen_estop, seen_cmd, last_t, missed_seen
+            nonlocal seen_estop, seen_cmd, seen_push, last_t, missed_seen
             last_t = t
             # one overrun that skips many periods counts like a streak of them
             missed = loop.missed
@@ -457,6 +505,16 @@ def _run(
                 else:
                     stop.append((3, f"watchdog: {why}"))
                 return False
+            if drag is not None and k % _PUSH_EVERY == 0:
+                s1, x, y, z, active = _PUSH.unpack_from(slot_buf, _PUSH_AT)
+                # taken when written whole (even) and not rewritten meanwhile (not torn)
+                if (
+                    s1 != seen_push
+                    and not s1 & 1
+                    and struct.unpack_from("<Q", slot_buf, _PUSH_AT)[0] == s1
+                ):
+                    seen_push = s1
+                    drag.target = (x, y, z) if active > 0.5 else None
             if k % 50 == 0:
                 if writer is not None and not writer.is_alive():
                     cycle.trip(t, "log_writer: the log writer process died")

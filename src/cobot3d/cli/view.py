@@ -51,8 +51,8 @@ def view(
         bool | None,
         typer.Option(
             "--push/--no-push",
-            help="Drag the handle in the browser (--scenario: on by default; --attach: "
-            "not available).",
+            help="Drag the handle in the browser (--scenario: on by default; --attach: off "
+            "by default, and the run must be `cobot3d run --io sim --accept-push`).",
         ),
     ] = None,
     operator: Annotated[
@@ -83,18 +83,14 @@ def view(
     if not 0 <= port <= 65535:
         raise ConfigError(f"--port {port}: must be in 0…65535")
     kind = chosen[0]
-    if kind == "--attach" and push:
-        raise ConfigError(
-            "--push with --attach: pushing a running robot from the browser is off (the "
-            "runtime's telemetry has no command that moves the person's input); use "
-            "--scenario to push a simulation"
-        )
-    pushing = kind == "--scenario" and push is not False
+    # --attach pushes only when asked (the run takes pushes only with --accept-push, which
+    # only a simulated robot offers)
+    pushing = push is True if kind == "--attach" else kind == "--scenario" and push is not False
     _need_viser()
     from cobot3d.cli import _overrides
 
     over = _overrides(set_)
-    if pushing:  # a person drags both ways: guidance that follows (under the user's --set)
+    if pushing and kind == "--scenario":  # a person drags both ways: guidance that follows
         from cobot3d.view.sources import DRAG_GUIDANCE
 
         over = {**DRAG_GUIDANCE, **over}

@@ -9,7 +9,9 @@ Datagrams are small UTF-8 JSON objects (one per datagram):
 * subscriber → publisher: ``"subscribe"`` (bare word) or ``{"cmd": "subscribe"}``,
   ``{"cmd": "unsubscribe"}``, ``{"cmd": "mode", "mode": "PATH"}`` (a
   :class:`~cobot3d.types.Mode` name, any case, or its number), ``{"cmd": "rearm"}``,
-  ``{"cmd": "stop"}``;
+  ``{"cmd": "stop"}``, ``{"cmd": "estop"}``, ``{"cmd": "push", "target_mm": [x, y, z]}``
+  (drag the handle toward that point of {B}; ``null`` lets go — only where the owner
+  accepts pushes, see :class:`TelemetryPublisher`);
 * publisher → subscriber: ``{"type": "state", "seq": n, …the owner's fields…}``, and in
   reply to a datagram: ``{"type": "subscribed", "rate_hz": r}``,
   ``{"type": "unsubscribed"}``, ``{"type": "ack", "cmd": c}`` or
@@ -50,7 +52,13 @@ Address = tuple[str, int]
 
 #: The commands a subscriber may send (besides subscribe / unsubscribe).
 #: ``estop``: the safe state LOCK now (the run goes on, locked, until ``rearm`` or ``stop``)
-COMMANDS: tuple[str, ...] = ("mode", "rearm", "stop", "estop")
+#: ``push``: the person's hand pulls the handle toward ``target_mm`` (a simulated robot's
+#: person, :class:`cobot3d.view.human.DragHuman`); ``target_mm`` null: let go
+COMMANDS: tuple[str, ...] = ("mode", "rearm", "stop", "estop", "push")
+
+#: A push target's bound (mm, each coordinate): far beyond any cobot's reach, so only a
+#: malformed message is refused
+PUSH_LIMIT_MM = 10_000.0
 
 _MAX_DATAGRAM = 2048  # incoming (commands); states are sent whatever their size
 _MAX_DRAIN = 64  # datagrams read per poll
@@ -99,19 +107,23 @@ def _encode(message: dict[str, Any]) -> bytes:
 class TelemetryCommand(NamedTuple):
     """A command received by the publisher: ``kind`` in :data:`COMMANDS`.
 
-    ``mode`` is set for ``kind == "mode"``; ``sender`` is the address it came from.
+    ``mode`` is set for ``kind == "mode"``; ``sender`` is the address it came from;
+    ``target`` for ``kind == "push"``: the point dragged to in {B} (m, converted from the
+    message's mm), or None (let go).
     """
 
     kind: str
     mode: Mode | None
     sender: Address
+    target: tuple[float, float, float] | None = None
 
 
 class TelemetryPublisher:
     """Binds ``address`` (loopback by default; port 0: any free port) and serves telemetry.
 
     ``rate_hz`` decimates :meth:`publish`; at most ``max_subscribers`` are kept (the
-    oldest is dropped for a new one).
+    oldest is dropped for a new one). ``accept_push``: whether ``push`` commands are
+    taken (else each is answered with an error naming why: ``push_refusal``).
     """
 
     def __init__(
@@ -120,6 +132,8 @@ class TelemetryPublisher:
         rate_hz: float = 50.0,
         *,
         max_subscribers: int = 8,
+        accept_push: bool = False,
+        push_refusal: str = "this run does not accept pushes",
     ) -> None:
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             raise ConfigError(f"telemetry rate_hz = {rate_hz!r}: must be > 0", key="rate_hz")
@@ -132,6 +146,7 @@ class TelemetryPublisher:
         self._interval = 1.0 / rate_hz
         self._rate_hz = float(rate_hz)
         self._max_subscribers = max_subscribers
+        self._accept_push, self._push_refusal = accept_push, push_refusal
         self._sock: socket.socket | None = None
         self._subscribers: dict[Address, None] = {}  # insertion-ordered set
         self._pending: list[TelemetryCommand] = []
@@ -243,10 +258,39 @@ class TelemetryPublisher:
                 names = ", ".join(m.name for m in Mode)
                 self._reply(sender, {"type": "error", "error": f"mode {raw!r}: one of {names}"})
                 return
+        target: tuple[float, float, float] | None = None
+        if cmd == "push":
+            if not self._accept_push:
+                self._reply(sender, {"type": "error", "error": f"push: {self._push_refusal}"})
+                return
+            raw = message.get("target_mm", "missing")
+            if raw is not None:
+                ok = (
+                    isinstance(raw, list)
+                    and len(raw) == 3
+                    and all(
+                        isinstance(v, int | float)
+                        and not isinstance(v, bool)
+                        and math.isfinite(v)
+                        and abs(v) <= PUSH_LIMIT_MM
+                        for v in raw
+                    )
+                )
+                if not ok:
+                    self._reply(
+                        sender,
+                        {
+                            "type": "error",
+                            "error": f"push target_mm = {raw!r}: expected [x, y, z] in mm "
+                            f"(finite, |each| <= {PUSH_LIMIT_MM:g}) or null (let go)",
+                        },
+                    )
+                    return
+                target = (raw[0] * 1e-3, raw[1] * 1e-3, raw[2] * 1e-3)
         if len(self._pending) >= _MAX_PENDING:
             self._reply(sender, {"type": "error", "error": "command queue full"})
             return
-        self._pending.append(TelemetryCommand(cmd, mode, sender))
+        self._pending.append(TelemetryCommand(cmd, mode, sender, target))
         self._reply(sender, {"type": "ack", "cmd": cmd})
 
     def _drain(self, timeout: float = 0.0) -> None:
@@ -368,14 +412,25 @@ class TelemetryClient:
 
     def command(self, kind: str, mode: str | int | None = None) -> None:
         """Send a command: ``"mode"`` (with ``mode``), ``"rearm"`` or ``"stop"``."""
-        if kind not in COMMANDS:
-            raise ValueError(f"command {kind!r}: must be one of {', '.join(COMMANDS)}")
+        if kind not in COMMANDS or kind == "push":
+            allowed = ", ".join(c for c in COMMANDS if c != "push")
+            raise ValueError(f"command {kind!r}: must be one of {allowed} (push: push())")
         if (kind == "mode") != (mode is not None):
             raise ValueError("a mode is given with, and only with, the 'mode' command")
         message: dict[str, Any] = {"cmd": kind}
         if mode is not None:
             message["mode"] = mode
         self.send(message)
+
+    def push(self, target_m: tuple[float, float, float] | None) -> None:
+        """Drag the handle toward ``target_m`` ({B}, m; sent in mm), or let go (None)."""
+        if target_m is None:
+            self.send({"cmd": "push", "target_mm": None})
+            return
+        mm = [float(v) * 1e3 for v in target_m]
+        if len(mm) != 3 or not all(math.isfinite(v) for v in mm):
+            raise ValueError(f"push target {target_m!r}: expected three finite numbers (m)")
+        self.send({"cmd": "push", "target_mm": mm})
 
     def receive(self, timeout: float = 1.0) -> dict[str, Any] | None:
         """The next datagram from the publisher, decoded (None after ``timeout`` s).

@@ -154,6 +154,12 @@ class Viewer:
                 estop.on_click(lambda _: src.command("estop"))
                 rearm = gui.add_button("Re-arm")
                 rearm.on_click(lambda _: src.command("rearm"))
+                gui.add_markdown(
+                    "Drag the orange handle's gizmo: the drag pulls the simulated person's "
+                    "hand (the run must be `cobot3d run --io sim --accept-push`)."
+                    if self.push
+                    else "Pushing is off (`--push` turns it on)."
+                )
         else:
             with gui.add_folder("Timeline"):
                 self.play_btn = gui.add_button("Play")
@@ -220,6 +226,8 @@ class Viewer:
             ev = self.source.last_event()
             if ev:
                 lines.append(f"| last event | {ev} |")
+        elif isinstance(self.source, TelemetrySource) and self.source.error:
+            lines.append(f"| the run said | {self.source.error} |")
         self.md.content = "\n".join(lines)
 
     def _plots(self) -> None:
@@ -240,8 +248,8 @@ class Viewer:
     # -- API ---------------------------------------------------------------------------
     def set_drag_target(self, target: Vec3 | None) -> None:
         """Drag the handle toward ``target`` ({B}, m), or let go (None). Only with
-        pushing on and a simulated robot."""
-        if not self.push or not isinstance(self.source, SimSource):
+        pushing on: a simulation, or a run that accepts pushes (attached)."""
+        if not self.push or not isinstance(self.source, SimSource | TelemetrySource):
             return
         with self._lock:
             self._target = target

@@ -13,7 +13,8 @@ as tuples: ``theta_rad``, ``steering_meas_rad``, ``position_m``, …).
   (and a browser on the same machine) never run in the loop's process.
 * :class:`TelemetrySource` (``--attach udp://HOST:PORT``): a running ``cobot3d run``'s
   decimated telemetry (50 Hz), read by a thread; commands (``mode``, ``estop``,
-  ``rearm``, ``stop``) go back on the same socket.
+  ``rearm``, ``stop``) and, with ``--push``, the drag target (``push``, at most 50 a
+  second; a run started with ``--accept-push`` takes it) go back on the same socket.
 * :class:`LogSource` (``--log FILE``): a recorded log (:func:`cobot3d.record.stream.read_log`
   or any export), frame by index or time, for the timeline.
 """
@@ -481,6 +482,10 @@ class TelemetrySource:
         self._last: Frame | None = None
         self._lock = threading.Lock()
         self.received = 0
+        #: the run's last error reply (e.g. a push refused), "" before any
+        self.error = ""
+        self._t_push = -math.inf
+        self._pushed: Vec3 | None = None
 
     def start(self) -> None:
         """Subscribe (again every second until states arrive) in a reader thread."""
@@ -500,11 +505,16 @@ class TelemetrySource:
                     client.subscribe()  # renewed: a restarted run takes us back
                 last_sub = now
             try:
-                msg = client.receive_state(0.2)
+                msg = client.receive(0.2)
             except OSError:
                 time.sleep(0.2)
                 continue
             if msg is None:
+                continue
+            if msg.get("type") == "error":
+                self.error = str(msg.get("error", ""))
+                continue
+            if msg.get("type") != "state":
                 continue
             frame = frame_from_state(msg)
             frame["lateness_max_s"] = frame.get("lateness_p99_s")
@@ -523,8 +533,27 @@ class TelemetrySource:
         if self._client is not None:
             self._client.command(kind, mode)
 
+    def set_target(self, target: Vec3 | None, min_interval_s: float = 0.02) -> bool:
+        """Drag the run's handle toward ``target`` ({B}, m) or let go (None): a ``push``
+        command. Drag updates closer than ``min_interval_s`` are dropped (a let-go never
+        is); returns whether one was sent. The run answers an error unless it was started
+        with ``--accept-push`` (:attr:`error`)."""
+        if self._client is None:
+            return False
+        now = time.monotonic()
+        if target is not None and now - self._t_push < min_interval_s:
+            return False
+        if target is None and self._pushed is None:
+            return False
+        with contextlib.suppress(OSError):
+            self._client.push(target)
+        self._t_push, self._pushed = now, target
+        return True
+
     def close(self) -> None:
         """Stop reading; close the socket. Idempotent."""
+        with contextlib.suppress(ValueError):
+            self.set_target(None)  # a viewer that goes away lets go
         self._stop.set()
         if self._thread is not None:
             self._thread.join(1.0)
