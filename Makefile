@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed-dev
 BENCH_STAMP := $(VENV)/.installed-bench
 OUT    ?= out
 
-.PHONY: demo test bench lint clean
+.PHONY: demo test bench lint clean fast pure
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -38,5 +38,15 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check src tests benchmarks
 	$(VENV)/bin/mypy
 
+## fast: the optional compiled build — the per-period modules compiled with mypyc, in
+## place (docs/speed.md); `make pure` removes it. Needs a C compiler.
+fast: $(STAMP)
+	$(PY) -m cobot3d._build
+
+pure: $(STAMP)
+	$(PY) -m cobot3d._build clean
+
 clean:
+	find src -name '*.so' -delete
+	rm -f src/cobot3d/_compiled.json
 	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache .hypothesis

@@ -1,0 +1,109 @@
+"""The optional compiled build (``make fast``, ``cobot3d._build``; docs/speed.md).
+
+* The tests run what is installed: pure Python on a fresh clone. If the user built,
+  the build must match the sources (an extension module does not follow edits of its
+  ``.py``: a stale build would test old code).
+* Built into a temporary copy of the sources (never into ``src/``), the compiled
+  cycle's logs on the shipped thesis scenarios equal the pure ones bit for bit (only the
+  measured compute time differs). Skipped without a C compiler or mypyc.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import shutil
+import subprocess
+import sys
+import sysconfig
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cobot3d import _build
+
+ROOT = Path(__file__).resolve().parents[1]
+THESIS = ("thesis-5.2", "thesis-5.4", "thesis-6.3", "thesis-6.4", "thesis-6.3-human")
+# the one column that is a wall-clock measurement, not a result
+TIMED = ("compute_s",)
+
+_DUMP = """
+import json, sys
+import numpy as np
+import cobot3d.step
+from cobot3d.scenario import load_scenario
+from cobot3d.sim import simulate
+out = {"compiled": cobot3d.step.__file__.endswith(%(suffix)r)}
+for name in json.loads(sys.argv[1]):
+    log = simulate(load_scenario(name).simulation).log
+    np.savez(sys.argv[2] + "/" + name + ".npz", **{c: log[c] for c in log})
+    out[name] = [(e.t_s, int(e.kind), e.message) for e in log.events]
+print(json.dumps(out))
+"""
+
+
+def test_an_installed_build_matches_its_sources() -> None:
+    _, stale = _build.status()
+    assert not stale, (
+        f"compiled modules older than their sources: {stale} — run `make fast` to rebuild "
+        "or `make pure` to remove the build"
+    )
+
+
+def test_every_compiled_module_exists() -> None:
+    for m in _build.MODULES:
+        assert (_build.SRC / m).is_file(), m
+
+
+def _dump(pythonpath: Path, names: tuple[str, ...], out: Path) -> dict[str, object]:
+    suffix = str(sysconfig.get_config_var("EXT_SUFFIX"))
+    run = subprocess.run(
+        [sys.executable, "-c", _DUMP % {"suffix": suffix}, json.dumps(names), str(out)],
+        env={"PYTHONPATH": str(pythonpath), "PATH": "/usr/bin:/bin"},
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    result: dict[str, object] = json.loads(run.stdout)
+    return result
+
+
+@pytest.mark.skipif(
+    shutil.which("cc") is None and shutil.which("gcc") is None, reason="no C compiler"
+)
+@pytest.mark.skipif(importlib.util.find_spec("mypyc") is None, reason="mypyc not installed")
+def test_the_compiled_cycle_logs_equal_the_pure_ones(tmp_path: Path) -> None:
+    copy = tmp_path / "src"
+    shutil.copytree(
+        ROOT / "src", copy, ignore=shutil.ignore_patterns("__pycache__", "*.so", "_compiled.json")
+    )
+    shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
+    built = _build.build(copy)
+    assert len(built) == len(_build.MODULES) + 1  # the modules and their shared library
+    pure_src = tmp_path / "pure"
+    shutil.copytree(
+        ROOT / "src",
+        pure_src,
+        ignore=shutil.ignore_patterns("__pycache__", "*.so", "_compiled.json"),
+    )
+    (tmp_path / "c").mkdir()
+    (tmp_path / "p").mkdir()
+    compiled = _dump(copy, THESIS, tmp_path / "c")
+    pure = _dump(pure_src, THESIS, tmp_path / "p")
+    assert compiled.pop("compiled") is True
+    assert pure.pop("compiled") is False
+    for name in THESIS:
+        assert compiled[name] == pure[name], name  # the same events, at the same times
+        with (
+            np.load(tmp_path / "c" / f"{name}.npz") as c,
+            np.load(tmp_path / "p" / f"{name}.npz") as p,
+        ):
+            assert sorted(c.files) == sorted(p.files)
+            for col in p.files:
+                if col in TIMED:
+                    continue
+                a, b = c[col], p[col]
+                assert a.shape == b.shape, (name, col)
+                # bit for bit (NaN where NaN)
+                assert np.array_equal(a.view(np.uint8), b.view(np.uint8)), (name, col)
