@@ -150,6 +150,13 @@ class Proxy:
                             self._queue, (time.monotonic() + delay, next(self._tie), up, out)
                         )
 
+    def tamper(self, direction: str, action: Callable[[bytes], list[tuple[float, bytes]]]) -> None:
+        """Apply ``action`` to the next datagram ``direction`` ("to_server"/"to_client")
+        counted from now — not from the session's start: on a loaded machine the client
+        may have resent a CONFIGURE, and the extra answer would shift a fixed index."""
+        base = self.n_up if direction == "to_server" else self.n_down
+        setattr(self, direction, only(base, action))
+
     def close(self) -> None:
         self._stop.set()
         self._thread.join(2.0)
@@ -349,7 +356,7 @@ def test_no_plant_is_a_timeout():
 
 def test_retransmitted_configure_configures_once():
     with proxied() as (proxy, server, factory):
-        proxy.to_client = only(0, lambda d: [])  # the first ACK is lost
+        proxy.tamper("to_client", lambda d: [])  # the first ACK is lost
         with client(proxy.address, configure_timeout_s=0.1) as io:
             io.configure()
             assert io.write(cmd(3)) == clipped(cmd(3))
@@ -469,7 +476,7 @@ def test_a_lost_packet_is_a_timeout_then_the_link_recovers(direction):
     with proxied() as (proxy, _server, _factory), client(proxy.address, timeout_s=0.05) as io:
         io.configure()
         io.write(cmd(1))
-        setattr(proxy, direction, only(2, DROP))  # packet 2: the second COMMAND / SAMPLE
+        proxy.tamper(direction, DROP)  # the second COMMAND / SAMPLE
         with pytest.raises(p.LinkFault) as e:
             io.write(cmd(2))
         assert e.value.kind == "timeout"
@@ -482,7 +489,7 @@ def test_a_late_sample_is_discarded_as_stale():
     with proxied() as (proxy, _server, _factory), client(proxy.address, timeout_s=0.1) as io:
         io.configure()
         io.write(cmd(1))
-        proxy.to_client = only(2, lambda d: [(0.15, d)])
+        proxy.tamper("to_client", lambda d: [(0.15, d)])
         with pytest.raises(p.LinkFault) as e:
             io.write(cmd(2))
         assert e.value.kind == "timeout"
@@ -566,7 +573,7 @@ def test_a_corrupted_sample_is_a_corrupt_fault(offset):
     with proxied() as (proxy, _server, _factory), client(proxy.address) as io:
         io.configure()
         io.write(cmd(1))
-        proxy.to_client = only(2, flip(offset))
+        proxy.tamper("to_client", flip(offset))
         with pytest.raises(p.LinkFault) as e:
             io.write(cmd(2))
         assert e.value.kind == "corrupt"
@@ -576,7 +583,7 @@ def test_a_corrupted_sample_is_a_corrupt_fault(offset):
 def test_a_corrupted_command_is_dropped_by_the_plant():
     with proxied() as (proxy, server, factory), client(proxy.address, timeout_s=0.05) as io:
         io.configure()
-        proxy.to_server = only(1, flip(30))  # the first COMMAND's steering
+        proxy.tamper("to_server", flip(30))  # the first COMMAND's steering
         with pytest.raises(p.LinkFault) as e:
             io.write(cmd(1))
         assert e.value.kind == "timeout"
@@ -587,11 +594,11 @@ def test_a_corrupted_command_is_dropped_by_the_plant():
 def test_truncated_and_foreign_datagrams_are_corrupt():
     with proxied() as (proxy, _server, _factory), client(proxy.address) as io:
         io.configure()
-        proxy.to_client = only(1, lambda d: [(0.0, d[:100])])
+        proxy.tamper("to_client", lambda d: [(0.0, d[:100])])
         with pytest.raises(p.LinkFault) as e:
             io.write(cmd(1))
         assert e.value.kind == "corrupt"
-        proxy.to_client = only(2, lambda d: [(0.0, b"C3D0" + d[4:])])
+        proxy.tamper("to_client", lambda d: [(0.0, b"C3D0" + d[4:])])
         with pytest.raises(p.LinkFault) as e:
             io.write(cmd(2))
         assert e.value.kind == "corrupt"
@@ -602,12 +609,12 @@ def test_a_non_finite_sample_is_never_returned():
         io.configure()
         io.write(cmd(1))
         nan_force = forge(lambda s: s._replace(sample=s.sample._replace(force_L2=(math.nan,) * 3)))
-        proxy.to_client = only(2, nan_force)
+        proxy.tamper("to_client", nan_force)
         with pytest.raises(p.LinkFault) as e:
             io.write(cmd(2))
         assert e.value.kind == "corrupt"
         inf_applied = forge(lambda s: s._replace(applied=s.applied._replace(rates=(math.inf,) * 3)))
-        proxy.to_client = only(3, inf_applied)
+        proxy.tamper("to_client", inf_applied)
         with pytest.raises(p.LinkFault) as e:
             io.write(cmd(3))
         assert e.value.kind == "corrupt"
@@ -623,7 +630,7 @@ def test_a_sample_seq_that_does_not_increase(sample_seq, kind):
         io.write(cmd(1))
         io.write(cmd(2))
         replay = forge(lambda s: s._replace(sample=s.sample._replace(seq=sample_seq(s.sample.seq))))
-        proxy.to_client = only(3, replay)
+        proxy.tamper("to_client", replay)
         with pytest.raises(p.LinkFault) as e:
             io.write(cmd(3))
         assert e.value.kind == kind
@@ -632,7 +639,7 @@ def test_a_sample_seq_that_does_not_increase(sample_seq, kind):
 def test_an_answer_from_the_future_is_out_of_order():
     with proxied() as (proxy, _server, _factory), client(proxy.address) as io:
         io.configure()
-        proxy.to_client = only(1, forge(lambda s: s._replace(echo_seq=s.echo_seq + 5)))
+        proxy.tamper("to_client", forge(lambda s: s._replace(echo_seq=s.echo_seq + 5)))
         with pytest.raises(p.LinkFault) as e:
             io.write(cmd(1))
         assert e.value.kind == "out_of_order"

@@ -211,9 +211,18 @@ def test_the_viewer_in_a_real_browser(viewer, tmp_path):
             close = page.locator("button.mantine-Notification-closeButton")
             if close.count():
                 close.first.click()
-            time.sleep(2.0)
-            f2 = v.frame()
-            assert f2["guide_error_m"] < 3e-3, "pulled across, the handle left the guide"
+            # it settles at the guide's point nearest the target (s = 0) on the guide; on a
+            # loaded machine the real-time simulation runs behind, so wait for it
+            f2 = _wait(
+                lambda: (
+                    f
+                    if min((sp := (f := v.frame())["path_parameter_m"]), path.length - sp) < 5e-3
+                    and f["guide_error_m"] < 3e-3
+                    else None
+                ),
+                30,
+                "pulled across, the handle to settle on the guide at its nearest point",
+            )
             assert np.linalg.norm(f2["handle_force_n"]) > 15.0  # the pull, felt at the handle
             shot = tmp_path / "viewer.png"
             page.screenshot(path=str(shot))
