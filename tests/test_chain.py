@@ -301,3 +301,25 @@ def test_chain_input_errors(robot):
         robot.chain([0, 0, 0], [1, 0, 0], [0, 0, 0], -1.0)
     with pytest.raises(Exception, match="J_B is singular"):
         robot.chain([0, math.pi / 2, 0.3], [1, 0, 0], [0, 0, 0], 0.1)
+
+
+def test_the_scalar_steering_equals_the_backend_form_bit_for_bit() -> None:
+    """``steering_scalar`` (the control period's float form) is ``steering_core`` on
+    the math backend, operation for operation: equal to the last bit, also at a singular
+    wheel (rate 0: the previous angle kept) and without a previous angle."""
+    from cobot3d import Robot
+    from cobot3d._backend import MATH
+    from cobot3d.kinematics.chain import constants, steering_core, steering_scalar
+
+    k = constants(Robot.prototype().params)
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        th = rng.uniform(-1.2, 1.2, 3)
+        T = rng.normal(size=3)
+        T /= np.linalg.norm(T)
+        prev = rng.uniform(-4, 4, 3)
+        for has in (1.0, 0.0):
+            args = (*map(float, th), *map(float, T), *map(float, prev), has)
+            a = steering_core(MATH, k, *args)
+            b = steering_scalar(k, *args)
+            assert [x.hex() for x in a] == [x.hex() for x in b]

@@ -34,7 +34,7 @@ from functools import partial
 from typing import NamedTuple
 
 from cobot3d._backend import MATH
-from cobot3d.kinematics.chain import constants, rates_core, steering_core
+from cobot3d.kinematics.chain import ChainConstants, constants, rates_core, steering_scalar
 from cobot3d.kinematics.joint import ik_derivatives_core
 from cobot3d.kinematics.reach import Reach, branch_of
 from cobot3d.paths.base import Path
@@ -215,7 +215,7 @@ class Steering:
     (:meth:`guide`, the arm's stops within ``limit_margin_deg``). The path laws and the
     cobot modes (:mod:`cobot3d.control.modes`) build on it."""
 
-    __slots__ = ("L1", "L2", "_clear", "_margin", "_rates", "_steer", "dt", "kernel", "reach")
+    __slots__ = ("L1", "L2", "_chain_k", "_clear", "_margin", "_rates", "dt", "kernel", "reach")
 
     def __init__(
         self, robot: Robot, dt: float, limit_margin_deg: float = 5.0, reach: Reach | None = None
@@ -226,8 +226,9 @@ class Steering:
         self.dt = dt
         self.L1, self.L2 = robot.params.L1, robot.params.L2
         k = constants(robot.params)
-        # the scalar cores bound to this robot (functools.partial: no wrapper overhead)
-        self._steer = partial(steering_core, MATH, k)
+        #: the chain's constants (:func:`~cobot3d.kinematics.chain.steering_scalar`)
+        self._chain_k: ChainConstants = k
+        # the scalar core bound to this robot (functools.partial: no wrapper overhead)
         self._rates = partial(rates_core, MATH, k)
         self._margin = math.radians(limit_margin_deg)
         #: the reachable set the law guides within (its stops: the plant's); None when
@@ -458,7 +459,7 @@ class TangentController(_PathFollower):
                     _new(TangentState, (track.s_p, state.steering, track.error, track, D, near, 0)),
                     _new(Command, (state.steering, (0.0, 0.0, 0.0))),
                 )
-        phi = self._steer(t1, t2, t3, v[0], v[1], v[2], p1, p2, p3, 1.0)
+        phi = steering_scalar(self._chain_k, t1, t2, t3, v[0], v[1], v[2], p1, p2, p3, 1.0)
         inv = 1.0 / dt
         rates = ((phi[0] - p1) * inv, (phi[1] - p2) * inv, (phi[2] - p3) * inv)
         return (

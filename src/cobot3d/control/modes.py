@@ -48,6 +48,7 @@ from cobot3d.control.laws import (
     TangentController,
     TangentState,
 )
+from cobot3d.kinematics.chain import steering_scalar
 from cobot3d.kinematics.reach import Reach
 from cobot3d.paths.surfaces import Region, Surface
 from cobot3d.paths.tracking import TrackState
@@ -165,7 +166,7 @@ def _steer_to(
         if hold:
             return v, Command(state_steering, ZERO3), near, True
     p1, p2, p3 = state_steering
-    phi = base._steer(t1, t2, t3, v[0], v[1], v[2], p1, p2, p3, 1.0)
+    phi = steering_scalar(base._chain_k, t1, t2, t3, v[0], v[1], v[2], p1, p2, p3, 1.0)
     inv = 1.0 / dt
     return (
         v,

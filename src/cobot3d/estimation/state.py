@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from math import cos, sin  # module-level: a compiled build calls them natively
 from typing import NamedTuple
 
 from cobot3d.estimation.encoders import TWO_PI, force_B_from_L2_trig
@@ -151,7 +152,6 @@ class EncoderEstimator:
         )
         phi = (d1 * (k1 - o1) * n1, d2 * (k2 - o2) * n2, d3 * (k3 - o3) * n3)
         # θ's trigonometry, once: FK (4.5), the allowed motion and R_BL2 all use it
-        sin, cos = math.sin, math.cos
         s1, c1, s2, c2 = sin(t1), cos(t1), sin(t2), cos(t2)
         s23, c23 = sin(t2 + t3), cos(t2 + t3)
         L1, L2 = self.L1, self.L2
@@ -173,7 +173,7 @@ class EncoderEstimator:
             vz += a * ((R[2] - prev[2]) / dt - vz)
         # the motion the measured wheels allow: J_R θ′ (its norm an), det N, σ (AllowedMotion)
         _, _, _, ax, ay, az, an, det, sigma, singular = allowed_motion_from_trig(
-            self._k, s1, c1, s2, c2, s23, c23, *phi
+            self._k, s1, c1, s2, c2, s23, c23, phi[0], phi[1], phi[2]
         )
         tangent = state.tangent
         speed = 0.0

@@ -45,6 +45,7 @@ __all__ = [
     "constants",
     "rates_core",
     "steering_core",
+    "steering_scalar",
 ]
 
 #: |j_wi T_B| / r_ball below which wheel i counts as singular (its contact does not move).
@@ -170,6 +171,61 @@ def steering_core(
         step = _PI * floor((raw - prev) * _INV_PI + 0.5) * has_previous
         out.append(moving * (raw - step) + (1 - moving) * prev)
     return out[0], out[1], out[2]
+
+
+def steering_scalar(
+    k: ChainConstants,
+    t1: float,
+    t2: float,
+    t3: float,
+    Tx: float,
+    Ty: float,
+    Tz: float,
+    p1: float,
+    p2: float,
+    p3: float,
+    has_previous: float,
+) -> tuple[float, float, float]:
+    """:func:`steering_core` on floats (the control period's form): the same operations in
+    the same order — hence the same angles bit for bit (``tests/test_chain.py``) — typed
+    as floats, so that a compiled build (docs/speed.md) keeps them unboxed."""
+    L1, L2, rho = k[0], k[1], k[2]
+    # Ω = J_B J_J T: _first_order's terms, in its order
+    s1, c1, s2, c2 = math.sin(t1), math.cos(t1), math.sin(t2), math.cos(t2)
+    s23, c23 = math.sin(t2 + t3), math.cos(t2 + t3)
+    x = L2 * c23 - L1 * s2
+    w = L2 * s23 + L1 * c2
+    Ls, Lc = L2 * s23, L2 * c23
+    inv_w = 1.0 / w
+    inv_D = 1.0 / (x * Ls - w * Lc)
+    Tw = s1 * Ty + c1 * Tz
+    q1 = (c1 * Ty - s1 * Tz) * inv_w
+    q2 = (Lc * Tx + Ls * Tw) * inv_D
+    q3 = -(x * Tx + w * Tw) * inv_D
+    rs2, rs1c2, rc1c2 = rho * s2, rho * s1 * c2, rho * c1 * c2
+    W1 = -q1 + rs2 * q3
+    W2 = -c1 * q2 - rs1c2 * q3
+    W3 = s1 * q2 - rc1c2 * q3
+    cut = (W1 * W1 + W2 * W2 + W3 * W3) * (WHEEL_TOL * WHEEL_TOL)
+    (a1, b1, c1, d1, e1, f1, _, _, _, a2, b2, c2, d2, e2, f2, _, _, _, a3, b3, c3, d3, e3, f3) = k[
+        4:28
+    ]
+    tx, ty = -(d1 * W1 + e1 * W2 + f1 * W3), a1 * W1 + b1 * W2 + c1 * W3
+    raw = math.atan2(ty, tx)
+    mv = 1.0 if (tx * tx + ty * ty) > cut else 0.0
+    step = _PI * math.floor((raw - p1) * _INV_PI + 0.5) * has_previous
+    o1 = mv * (raw - step) + (1.0 - mv) * p1
+    tx, ty = -(d2 * W1 + e2 * W2 + f2 * W3), a2 * W1 + b2 * W2 + c2 * W3
+    raw = math.atan2(ty, tx)
+    mv = 1.0 if (tx * tx + ty * ty) > cut else 0.0
+    step = _PI * math.floor((raw - p2) * _INV_PI + 0.5) * has_previous
+    o2 = mv * (raw - step) + (1.0 - mv) * p2
+    tx, ty = -(d3 * W1 + e3 * W2 + f3 * W3), a3 * W1 + b3 * W2 + c3 * W3
+    raw = math.atan2(ty, tx)
+    mv = 1.0 if (tx * tx + ty * ty) > cut else 0.0
+    step = _PI * math.floor((raw - p3) * _INV_PI + 0.5) * has_previous
+    o3 = mv * (raw - step) + (1.0 - mv) * p3
+    return o1, o2, o3
 
 
 def rates_core(

@@ -43,6 +43,7 @@ cos θ2 = 0 (J_B singular). ``stopped``: no motion this step.
 from __future__ import annotations
 
 import math
+from math import cos, sin  # module-level: a compiled build calls them natively
 from typing import NamedTuple
 
 from cobot3d.kinematics.reach import Reach, branch_of
@@ -163,7 +164,6 @@ class KinematicCobot:
         branch of ``theta``). Module docstring: the rate cap and the stops."""
         t1, t2, t3 = theta
         # θ's trigonometry, once: the allowed motion (J_B, J_R) and the slip's J_J use it
-        sin, cos = math.sin, math.cos
         s1, c1, s2, c2 = sin(t1), cos(t1), sin(t2), cos(t2)
         s23, c23 = sin(t2 + t3), cos(t2 + t3)
         # θ′, J_R θ′ (its norm nv), det N, σ: the fields of AllowedMotion

@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple, Protocol
 
+from cobot3d._mypyc import mypyc_attr
 from cobot3d.estimation.encoders import R_BL2
 from cobot3d.kinematics.reach import branch_of
 from cobot3d.params import RobotParams
@@ -84,6 +85,8 @@ class Plant(Protocol):
         """The true state, for the log."""
 
 
+# other plants (the MuJoCo plant, cobot3d.physics) subclass it from interpreted modules
+@mypyc_attr(allow_interpreted_subclasses=True)
 class _PlantBase:
     """Servo step, sensors and truth shared by both plants."""
 

@@ -17,13 +17,25 @@ need FK or R_BL2 of the same θ (the estimator, the plant) compute it once and s
 from __future__ import annotations
 
 import math
+from math import cos, sin  # module-level: a compiled build calls them natively
 from typing import NamedTuple
 
 from cobot3d.params import RobotParams
 
-__all__ = ["AllowedMotion", "allowed_motion", "allowed_motion_from_trig", "motion_constants"]
+__all__ = [
+    "AllowedMotion",
+    "Motion",
+    "allowed_motion",
+    "allowed_motion_from_trig",
+    "motion_constants",
+]
 
-_new = tuple.__new__  # a NamedTuple without its Python-level __new__ (twice a period)
+_new = tuple.__new__  # a NamedTuple without its Python-level __new__
+
+#: :func:`allowed_motion_from_trig`'s result, (q1, q2, q3, vx, vy, vz, nv, det, sigma,
+#: singular) as a plain tuple (the fields of :class:`AllowedMotion`): the per-period
+#: callers unpack it at once, and a compiled build keeps it unboxed
+Motion = tuple[float, float, float, float, float, float, float, float, float, bool]
 
 
 class AllowedMotion(NamedTuple):
@@ -53,10 +65,10 @@ def allowed_motion(
     k: tuple[float, ...], t1: float, t2: float, t3: float, p1: float, p2: float, p3: float
 ) -> AllowedMotion:
     """The allowed motion at joint angles θ with the wheels at φ (module docstring)."""
-    sin, cos = math.sin, math.cos
-    return allowed_motion_from_trig(
+    m = allowed_motion_from_trig(
         k, sin(t1), cos(t1), sin(t2), cos(t2), sin(t2 + t3), cos(t2 + t3), p1, p2, p3
     )
+    return _new(AllowedMotion, m)
 
 
 def allowed_motion_from_trig(
@@ -70,11 +82,11 @@ def allowed_motion_from_trig(
     p1: float,
     p2: float,
     p3: float,
-) -> AllowedMotion:
+) -> Motion:
     """:func:`allowed_motion` with θ given by its trigonometry: s1, c1 = sin, cos θ1;
-    s2, c2 = sin, cos θ2; s23, c23 = sin, cos (θ2 + θ3)."""
+    s2, c2 = sin, cos θ2; s23, c23 = sin, cos (θ2 + θ3); the fields of
+    :class:`AllowedMotion` as a plain tuple (:data:`Motion`)."""
     (L1, L2, rho, a1, a2, a3, b1, b2, b3, e1, e2, e3, f1, f2, f3, g1, g2, g3, h1, h2, h3) = k
-    cos, sin = math.cos, math.sin
     # the rows d_i = cos φ_i x_i + sin φ_i y_i of the no-slip matrix N
     c, s = cos(p1), sin(p1)
     u1, u2, u3 = c * a1 + s * b1, c * a2 + s * b2, c * a3 + s * b3
@@ -100,7 +112,7 @@ def allowed_motion_from_trig(
     det = u1 * x23 + u2 * y23 + u3 * z23  # d1·(d2×d3)
     sigma = abs(det) / n
     if abs(c2) < 1e-6:
-        return _new(AllowedMotion, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, det, sigma, True))
+        return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, det, sigma, True)
     # θ′ = J_B⁻¹ ω̂ (the inverse of 4.19 in closed form)
     q2 = -(c1 * w2 - s1 * w3)
     q3 = -(s1 * w2 + c1 * w3) / (rho * c2)
@@ -115,5 +127,5 @@ def allowed_motion_from_trig(
     vz = c1 * vw - s1 * vl
     nv = math.sqrt(vx * vx + vy * vy + vz * vz)
     if nv < 1e-12:
-        return _new(AllowedMotion, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, det, sigma, True))
-    return _new(AllowedMotion, (q1, q2, q3, vx, vy, vz, nv, det, sigma, False))
+        return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, det, sigma, True)
+    return (q1, q2, q3, vx, vy, vz, nv, det, sigma, False)
