@@ -53,6 +53,7 @@ from cobot3d.sim.runner import DynamicConfig, Simulation
 from cobot3d.sim.sensors import ForceSensor
 
 __all__ = [
+    "LoadCache",
     "Scenario",
     "builtin_scenarios",
     "load_scenario",
@@ -417,12 +418,79 @@ def builtin_scenarios() -> list[str]:
     return sorted(names, key=order)
 
 
+class LoadCache:
+    """What loading many scenarios that share their files and path repeats, done once
+    (a sweep's chunk of runs): pass one to :func:`load_scenario` as ``cache``.
+
+    It keeps the scenario files' parsed TOML (by path, size and mtime; each load gets a
+    copy), the robots built from the shipped parameters or a robot file (by the file's
+    text: a run's robot overrides are written to a new file; a ``Robot`` is immutable),
+    and the path-in-workspace check (≈ 90 % of a scenario's load: an IK per path sample)
+    and the distances to the singular sets, keyed by the path's attributes and what they
+    read of the robot (its lengths and joint limits: ρ, the wheels and the masses do not
+    enter them; :mod:`cobot3d.paths.workspace`). No global state: the cache lives as
+    long as its owner keeps it."""
+
+    def __init__(self) -> None:
+        self._files: dict[tuple[str, int, int], tuple[dict[str, Any], str]] = {}
+        self._robots: dict[tuple[str, bool], Robot] = {}
+        self._paths: dict[tuple[str, str, Any], Any] = {}
+
+    def read_toml(self, path: FilePath) -> tuple[dict[str, Any], str]:
+        """:func:`cobot3d.config.read_toml`, parsed once per file version."""
+        import copy
+        import os
+
+        try:
+            st = os.stat(path)
+        except OSError:
+            return read_toml(path)
+        key = (os.path.abspath(path), st.st_size, st.st_mtime_ns)
+        if key not in self._files:
+            self._files[key] = read_toml(path)
+        data, text = self._files[key]
+        return copy.deepcopy(data), text
+
+    def robot(self, path: FilePath | None) -> Robot:
+        """``Robot.prototype()`` (``path`` None) or ``Robot.from_toml(path)``, once per
+        file text."""
+        key = ("", True) if path is None else (path.read_text(encoding="utf-8"), False)
+        if key not in self._robots:
+            self._robots[key] = Robot.prototype() if path is None else Robot.from_toml(path)
+        return self._robots[key]
+
+    def _path_memo(self, name: str, fn: Callable[..., Any], curve: Path, params: Any) -> Any:
+        try:
+            key = (
+                name,
+                repr(sorted(vars(curve).items())),
+                (params.L1, params.L2, params.joint_limits),
+            )
+            hash(key)
+        except TypeError:  # unhashable: no cache
+            return fn(curve, params)
+        if key not in self._paths:
+            self._paths[key] = fn(curve, params)
+        return self._paths[key]
+
+    def check_in_workspace(self, curve: Path, params: Any) -> None:
+        """:func:`cobot3d.paths.workspace.check_in_workspace`, once per path and robot
+        geometry (a refusal is not cached: it is raised every time)."""
+        self._path_memo("check", check_in_workspace, curve, params)
+
+    def singular_distances(self, curve: Path, params: Any) -> Any:
+        """:func:`cobot3d.paths.workspace.singular_distances`, once per path and robot
+        geometry."""
+        return self._path_memo("singular", singular_distances, curve, params)
+
+
 def load_scenario(
     source: str | FilePath,
     overrides: dict[str, Any] | None = None,
     *,
     require_push: bool = False,
     strict: bool = False,
+    cache: LoadCache | None = None,
 ) -> Scenario:
     """Load a scenario by file path or by the name of a shipped one (``thesis-6.3``).
 
@@ -432,7 +500,8 @@ def load_scenario(
     run that ends before the operator starts pushing (``operator.start_s >=
     run.duration_s``): the CLI's runs do; a short run of the still phase (a test of the
     control cycle) may not. ``strict`` turns the scenario's warnings (its path within
-    ``run.singular_margin_mm`` of a singular set) into a :class:`ConfigError`."""
+    ``run.singular_margin_mm`` of a singular set) into a :class:`ConfigError`. ``cache``:
+    a :class:`LoadCache` shared by many loads (a sweep's)."""
     path = FilePath(source)
     if not path.exists():
         candidate = scenario_dir() / f"{source}.toml"
@@ -442,14 +511,14 @@ def load_scenario(
             raise ConfigError(
                 f"no scenario named {str(source)!r} (shipped: {', '.join(builtin_scenarios())})"
             )
-    data, text = read_toml(path)
+    data, text = read_toml(path) if cache is None else cache.read_toml(path)
     overrides = overrides or {}
     robot_over = {k[6:]: v for k, v in overrides.items() if k.startswith("robot.")}
     scenario_over = {k: v for k, v in overrides.items() if not k.startswith("robot.")}
     if scenario_over:
         data = apply_overrides(data, scenario_over)
     if not robot_over:
-        return _build(path, text, data, frozenset(overrides), require_push, strict)
+        return _build(path, text, data, frozenset(overrides), require_push, strict, cache)
     # ``robot.<section>.<key>``: the robot file the scenario names, with those set,
     # validated as a robot file (its errors name the file and the --set)
     import tempfile
@@ -461,7 +530,13 @@ def load_scenario(
             f.write(toml_text(rdata))
         try:
             sc = _build(
-                path, text, {**data, "robot": name}, frozenset(overrides), require_push, strict
+                path,
+                text,
+                {**data, "robot": name},
+                frozenset(overrides),
+                require_push,
+                strict,
+                cache,
             )
         except ConfigError as exc:
             keys = ", ".join(f"robot.{k}" for k in robot_over)
@@ -499,6 +574,7 @@ def _build(
     overridden: frozenset[str],
     require_push: bool = False,
     strict: bool = False,
+    cache: LoadCache | None = None,
 ) -> Scenario:
     raw = validate_mapping(path, text, data, _ScenarioFile, overridden)
 
@@ -508,7 +584,7 @@ def _build(
     resolved = dict(data)
     robot_toml: str | None = None
     if raw.robot == "prototype":
-        robot = Robot.prototype()
+        robot = Robot.prototype() if cache is None else cache.robot(None)
     else:
         robot_path = FilePath(raw.robot)
         if not robot_path.is_absolute():
@@ -519,7 +595,7 @@ def _build(
                 '"prototype" or a robot TOML file, relative to the scenario\'s folder)',
                 "robot",
             )
-        robot = Robot.from_toml(robot_path)
+        robot = Robot.from_toml(robot_path) if cache is None else cache.robot(robot_path)
         resolved["robot"] = str(robot_path.resolve())
         robot_toml = robot_path.read_text(encoding="utf-8")
     try:
@@ -528,10 +604,13 @@ def _build(
         key, message = _path_error(raw.path, str(exc))
         raise ConfigError(f"{where(key)}: {message}", key) from None
     try:
-        check_in_workspace(curve, robot.params)
+        if cache is None:
+            check_in_workspace(curve, robot.params)
+        else:
+            cache.check_in_workspace(curve, robot.params)
     except PathError as exc:
         raise ConfigError(f"{where('path.type')}: path: {exc}", "path") from None
-    warnings = _singular_warnings(curve, robot, raw.run.singular_margin_mm * 1e-3)
+    warnings = _singular_warnings(curve, robot, raw.run.singular_margin_mm * 1e-3, cache)
     if strict and warnings:
         raise ConfigError(f"{where('path.type')}: {warnings[0]} (--strict)", "path")
     start = _mm(raw.start.position_mm)
@@ -808,12 +887,15 @@ _SINGULAR_SETS = {
 }
 
 
-def _singular_warnings(curve: Path, robot: Robot, margin: float) -> list[str]:
+def _singular_warnings(
+    curve: Path, robot: Robot, margin: float, cache: LoadCache | None = None
+) -> list[str]:
     """One line per singular set the path comes within ``margin`` (m) of."""
     if margin <= 0:
         return []
     out = []
-    for key, (d, s) in singular_distances(curve, robot.params).items():
+    dist = singular_distances if cache is None else cache.singular_distances
+    for key, (d, s) in dist(curve, robot.params).items():
         if d < margin:
             out.append(
                 f"the path comes within {d * 1e3:.1f} mm of {_SINGULAR_SETS[key]} at s = "

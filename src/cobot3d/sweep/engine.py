@@ -12,14 +12,13 @@ batched) and ``error`` (a run whose values are refused: the message, no metrics)
 
 from __future__ import annotations
 
-import contextlib
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-__all__ = ["flatten", "run_chunk", "workspace_cache"]
+__all__ = ["flatten", "run_chunk"]
 
 #: runs advanced together by the batched engine (memory: ~0.3 MB per run of 16 s)
 BATCH_SIZE = 1000
@@ -35,91 +34,6 @@ def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
         else:
             out[key] = v
     return out
-
-
-@contextlib.contextmanager
-def workspace_cache() -> Iterator[None]:
-    """Memoise the scenario builder's file reads and path checks for the runs of a
-    chunk, which mostly share them: the scenario and robot files (by path, size, mtime),
-    the path-in-workspace check (≈ 90 % of a scenario's load: an
-    IK per path sample) and the distances to the singular sets, keyed by the path's
-    attributes and what they read of the robot (its lengths and joint limits: ρ, the
-    wheels and the masses do not enter them; ``cobot3d.paths.workspace``)."""
-    import importlib
-
-    scenario_module: Any = importlib.import_module("cobot3d.scenario")
-
-    names = ("check_in_workspace", "singular_distances")
-    originals = {n: getattr(scenario_module, n) for n in names}
-    seen: dict[tuple[str, str, Any, Any], Any] = {}
-
-    def memo(name: str) -> Any:
-        original = originals[name]
-
-        def cached(curve: Any, params: Any, *rest: Any) -> Any:
-            robot = (params.L1, params.L2, params.joint_limits)
-            key = (name, repr(sorted(vars(curve).items())), robot, rest)
-            try:
-                if key in seen:
-                    return seen[key]
-            except TypeError:  # unhashable: no cache
-                return original(curve, params, *rest)
-            seen[key] = out = original(curve, params, *rest)
-            return out
-
-        return cached
-
-    for n in names:
-        setattr(scenario_module, n, memo(n))
-    # the robot file and the scenario file, parsed once per chunk (a Robot is immutable:
-    # the builder makes a new one with the run's limits; the mapping is copied per call)
-    originals["Robot"] = real = scenario_module.Robot
-    originals["read_toml"] = read = scenario_module.read_toml
-    robots: dict[tuple[Any, ...], Any] = {}
-    files: dict[tuple[Any, ...], Any] = {}
-
-    def stamp(path: Any) -> tuple[Any, ...]:
-        import os
-
-        st = os.stat(path)
-        return (os.path.abspath(path), st.st_size, st.st_mtime_ns)
-
-    class _Robots:
-        def __call__(self, params: Any) -> Any:
-            return real(params)
-
-        def prototype(self) -> Any:
-            if ("prototype",) not in robots:
-                robots[("prototype",)] = real.prototype()
-            return robots[("prototype",)]
-
-        def from_toml(self, path: Any, *, plausibility: bool = True) -> Any:
-            # by the file's text: a run's robot overrides are written to a new file
-            with open(path, encoding="utf-8") as f:
-                key = (f.read(), plausibility)
-            if key not in robots:
-                robots[key] = real.from_toml(path, plausibility=plausibility)
-            return robots[key]
-
-    def read_toml(path: Any) -> Any:
-        import copy
-
-        try:
-            key = stamp(path)
-        except OSError:
-            return read(path)
-        if key not in files:
-            files[key] = read(path)
-        data, text = files[key]
-        return copy.deepcopy(data), text
-
-    scenario_module.Robot = _Robots()
-    scenario_module.read_toml = read_toml
-    try:
-        yield
-    finally:
-        for n, f in originals.items():
-            setattr(scenario_module, n, f)
 
 
 def _scalar_metrics(sc: Any) -> dict[str, Any]:
@@ -195,25 +109,26 @@ def run_chunk(
     ``should_stop()``, asked every few hundred periods, abandons the chunk
     (:class:`cobot3d.sweep.batch.Stopped`)."""
     from cobot3d.errors import Cobot3dError
+    from cobot3d.scenario import LoadCache
     from cobot3d.sweep.batch import prepare, run_batch
     from cobot3d.sweep.resolve import load_run
 
     rows: dict[int, dict[str, Any]] = {}
     loaded: list[tuple[int, Any, dict[str, Any]]] = []
-    with workspace_cache():
-        for index, key, over in runs:
-            row = _row(index, key, over)
-            try:
-                sc = load_run(base, over)
-            except (Cobot3dError, ValueError) as exc:
-                row.update(engine=None, engine_note=None, error=str(exc))
-                rows[index] = row
-                if progress is not None:
-                    progress(1)
-                continue
-            row["error"] = None
+    cache = LoadCache()  # the runs of a chunk mostly share their files and path
+    for index, key, over in runs:
+        row = _row(index, key, over)
+        try:
+            sc = load_run(base, over, cache)
+        except (Cobot3dError, ValueError) as exc:
+            row.update(engine=None, engine_note=None, error=str(exc))
             rows[index] = row
-            loaded.append((index, sc, row))
+            if progress is not None:
+                progress(1)
+            continue
+        row["error"] = None
+        rows[index] = row
+        loaded.append((index, sc, row))
     scalar: list[tuple[int, Any, str | None]] = []
     groups: dict[tuple[float, int], list[tuple[int, Any, Any]]] = {}
     for index, sc, _ in loaded:

@@ -111,13 +111,14 @@ def run_key(base: str, overrides: dict[str, Any]) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
-def load_run(base: str, overrides: dict[str, Any]) -> Any:
+def load_run(base: str, overrides: dict[str, Any], cache: Any = None) -> Any:
     """The validated :class:`~cobot3d.scenario.Scenario` of one run (module docstring):
     ``load_scenario`` with its overrides, ``robot.*`` ones included;
-    :class:`ConfigError` naming the key for a bad value."""
+    :class:`ConfigError` naming the key for a bad value. ``cache``: a
+    :class:`cobot3d.scenario.LoadCache` shared by the runs of a chunk."""
     from cobot3d.scenario import load_scenario
 
-    return load_scenario(base, overrides, require_push=True)
+    return load_scenario(base, overrides, require_push=True, cache=cache)
 
 
 def check_spec(spec: Any) -> None:
@@ -126,7 +127,7 @@ def check_spec(spec: Any) -> None:
     :class:`ConfigError` naming the sweep file's line, the key, the value and the rule."""
     from cobot3d.config import key_line
     from cobot3d.errors import Cobot3dError
-    from cobot3d.sweep.engine import workspace_cache
+    from cobot3d.scenario import LoadCache
 
     text = spec.source.read_text(encoding="utf-8") if spec.source is not None else ""
 
@@ -148,17 +149,17 @@ def check_spec(spec: Any) -> None:
         head, sep, tail = msg.partition(": ")
         return tail if sep and " = " in head else msg
 
-    with workspace_cache():
-        try:
-            load_run(spec.base, dict(spec.fixed))
-        except (Cobot3dError, ValueError) as exc:
-            raise ConfigError(f"{spec.source}: [set] / base: {exc}") from None
-        for p in spec.params:
-            for v in p.extremes:
-                try:
-                    load_run(spec.base, {**spec.fixed, p.key: v})
-                except (Cobot3dError, ValueError) as exc:
-                    raise ConfigError(
-                        f"{where('vary', p.key)}: vary.{p.key} = {v!r}: {rule(str(exc))}",
-                        f"vary.{p.key}",
-                    ) from None
+    cache = LoadCache()
+    try:
+        load_run(spec.base, dict(spec.fixed), cache)
+    except (Cobot3dError, ValueError) as exc:
+        raise ConfigError(f"{spec.source}: [set] / base: {exc}") from None
+    for p in spec.params:
+        for v in p.extremes:
+            try:
+                load_run(spec.base, {**spec.fixed, p.key: v}, cache)
+            except (Cobot3dError, ValueError) as exc:
+                raise ConfigError(
+                    f"{where('vary', p.key)}: vary.{p.key} = {v!r}: {rule(str(exc))}",
+                    f"vary.{p.key}",
+                ) from None
