@@ -2,16 +2,19 @@
 
 1. **Batched vs scalar.** ``BENCH_SWEEP_RUNS`` (default 1000) variants of thesis-6.3 with
    servos (the whole 16 s run, or ``BENCH_SWEEP_SECONDS``; speed, servo lag, encoder,
-   gain, slip, creep, ρ and the person's seed varied) in the batched engine, side by side
-   with the scalar cycle (``simulate()``) on ``BENCH_SWEEP_SCALAR`` (default 20) of the
-   same variants. Reported in simulated seconds per second of the process's CPU time (=
-   per core; the wall time too: on a shared machine it is the noisier number). Target:
-   batched ≥ 1,000 simulated s per s per core; the scalar cycle does about 100.
+   gain, slip, creep, ρ and the person's seed varied) in the batched engine — its numpy
+   kernel and, with numba installed, its compiled kernel — side by side with the scalar
+   cycle (``simulate()``) on ``BENCH_SWEEP_SCALAR`` (default 20) of the same variants,
+   each ``BENCH_SWEEP_REPEATS`` (default 3) times: the median, in simulated seconds per
+   second of the process's CPU time (= per core; the wall time too: on a shared machine
+   it is the noisier number). Targets: numpy ≥ 1,000, numba ≥ 5,000 simulated s per s
+   per core; the scalar cycle does about 100. numba's compilation (or its load from
+   numba's cache) is done first and reported apart.
 2. **Dask.** ``BENCH_SWEEP_DASK_RUNS`` (default 10,000) runs through the sweep driver on
    a 2-worker ``LocalCluster`` vs the same runs in one process (the batched engine, no
    Dask): the throughput ratio, target ≥ 1.7×. ``BENCH_SWEEP_DASK_RUNS=0`` skips it.
 
-Short run: ``BENCH_SWEEP_RUNS=200 BENCH_SWEEP_SECONDS=6 BENCH_SWEEP_DASK_RUNS=200
+Short run: ``BENCH_SWEEP_RUNS=200 BENCH_SWEEP_SECONDS=6 BENCH_SWEEP_DASK_RUNS=0
 python benchmarks/sweep.py``.
 """
 
@@ -54,37 +57,95 @@ def variants(n: int, seconds: float, seed: int = 0) -> list[dict[str, object]]:
     return out
 
 
-def bench_engines(n: int, n_scalar: int, seconds: float) -> list[tuple[str, str]]:
+def _median(xs: list[float]) -> float:
+    return float(np.median(xs))
+
+
+def bench_engines(n: int, n_scalar: int, seconds: float, repeats: int) -> Table:
+    """The numpy-batched, numba-batched and scalar engines on the same variants, each
+    ``repeats`` times: median simulated s per CPU-s (and per wall-s), vs the targets."""
+    from cobot3d.scenario import LoadCache
     from cobot3d.sim.runner import simulate
-    from cobot3d.sweep.batch import prepare, run_batch
-    from cobot3d.sweep.engine import workspace_cache
+    from cobot3d.sweep.batch import kernel_wanted, prepare, run_batch
     from cobot3d.sweep.resolve import load_run
 
-    with workspace_cache():
-        scs = [load_run("thesis-6.3", v) for v in variants(n, seconds)]
+    cache = LoadCache()
+    scs = [load_run("thesis-6.3", v, cache) for v in variants(n, seconds)]
     setups = [prepare(sc.simulation) for sc in scs]
-    sim_s = n * scs[0].simulation.steps * scs[0].simulation.dt
-    c0, w0 = time.process_time(), time.perf_counter()
-    out = run_batch(setups)
-    cpu, wall = time.process_time() - c0, time.perf_counter() - w0
-    flagged = sum(f is not None for f in out.flagged)
-    c0, w0 = time.process_time(), time.perf_counter()
-    for sc in scs[:n_scalar]:
-        simulate(sc.simulation)
-    s_cpu, s_wall = time.process_time() - c0, time.perf_counter() - w0
-    s_sim = n_scalar * scs[0].simulation.steps * scs[0].simulation.dt
-    return [
-        (
-            f"batched engine, {n} runs × {seconds:g} s",
-            f"{sim_s / cpu:,.0f} sim-s per CPU-s ({sim_s / wall:,.0f} per wall-s; "
-            f"{flagged} flagged to the scalar cycle) — target ≥ 1,000",
-        ),
-        (
-            f"scalar cycle, {n_scalar} of the same runs",
-            f"{s_sim / s_cpu:,.0f} sim-s per CPU-s ({s_sim / s_wall:,.0f} per wall-s)",
-        ),
-        ("batched / scalar", f"{(sim_s / cpu) / (s_sim / s_cpu):.1f}× per core"),
-    ]
+    sim1 = scs[0].simulation.steps * scs[0].simulation.dt
+    kernels = ["numpy"]
+    compile_note = "numba not installed"
+    try:
+        kernel_wanted("numba")
+    except ImportError:
+        pass
+    else:
+        from cobot3d.sweep import kernel
+
+        t0 = time.process_time()
+        compile_s = kernel.compiled() or 0.0
+        compile_note = (
+            f"numba compile / cache load {compile_s:.2f} s wall, "
+            f"{time.process_time() - t0:.2f} s CPU (once per process; not in the rates)"
+        )
+        kernels.append("numba")
+    rates: dict[str, tuple[list[float], list[float], int]] = {}
+    for kern in kernels:
+        cpu_r, wall_r = [], []
+        flagged = 0
+        for _ in range(repeats):
+            c0, w0 = time.process_time(), time.perf_counter()
+            out = run_batch(setups, kernel=kern)
+            cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+            cpu_r.append(n * sim1 / cpu)
+            wall_r.append(n * sim1 / wall)
+            flagged = sum(f is not None for f in out.flagged)
+        rates[kern] = (cpu_r, wall_r, flagged)
+    cpu_r, wall_r = [], []
+    for _ in range(repeats):
+        c0, w0 = time.process_time(), time.perf_counter()
+        for sc in scs[:n_scalar]:
+            simulate(sc.simulation)
+        cpu, wall = time.process_time() - c0, time.perf_counter() - w0
+        cpu_r.append(n_scalar * sim1 / cpu)
+        wall_r.append(n_scalar * sim1 / wall)
+    rates["scalar"] = (cpu_r, wall_r, 0)
+    scalar = _median(rates["scalar"][0])
+    targets = {"numpy": 1000.0, "numba": 5000.0, "scalar": 100.0}
+    table = Table(
+        title=f"sweep engines: thesis-6.3 variants × {seconds:g} s, median of {repeats} "
+        f"(per CPU-s = per core; {compile_note})"
+    )
+    for col in (
+        "engine",
+        "runs",
+        "sim-s per CPU-s",
+        "range",
+        "per wall-s",
+        "target",
+        "÷ target",
+        "÷ scalar",
+    ):
+        table.add_column(col, justify="left" if col == "engine" else "right")
+    names = {"numpy": "batched, numpy", "numba": "batched, numba kernel", "scalar": "scalar cycle"}
+    for kern, (cpu_r, wall_r, flagged) in rates.items():
+        med = _median(cpu_r)
+        runs = n_scalar if kern == "scalar" else n
+        note = f" ({flagged} flagged)" if flagged else ""
+        table.add_row(
+            names[kern] + note,
+            f"{runs}",
+            f"{med:,.0f}",
+            f"{min(cpu_r):,.0f}–{max(cpu_r):,.0f}",
+            f"{_median(wall_r):,.0f}",
+            f"≥ {targets[kern]:,.0f}" if kern != "scalar" else "(≈ 100)",
+            f"{med / targets[kern]:.2f}×",
+            f"{med / scalar:.1f}×",
+        )
+    if "numba" in rates:
+        ratio = _median(rates["numba"][0]) / _median(rates["numpy"][0])
+        table.caption = f"numba / numpy: {ratio:.1f}× per core"
+    return table
 
 
 def bench_dask(n: int, seconds: float) -> list[tuple[str, str]]:
@@ -119,16 +180,17 @@ def main() -> None:
     n = int(_env("BENCH_SWEEP_RUNS", 1000))
     n_scalar = int(_env("BENCH_SWEEP_SCALAR", 20))
     seconds = _env("BENCH_SWEEP_SECONDS", 16.0)
+    repeats = int(_env("BENCH_SWEEP_REPEATS", 3))
     n_dask = int(_env("BENCH_SWEEP_DASK_RUNS", 10_000))
-    table = Table(title="sweeps (issue 12)")
-    table.add_column("what")
-    table.add_column("measured")
-    rows = bench_engines(n, n_scalar, seconds)
+    console = Console()
+    console.print(bench_engines(n, n_scalar, seconds, repeats))
     if n_dask:
-        rows += bench_dask(n_dask, seconds)
-    for what, value in rows:
-        table.add_row(what, value)
-    Console().print(table)
+        table = Table(title="sweeps on Dask (issue 12)")
+        table.add_column("what")
+        table.add_column("measured")
+        for what, value in bench_dask(n_dask, seconds):
+            table.add_row(what, value)
+        console.print(table)
 
 
 if __name__ == "__main__":

@@ -51,7 +51,9 @@ def _scalar_run(over: dict[str, object]) -> tuple[np.ndarray, np.ndarray, dict, 
     return log["position_true_m"], log["guide_error_m"], metrics, result.wall_time
 
 
-def test_batched_engine_equals_the_scalar_cycle_over_whole_thesis_runs():
+@pytest.fixture(scope="module")
+def whole_runs():
+    """The 50 variants, their setups and their scalar runs (in 2 worker processes)."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
@@ -60,15 +62,50 @@ def test_batched_engine_equals_the_scalar_cycle_over_whole_thesis_runs():
     setups = [prepare(sc.simulation) for sc in scenarios]
     assert all(s.why is None for s in setups)
     with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
-        scalar_runs = pool.map(_scalar_run, variants)  # while the batch runs here
-        out = run_batch(setups, keep_positions=True)
-        assert out.flagged == [None] * N_RUNS
-        assert out.steps == 16000
-        worst = 0.0
-        for i, (pos, guide, scalar, wall) in enumerate(scalar_runs):
-            _check_run(i, scenarios[i], out, pos, guide, scalar, wall)
-            worst = max(worst, float(np.max(np.abs(pos - out.positions[:, i, :]))))
+        scalar_runs = list(pool.map(_scalar_run, variants))
+    return scenarios, setups, scalar_runs
+
+
+def check_whole_runs(whole_runs, kernel):
+    """The batch (``kernel``) against the scalar cycle over the 50 whole runs: the worst
+    position difference."""
+    scenarios, setups, scalar_runs = whole_runs
+    out = run_batch(setups, keep_positions=True, kernel=kernel)
+    assert out.kernel == kernel
+    assert out.flagged == [None] * N_RUNS
+    assert out.steps == 16000
+    worst = 0.0
+    for i, (pos, guide, scalar, wall) in enumerate(scalar_runs):
+        _check_run(i, scenarios[i], out, pos, guide, scalar, wall)
+        worst = max(worst, float(np.max(np.abs(pos - out.positions[:, i, :]))))
+    return out, worst
+
+
+def test_batched_engine_equals_the_scalar_cycle_over_whole_thesis_runs(whole_runs):
+    _, worst = check_whole_runs(whole_runs, "numpy")
     assert worst <= 1e-9
+
+
+def _has_numba() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("numba") is not None
+
+
+@pytest.mark.skipif(not _has_numba(), reason="numba is not installed (the numba extra)")
+def test_the_numba_kernel_equals_the_scalar_cycle_and_numpy_over_whole_thesis_runs(whole_runs):
+    # the kernel uses the C library's sin, cos, atan2 as the scalar cycle does, numpy its
+    # own (they differ in the last bit): a bound from rounding, not from a measurement —
+    # a few ulps of the handle's position (|R| < 1 m) per period, over every period
+    out, worst = check_whole_runs(whole_runs, "numba")
+    assert worst <= out.steps * 4 * np.finfo(float).eps * 1.0
+    ref = run_batch(whole_runs[1], keep_positions=True, kernel="numpy")
+    assert np.max(np.abs(out.positions - ref.positions)) <= out.steps * 4 * np.finfo(float).eps
+    assert np.max(np.abs(out.guide_error_m - ref.guide_error_m)) <= out.steps * 4 * 2.2e-16
+    assert np.array_equal(out.joint_limit_events, ref.joint_limit_events)
+    for which, stats in ref.steering.items():  # the steering statistics: to rounding
+        for key, want in stats.items():
+            np.testing.assert_allclose(out.steering[which][key], want, rtol=1e-9, atol=1e-12)
 
 
 def _check_run(i, sc, out, pos, guide, scalar, wall):
@@ -136,7 +173,7 @@ def test_a_run_that_meets_a_stop_is_flagged_and_rerun_by_the_scalar_cycle():
         "robot.limits.theta1_deg": [-16.0, 80.0],
     }
     free = {**over, "robot.limits.theta1_deg": [-80.0, 80.0]}
-    rows = run_chunk("thesis-6.3", [(0, "a", over), (1, "b", free)])
+    rows = run_chunk("thesis-6.3", [(0, "a", over), (1, "b", free)])  # the default kernel
     assert rows[0]["engine"] == "scalar"
     assert rows[0]["engine_note"].startswith("flagged by the batch")
     assert rows[1]["engine"] == "batch"
@@ -156,7 +193,7 @@ def test_the_joint_rate_cap_and_its_events_match_the_scalar_cycle():
         for i, cap in enumerate([0.25, 0.35, 0.5])
     ]
     scenarios = [load_run("thesis-6.3", o) for o in overs]
-    out = run_batch([prepare(sc.simulation) for sc in scenarios], keep_positions=True)
+    out = run_batch([prepare(sc.simulation) for sc in scenarios], True, kernel="numpy")
     assert out.flagged == [None] * 3
     assert all(out.joint_limit_events > 0)
     for i, sc in enumerate(scenarios):

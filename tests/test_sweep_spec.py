@@ -175,6 +175,7 @@ SWEEP_MODULES = [
     "cobot3d.sweep.spec",
     "cobot3d.sweep.resolve",
     "cobot3d.sweep.batch",
+    "cobot3d.sweep.kernel",
     "cobot3d.sweep.engine",
     "cobot3d.sweep.driver",
     "cobot3d.sweep.report",

@@ -53,6 +53,7 @@ __all__ = [
     "RunSetup",
     "Stopped",
     "allowed_motion_np",
+    "kernel_wanted",
     "prepare",
     "run_batch",
     "why_not_batched",
@@ -260,6 +261,8 @@ class BatchOutcome:
     dt: float
     wall_s: float
     positions: F64 | None = None  # (steps, runs, 3) true positions, if asked for
+    kernel: str = "numpy"  # "numpy" or "numba"
+    compile_s: float = 0.0  # numba: this process's compilation (or cache load), once
 
 
 def _col(setups: list[RunSetup], key: str, i: int | None = None) -> F64:
@@ -376,13 +379,36 @@ class Stopped(Exception):
     """``should_stop()`` said so: the batch was abandoned (its runs are not done)."""
 
 
+def kernel_wanted(kernel: str | None = None) -> str:
+    """The kernel :func:`run_batch` uses: ``kernel`` if given, else the environment's
+    ``COBOT3D_SWEEP_KERNEL``, else ``"auto"`` — ``"numba"`` when numba is importable,
+    else ``"numpy"``. ``"numba"`` without numba is an ImportError."""
+    import os
+
+    v = (kernel or os.environ.get("COBOT3D_SWEEP_KERNEL", "") or "auto").strip().lower()
+    if v not in ("auto", "numba", "numpy"):
+        raise ValueError(f"the sweep kernel {v!r}: one of auto, numba, numpy")
+    if v == "numpy":
+        return v
+    import importlib.util
+
+    if importlib.util.find_spec("numba") is None:
+        if v == "numba":
+            raise ImportError("the numba sweep kernel needs numba: pip install 'cobot3d[numba]'")
+        return "numpy"
+    return "numba"
+
+
 def run_batch(
     setups: list[RunSetup],
     keep_positions: bool = False,
     should_stop: Callable[[], bool] | None = None,
+    kernel: str | None = None,
 ) -> BatchOutcome:
     """Run ``setups`` (all batchable, one control period and one length) in lockstep;
-    ``should_stop()`` is asked every block of periods (:class:`Stopped` if it says so)."""
+    ``should_stop()`` is asked every block of periods (:class:`Stopped` if it says so).
+    ``kernel``: ``"numpy"`` (the numpy operations below), ``"numba"`` (the compiled
+    kernel of :mod:`cobot3d.sweep.kernel`), ``"auto"``/None (:func:`kernel_wanted`)."""
     t_wall = time.perf_counter()
     B = len(setups)
     sim0 = setups[0].sim
@@ -393,6 +419,8 @@ def run_batch(
             raise ValueError(f"run {s.sim.name!r} cannot be batched: {s.why}")
         if s.sim.dt != P or s.sim.steps != steps:
             raise ValueError("a batch's runs share one control period and one length")
+    if kernel_wanted(kernel) == "numba":
+        return _run_compiled(setups, keep_positions, should_stop, t_wall)
     V = {k: _col(setups, k) for k in _SCALARS}
     mk = _consts(setups, "mk")
     ck = _consts(setups, "ck")
@@ -435,8 +463,9 @@ def run_batch(
 
     # the plant's state at the start (SimRobotIO.configure)
     th1, th2, th3 = (np.asarray([s.theta0[i] for s in setups]) for i in range(3))
-    ma = [np.asarray([s.phi0[i] for s in setups]) for i in range(3)]  # true wheel angles
-    mv = [np.zeros(B) for _ in range(3)]  # wheel rates
+    # the wheels as (3, runs): one numpy call for the three
+    ma = np.asarray([[s.phi0[i] for s in setups] for i in range(3)])  # true wheel angles
+    mv = np.zeros((3, B))  # wheel rates
     T = [np.asarray([s.tangent0[i] for s in setups]) for i in range(3)]  # plant orientation
     c_state = np.zeros(B, dtype=np.int64)  # the plant's contact bits of the current row
     c_logged = np.zeros(B, dtype=np.int64)  # the cycle's last logged contact bits
@@ -463,13 +492,15 @@ def run_batch(
     cvt_arr = cvt[0] if same_cvt else np.stack(cvt)
     stats = {k: _SteeringStats(cvt_arr, B) for k in ("cmd", "meas", "true")}
 
-    def sense() -> tuple[list[F64], list[F64]]:
-        """Encoder counts → angles (observe, then the estimator's angles_from_counts)."""
+    jd3, jq3, sd3, sq3, so3 = (np.stack(v) for v in (jd, jq, sd, sq, so))
+
+    def sense() -> tuple[F64, F64]:
+        """Encoder counts → angles (observe, then the estimator's angles_from_counts):
+        θ and φ, (3, runs) each."""
         floor = np.floor
-        th = [jd[i] * floor(jd[i] * a / jq[i] + 0.5) * jq[i] for i, a in enumerate((th1, th2, th3))]
-        ph = [
-            sd[i] * ((so[i] + floor(sd[i] * ma[i] / sq[i] + 0.5)) - so[i]) * sq[i] for i in range(3)
-        ]
+        th = np.stack((th1, th2, th3))
+        th = jd3 * floor(jd3 * th / jq3 + 0.5) * jq3
+        ph = sd3 * ((so3 + floor(sd3 * ma / sq3 + 0.5)) - so3) * sq3
         return th, ph
 
     def evaluate(s: F64) -> tuple[F64, ...]:
@@ -497,7 +528,8 @@ def run_batch(
         m = np.where(inside, s, np.mod(s, length))
         return np.where(m < length, m, 0.0)
 
-    mtrig = tuple(f(ma[i]) for i in range(3) for f in (np.cos, np.sin))  # the true wheels'
+    mc, ms = np.cos(ma), np.sin(ma)  # the true wheels'
+    mtrig = (mc[0], ms[0], mc[1], ms[1], mc[2], ms[2])
     # σ's upper bound |det N| / max |d_i × d_j| of the true wheels (allowed_motion's)
     msig = allowed_motion_np(mk, th1, th2, th3, ma[0], ma[1], ma[2], None, mtrig)[8]
     ev_next: tuple[F64, ...] | None = None
@@ -509,7 +541,7 @@ def run_batch(
     vel = [np.zeros(B) for _ in range(3)]
     etan = [T[0].copy(), T[1].copy(), T[2].copy()]
     s_p = wrap_closed(np.asarray([s.s_p0 for s in setups]))
-    cmd_prev = [phi[0].copy(), phi[1].copy(), phi[2].copy()]  # law state: last command
+    cmd_prev = phi.copy()  # law state: the last command (3, runs)
     t_prev = 0.0
     est_a, rest = V["est_a"], V["rest"]
     gr, gt = V["gr"], V["gt"]
@@ -538,7 +570,7 @@ def run_batch(
             tr = _fk(L1, L2, ttrig)
             rec_pos[j, 0], rec_pos[j, 1], rec_pos[j, 2] = tr
             rc, rs = rec_cs["true"]
-            rc[0, j], rs[0, j], rc[1, j], rs[1, j], rc[2, j], rs[2, j] = mtrig
+            rc[:, j], rs[:, j] = mc, ms
             rec_bound["true"][j] = msig
             new, gone = c_state & ~c_logged, c_logged & ~c_state
             jl_events += (new != 0).astype(np.int64) + (gone != 0)
@@ -551,14 +583,8 @@ def run_batch(
                 vel[i] = vel[i] + a_e * ((R[i] - Rprev[i]) / dt_e - vel[i])
             t_prev = t
             Rprev = R
-            ptrig = (
-                np.cos(phi[0]),
-                np.sin(phi[0]),
-                np.cos(phi[1]),
-                np.sin(phi[1]),
-                np.cos(phi[2]),
-                np.sin(phi[2]),
-            )
+            pc, ps = np.cos(phi), np.sin(phi)
+            ptrig = (pc[0], ps[0], pc[1], ps[1], pc[2], ps[2])
             m = allowed_motion_np(mk_t, e_t1, e_t2, e_t3, phi[0], phi[1], phi[2], etrig, ptrig)
             vn = sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
             moving = (vn > rest) & np.logical_not(m[9])
@@ -583,7 +609,7 @@ def run_batch(
             else:
                 speed = zeros_B
             rc, rs = rec_cs["meas"]
-            rc[0, j], rs[0, j], rc[1, j], rs[1, j], rc[2, j], rs[2, j] = ptrig
+            rc[:, j], rs[:, j] = pc, ps
             rec_bound["meas"][j] = m[8]
             # law.step: (5.1) with the previous s_p as base point, then (5.14)
             ev = evaluate(s_p) if ev_next is None else ev_next  # R_p(s_p) of the last period
@@ -614,14 +640,15 @@ def run_batch(
                 )
                 flag(guided & (~ok | clear_none), "the reachable-set guidance near a stop")
             p1, p2, p3 = cmd_prev
-            ph = steering_core(NUMPY, ck, e_t1, e_t2, e_t3, vx_, vy_, vz_, p1, p2, p3, 1.0)
-            rates = ((ph[0] - p1) * inv, (ph[1] - p2) * inv, (ph[2] - p3) * inv)
+            ph = np.stack(
+                steering_core(NUMPY, ck, e_t1, e_t2, e_t3, vx_, vy_, vz_, p1, p2, p3, 1.0)
+            )
+            rates = (ph - cmd_prev) * inv
             fin = np.isfinite(ph[0] + ph[1] + ph[2] + rates[0] + rates[1] + rates[2])
             if not fin.all():
                 flag(~fin, "a non-finite command")
-            cmd_prev = [ph[0], ph[1], ph[2]]
-            rp = rec_phi["cmd"]
-            rp[0, j], rp[1, j], rp[2, j] = ph
+            cmd_prev = ph
+            rec_phi["cmd"][:, j] = ph
             # write(): the person's input for this period, then the plant (servos, arm)
             u = where(t <= u_start, 0.0, u_speed)
             ramping = (t > u_start) & (t < u_start + u_ramp)
@@ -637,43 +664,31 @@ def run_batch(
             lx, ly, lz = ou
             # servos (a flagged run's lanes may hold garbage: it is rerun by the scalar cycle)
             if all_ideal:
-                new_a = list(ph)
-                new_v = list(rates)
-            else:
-                new_a, new_v = [], []
-                for i in range(3):
-                    a_i, v_i = ma[i], mv[i]
-                    meas = np.floor(a_i / res + 0.5) * res
-                    if any_ideal:
-                        meas = where(ideal, a_i, meas)
-                    e = ph[i] - meas
-                    out = (e < -_HALF_PI) | (e >= _HALF_PI) | np.isnan(e)
-                    if not all_wrap:
-                        out &= wrap
-                    if out.any():
-                        w_ = e - _PI * np.floor((e + _HALF_PI) / _PI)
-                        w_ = where(w_ >= _HALF_PI, w_ - _PI, where(w_ < -_HALF_PI, w_ + _PI, w_))
-                        w_ = where(np.isfinite(e), w_, np.nan)
-                        e = where(out, w_, e)
-                    vc = rates[i] + kp * e
-                    vc = np.minimum(np.maximum(vc, -vmax), vmax)  # finite: else flagged
-                    d = alpha * (vc - v_i)
-                    d = np.minimum(np.maximum(d, -dv_max), dv_max)
-                    na, nv_ = a_i + (v_i + 0.5 * d) * P, v_i + d
-                    if any_ideal:
-                        na, nv_ = where(ideal, ph[i], na), where(ideal, rates[i], nv_)
-                    new_a.append(na)
-                    new_v.append(nv_)
-            ma, mv = new_a, new_v
+                ma, mv = ph, rates
+            else:  # the three wheels at once, (3, runs)
+                meas = np.floor(ma / res + 0.5) * res
+                if any_ideal:
+                    meas = where(ideal, ma, meas)
+                e = ph - meas
+                out = (e < -_HALF_PI) | (e >= _HALF_PI) | np.isnan(e)
+                if not all_wrap:
+                    out &= wrap
+                if out.any():
+                    w_ = e - _PI * np.floor((e + _HALF_PI) / _PI)
+                    w_ = where(w_ >= _HALF_PI, w_ - _PI, where(w_ < -_HALF_PI, w_ + _PI, w_))
+                    w_ = where(np.isfinite(e), w_, np.nan)
+                    e = where(out, w_, e)
+                vc = rates + kp * e
+                vc = np.minimum(np.maximum(vc, -vmax), vmax)  # finite: else flagged
+                d = alpha * (vc - mv)
+                d = np.minimum(np.maximum(d, -dv_max), dv_max)
+                na, nv_ = ma + (mv + 0.5 * d) * P, mv + d
+                if any_ideal:
+                    na, nv_ = where(ideal, ph, na), where(ideal, rates, nv_)
+                ma, mv = na, nv_
             # the arm (KinematicCobot.advance)
-            mtrig = (
-                np.cos(ma[0]),
-                np.sin(ma[0]),
-                np.cos(ma[1]),
-                np.sin(ma[1]),
-                np.cos(ma[2]),
-                np.sin(ma[2]),
-            )  # the wheels' of the next row too
+            mc, ms = np.cos(ma), np.sin(ma)  # the wheels' of the next row too
+            mtrig = (mc[0], ms[0], mc[1], ms[1], mc[2], ms[2])
             am = allowed_motion_np(mk_t, th1, th2, th3, ma[0], ma[1], ma[2], ttrig, mtrig)
             q1, q2, q3, avx, avy, avz, anv, _, asig, asing = am
             msig = asig  # the next row's true wheels
@@ -834,3 +849,119 @@ def _flush(
     for key in ("meas", "true"):
         c, s = rec_cs[key]
         stats[key].add(c[:, :n], s[:, :n], rec_bound[key][:n])
+
+
+def _run_compiled(
+    setups: list[RunSetup],
+    keep_positions: bool,
+    should_stop: Callable[[], bool] | None,
+    t_wall: float,
+) -> BatchOutcome:
+    """:func:`run_batch` by the compiled kernel (:func:`cobot3d.sweep.kernel.advance`):
+    the runs' numbers packed into rows, then one kernel call per block of periods."""
+    from cobot3d.sweep import kernel as K
+
+    compile_s = K.compiled() or 0.0
+    t_wall += compile_s  # not the batch's time
+    B = len(setups)
+    P = setups[0].sim.dt
+    steps = setups[0].sim.steps
+    prm = np.zeros((B, K.N_PRM))
+    for col, key in enumerate(_SCALARS):
+        prm[:, col] = _col(setups, key)
+    prm[:, K.IDEAL] = [bool(s.values["ideal"]) for s in setups]
+    prm[:, K.WRAP] = [bool(s.values["wrap"]) for s in setups]
+    prm[:, K.GUIDED] = [bool(s.values["guided"]) for s in setups]
+    prm[:, K.CLEAR_NONE] = [bool(s.values["guided"] and s.values["clear"] is None) for s in setups]
+    prm[:, K.WANDER] = [s.values["wander"] != 0 for s in setups]
+    for base, key, n in (
+        (K.JQ, "jq", 3),
+        (K.JD, "jd", 3),
+        (K.SQ, "sq", 3),
+        (K.SD, "sd", 3),
+        (K.SO, "so", 3),
+        (K.CTR, "centre", 3),
+        (K.PE1, "e1", 3),
+        (K.PE2, "e2", 3),
+        (K.NRM, "normal", 3),
+        (K.BOX, "box", 6),
+    ):
+        for i in range(n):
+            prm[:, base + i] = _col(setups, key, i)
+    for i in range(7):
+        prm[:, K.CLEAR + i] = [s.values["clear"][i] if s.values["clear"] else 0.0 for s in setups]
+    mk = np.asarray([s.values["mk"] for s in setups], dtype=np.float64)
+    ck = np.asarray([s.values["ck"] for s in setups], dtype=np.float64)
+    cvt = np.asarray(
+        [np.asarray(s.sim.robot.params.cvt, dtype=np.float64)[:, :2, :].ravel() for s in setups]
+    )
+    state = np.zeros((B, K.N_STATE))
+    for i in range(3):
+        state[:, K.TH + i] = [s.theta0[i] for s in setups]
+        state[:, K.MA + i] = [s.phi0[i] for s in setups]
+        state[:, K.TT + i] = [s.tangent0[i] for s in setups]
+        state[:, K.ETAN + i] = state[:, K.TT + i]
+    s_p = np.asarray([s.s_p0 for s in setups], dtype=np.float64)
+    length = prm[:, K.LENGTH]
+    s_p = np.where((s_p >= 0.0) & (s_p < length), s_p, np.mod(s_p, length))
+    state[:, K.S_P] = np.where(s_p < length, s_p, 0.0)
+    stats = np.zeros((B, 3, K.N_STAT))
+    stats[:, :, K.SMAX] = -np.inf
+    rngs = [
+        np.random.default_rng(s.values["seed"]) if s.values["wander"] != 0 else None for s in setups
+    ]
+    chunk = np.zeros((B, _CHUNK, 3))
+    flags = np.zeros(B, dtype=np.int64)
+    err = np.empty((steps, B))
+    gerr = np.empty((steps, B))
+    pos = np.empty((steps, B, 3)) if keep_positions else np.empty((1, 1, 3))
+    k0 = 0
+    while k0 < steps:
+        if k0 % _CHUNK == 0:
+            for i, rng in enumerate(rngs):
+                if rng is not None:
+                    rng.standard_normal(out=chunk[i])
+        n = min(BLOCK, steps - k0, _CHUNK - k0 % _CHUNK)
+        K.advance(
+            k0, n, P, prm, mk, ck, cvt, state, stats, chunk, flags, err, gerr, pos, keep_positions
+        )
+        k0 += n
+        if should_stop is not None and should_stop():
+            raise Stopped
+    names = (
+        "iac_near_minus_one_fraction",
+        "delta_abs_max",
+        "delta_rms",
+        "consistent_fraction",
+        "sigma_min_max",
+    )
+    out_stats: dict[str, dict[str, F64]] = {}
+    for src, key in ((K.SRC_CMD, "cmd"), (K.SRC_MEAS, "meas"), (K.SRC_TRUE, "true")):
+        st = stats[:, src, :]
+        n_rows = max(steps, 1)
+        out_stats[key] = dict(
+            zip(
+                names,
+                (
+                    st[:, K.IAC_OK] / n_rows,
+                    st[:, K.DMAX],
+                    np.sqrt(st[:, K.D2] / n_rows),
+                    st[:, K.CONSISTENT] / n_rows,
+                    st[:, K.SMAX],
+                ),
+                strict=True,
+            )
+        )
+    return BatchOutcome(
+        error_m=err,
+        guide_error_m=gerr,
+        steering=out_stats,
+        joint_limit_events=state[:, K.JL].astype(np.int64),
+        flagged=[K.FLAG_REASONS.get(int(f)) for f in flags],
+        steps=steps,
+        dt=P,
+        wall_s=time.perf_counter() - t_wall,
+        positions=pos if keep_positions else None,
+        kernel="numba",
+        compile_s=compile_s,
+    )
