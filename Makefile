@@ -31,6 +31,7 @@ bench: $(BENCH_STAMP)
 	$(PY) benchmarks/run.py
 	$(PY) benchmarks/physics.py
 	$(PY) benchmarks/sweep.py
+	$(PY) benchmarks/viewer.py
 
 ## lint: ruff (lint + format check) and mypy strict on the package
 lint: $(STAMP)

@@ -1,10 +1,11 @@
 """``make bench`` (part): the view never slows the cycle (issue 10).
 
 ``cobot3d run thesis-6.3 --io sim --telemetry …`` for ``BENCH_VIEW_SECONDS`` (default 30)
-s at 1 kHz in wall time, alone and with ``cobot3d view --attach`` subscribed to its
-telemetry (the viewer's server in its own process, posing the scene from the 50 Hz
-stream; no browser — a browser rendering on this same 2-core machine is outside the
-promise), alternated ``BENCH_VIEW_REPEATS`` (default 2) times: lateness median / p99 /
+s at 1 kHz in wall time, alone, with ``cobot3d view --attach`` subscribed to its
+telemetry (its default: SCHED_IDLE, ``--yield-cpu``), and with the viewer at normal
+priority (``--no-yield-cpu``) — the viewer's server in its own process, posing the scene
+from the 50 Hz stream; no browser (a browser rendering on this same 2-core machine is
+outside the promise) —, alternated ``BENCH_VIEW_REPEATS`` (default 2) times: lateness median / p99 /
 max and missed cycles, beside the runtime's targets (p99 ≤ 100 µs quiet). Then the
 replay's start: ``cobot3d view --log`` of a 60-s log, from the command to the first
 frame served (target < 2 s).
@@ -27,6 +28,13 @@ from rich.console import Console
 from rich.table import Table
 
 SECONDS = float(os.environ.get("BENCH_VIEW_SECONDS", "30"))
+#: the viewer beside the run: none, attached (its default: SCHED_IDLE), attached at
+#: normal priority (what the default avoids)
+_VARIANTS: dict[str, list[str] | None] = {
+    "without": None,
+    "with": [],
+    "with, --no-yield-cpu": ["--no-yield-cpu"],
+}
 REPEATS = int(os.environ.get("BENCH_VIEW_REPEATS", "2"))
 
 
@@ -66,22 +74,22 @@ def lateness_with_viewer(console: Console) -> None:
     table = Table(title=f"cobot3d run, {SECONDS:g} s at 1 kHz, with and without the viewer")
     for col in ("run", "viewer", "lateness median", "p99", "max", "missed"):
         table.add_column(col, justify="left" if col in ("run", "viewer") else "right")
-    p99: dict[str, list[float]] = {"without": [], "with": []}
+    p99: dict[str, list[float]] = {k: [] for k in _VARIANTS}
     with tempfile.TemporaryDirectory() as tmp:
         for rep in range(REPEATS):
-            for attached in (False, True):
+            for v, (key, extra) in enumerate(_VARIANTS.items()):
                 port = _free_port(socket.SOCK_DGRAM)
                 viewer = None
-                if attached:
+                if extra is not None:
                     viewer, _ = _viewer(
-                        ["--attach", f"udp://127.0.0.1:{port}", "--scenario", "thesis-6.3"],
+                        ["--attach", f"udp://127.0.0.1:{port}", "--scenario", "thesis-6.3", *extra],
                         Path(tmp) / "view.err",
                     )
                 try:
                     out = run_robot(
                         sc,
                         "sim",
-                        Path(tmp) / f"run{rep}{attached}.arrow",
+                        Path(tmp) / f"run{rep}-{v}.arrow",
                         SECONDS,
                         telemetry=f"udp://127.0.0.1:{port}",
                         quiet=True,
@@ -91,7 +99,6 @@ def lateness_with_viewer(console: Console) -> None:
                         viewer.terminate()
                         viewer.wait(10)
                 st = out.stats
-                key = "with" if attached else "without"
                 p99[key].append(st.lateness_p99_s)
                 table.add_row(
                     str(rep + 1),
@@ -103,10 +110,12 @@ def lateness_with_viewer(console: Console) -> None:
                     + ("" if out.code == 0 else f" exit {out.code}: {out.reason}"),
                 )
     console.print(table)
-    w, wo = statistics.median(p99["with"]), statistics.median(p99["without"])
+    med = {k: statistics.median(v) for k, v in p99.items()}
+    wo = med["without"]
     console.print(
-        f"median p99 lateness: without {wo * 1e6:.0f} µs, with the viewer {w * 1e6:.0f} µs "
-        f"(ratio {w / wo:.2f}); target p99 ≤ 100 µs quiet, with or without the viewer"
+        "median p99 lateness: "
+        + "; ".join(f"{k} {v * 1e6:.0f} µs ({v / wo:.1f}× without)" for k, v in med.items())
+        + " — target p99 ≤ 100 µs quiet, with or without the viewer (its default)"
     )
 
 
@@ -123,11 +132,17 @@ def replay_start(console: Console) -> None:
         for _ in range(3):
             t0 = time.perf_counter()
             proc, _port = _viewer(["--log", str(log)], Path(tmp) / "replay.err")
+            wall = time.perf_counter() - t0
+            t_end = time.monotonic() + 10.0  # its "ready in" line may follow the page
+            while True:
+                err = (Path(tmp) / "replay.err").read_text()
+                m = re.search(r"ready in ([0-9.]+) s", err)
+                if m or time.monotonic() > t_end:
+                    break
+                time.sleep(0.02)
             proc.terminate()
             proc.wait(10)
-            err = (Path(tmp) / "replay.err").read_text()
-            m = re.search(r"ready in ([0-9.]+) s", err)
-            starts.append((time.perf_counter() - t0, float(m.group(1)) if m else float("nan")))
+            starts.append((wall, float(m.group(1)) if m else float("nan")))
     table = Table(title="replay of a 60-s log: from the command to its page served")
     for col in ("wall median", "the viewer's own 'ready in'", "target"):
         table.add_column(col, justify="right")

@@ -526,3 +526,32 @@ def test_drag_sees_the_truth_like_the_human_model():
 
     h = DragHuman(lambda: (0.0, 0.0, 0.0), idle=Seer())
     assert h.act(1.0, truth, (0.0, 1.0, 0.0)).speed == 0.2 and seen == [1.0]
+
+
+@pytest.mark.skipif(not hasattr(os, "SCHED_IDLE"), reason="SCHED_IDLE is Linux-only")
+@pytest.mark.parametrize("flag", [None, "--no-yield-cpu"])
+def test_an_attached_viewer_yields_the_cpu_to_the_run_unless_told_not_to(flag):
+    """`cobot3d view --attach` runs at SCHED_IDLE (at normal priority its bursts delayed
+    the run's wake-ups: benchmarks/viewer.py); `--no-yield-cpu` keeps the normal policy."""
+    pytest.importorskip("viser")
+    args = [sys.executable, "-m", "cobot3d", "view", "--attach"]
+    args += [f"udp://127.0.0.1:{_free_port(socket.SOCK_DGRAM)}", "--port", str(_free_port())]
+    proc = subprocess.Popen(
+        args + ([flag] if flag else []), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+    try:
+        assert proc.stderr is not None
+        line = proc.stderr.readline().decode()  # the "ready" line, once it serves
+        assert "ready in" in line, line
+        policy = os.sched_getscheduler(proc.pid)
+        if flag is None:
+            assert "CPU priority SCHED_IDLE" in line
+            assert policy == os.SCHED_IDLE
+        else:
+            assert "CPU priority" not in line
+            assert policy == os.SCHED_OTHER
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+        if proc.stderr is not None:
+            proc.stderr.close()

@@ -66,6 +66,14 @@ def view(
         list[str] | None,
         typer.Option("--set", help="Override a scenario key: KEY=VALUE (repeatable)."),
     ] = None,
+    yield_cpu: Annotated[
+        bool,
+        typer.Option(
+            "--yield-cpu/--no-yield-cpu",
+            help="--attach: run the viewer at the lowest CPU priority (SCHED_IDLE), so it "
+            "never delays the run's loop on the same machine.",
+        ),
+    ] = True,
 ) -> None:
     """The cobot in 3-D in the browser: a live simulation you can push, a running robot, or
     a replayed log."""
@@ -87,6 +95,11 @@ def view(
     # only a simulated robot offers)
     pushing = push is True if kind == "--attach" else kind == "--scenario" and push is not False
     _need_viser()
+    priority = ""
+    if kind == "--attach" and yield_cpu:  # before any thread starts: they inherit it
+        from cobot3d.runtime.rt import yield_cpu as lower
+
+        priority = f"; CPU priority {lower()} (--no-yield-cpu: normal)"
     from cobot3d.cli import _overrides
 
     over = _overrides(set_)
@@ -103,7 +116,7 @@ def view(
     )
     typer.echo(
         f"cobot3d view: http://{url_host}:{viewer.port}  (bound to {viewer.host}: {where}); "
-        f"ready in {time.perf_counter() - t_start:.2f} s; Ctrl-C stops",
+        f"ready in {time.perf_counter() - t_start:.2f} s{priority}; Ctrl-C stops",
         err=True,
     )
     try:

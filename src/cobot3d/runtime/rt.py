@@ -14,6 +14,10 @@
   threads get none). Always permitted.
 * **CPU affinity** (``os.sched_setaffinity``): keep the loop on chosen CPUs.
 
+:func:`yield_cpu` is the other side: a tool that runs beside the loop on the same
+machine (``cobot3d view --attach``) lowers itself to SCHED_IDLE, so its bursts of work
+never delay the loop's wake-up (docs/viewer.md has the measurement).
+
 Each setting that is refused gives a message that says why and how to permit it, instead
 of an exception: the loop still runs, with worse timing, and the caller logs the
 messages. The returned :class:`RealtimeReport` is a ``list[str]`` of these messages with
@@ -35,6 +39,7 @@ __all__ = [
     "RealtimeReport",
     "RealtimeSettings",
     "apply_realtime",
+    "yield_cpu",
 ]
 
 _MCL_CURRENT = 1
@@ -271,3 +276,21 @@ def apply_realtime(
     if priority is not None:
         _apply_fifo(report, priority)
     return report
+
+
+def yield_cpu() -> str:
+    """Lower this thread — and the threads it starts afterwards, which inherit it — to
+    the lowest CPU priority: SCHED_IDLE on Linux (it runs only when no normal task wants
+    the CPU), else ``nice`` 19. Lowering one's own priority needs no privilege. Returns
+    what was applied, or why nothing was (never raises)."""
+    if _is_linux() and hasattr(os, "SCHED_IDLE"):
+        try:
+            os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        except OSError as e:
+            return f"SCHED_IDLE: failed ({_errname(e.errno or 0)}: {e.strerror})"
+        return "SCHED_IDLE"
+    try:
+        os.nice(19 - os.nice(0))
+    except (OSError, AttributeError) as e:
+        return f"nice 19: failed ({e})"
+    return "nice 19"
