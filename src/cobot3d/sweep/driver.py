@@ -170,12 +170,25 @@ def _chunks(todo: list[Any], size: int) -> list[list[Any]]:
 
 
 def chunk_size(n: int, workers: int, engine: str) -> int:
-    """Runs per task: large enough for the batched engine to amortise numpy's per-call
-    cost, small enough to give every worker several chunks (so a killed worker costs
-    little and the progress moves)."""
+    """Runs per task: large enough for the batched engine to amortise its per-call cost,
+    small enough to give every worker several chunks (so a killed worker costs little,
+    the progress moves and the workers finish together). The numpy kernel wants large
+    batches (its rate doubles from 250 to 3,000 runs, docs/sweeps.md): up to 500 runs,
+    two chunks per worker at least; the numba kernel (:func:`~cobot3d.sweep.batch.
+    kernel_wanted`) costs about the same per run from 20 to 1,000: up to 100 runs, eight
+    chunks per worker at least, so the last chunk's wait is short."""
+    w = max(workers, 1)
     if engine == "scalar":
-        return max(1, min(20, math.ceil(n / (4 * max(workers, 1)))))
-    return max(1, min(500, math.ceil(n / (2 * max(workers, 1)))))
+        return max(1, min(20, math.ceil(n / (4 * w))))
+    from cobot3d.sweep.batch import kernel_wanted
+
+    try:
+        numba = kernel_wanted() == "numba"
+    except ValueError:  # a bad COBOT3D_SWEEP_KERNEL: the chunk's run_batch says so
+        numba = False
+    if numba:
+        return max(1, min(100, math.ceil(n / (8 * w))))
+    return max(1, min(500, math.ceil(n / (2 * w))))
 
 
 def run_sweep(
