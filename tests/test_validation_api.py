@@ -599,4 +599,9 @@ def test_controllers_bind_the_unchecked_cores_on_the_hot_path():
         TangentController(ROBOT, CIRCLE, Gains(1e3, 10.0), 1e-3),
     ):
         assert isinstance(law._rates, partial) and law._rates.func is _chain.rates_core
-        assert isinstance(law._steer, partial) and law._steer.func is _chain.steering_core
+        # the steering: the float core (steering_scalar) with the robot's chain constants
+        assert law._chain_k == _chain.constants(ROBOT.params)
+    from cobot3d.control import laws, modes
+
+    assert laws.steering_scalar is _chain.steering_scalar
+    assert modes.steering_scalar is _chain.steering_scalar

@@ -108,14 +108,27 @@ def viewer():
     v.close()
 
 
-def _wait(cond, timeout, what):
+def _wait(cond, timeout, what, detail=None):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         got = cond()
         if got:
             return got
         time.sleep(0.05)
-    pytest.fail(f"timed out waiting for {what}")
+    pytest.fail(f"timed out waiting for {what}" + (f" ({detail()})" if detail else ""))
+
+
+def _click_until(page, name, cond, what, tries=4):
+    """Click the button ``name`` until ``cond()`` (a click can fall on a closing
+    dropdown or a re-rendered panel on a loaded machine)."""
+    for _ in range(tries):
+        page.get_by_role("button", name=name).click()
+        end = time.monotonic() + 5.0
+        while time.monotonic() < end:
+            if cond():
+                return
+            time.sleep(0.05)
+    pytest.fail(f"{tries} clicks on {name!r}: never {what}")
 
 
 def _drag_gizmo_with_the_mouse(page, v, width, height):
@@ -213,15 +226,27 @@ def test_the_viewer_in_a_real_browser(viewer, tmp_path):
                 close.first.click()
             # it settles at the guide's point nearest the target (s = 0) on the guide; on a
             # loaded machine the real-time simulation runs behind, so wait for it
+            t_pull = v.frame()["t_s"]
+
+            def settled():
+                f = v.frame()
+                sp = f["path_parameter_m"]
+                ok = min(sp, path.length - sp) < 5e-3 and f["guide_error_m"] < 3e-3
+                return f if ok else None
+
+            def where():
+                f = v.frame()
+                return (
+                    f"{f['t_s'] - t_pull:.1f} s simulated after the pull: s = "
+                    f"{f['path_parameter_m'] * 1e3:.1f} mm of {path.length * 1e3:.0f}, guide "
+                    f"error {f['guide_error_m'] * 1e3:.2f} mm"
+                )
+
             f2 = _wait(
-                lambda: (
-                    f
-                    if min((sp := (f := v.frame())["path_parameter_m"]), path.length - sp) < 5e-3
-                    and f["guide_error_m"] < 3e-3
-                    else None
-                ),
-                30,
+                settled,
+                120,
                 "pulled across, the handle to settle on the guide at its nearest point",
+                where,
             )
             assert np.linalg.norm(f2["handle_force_n"]) > 15.0  # the pull, felt at the handle
             shot = tmp_path / "viewer.png"
@@ -263,9 +288,9 @@ def test_the_replay_timeline_in_a_real_browser(tmp_path):
                 page.on("pageerror", lambda e: console.append(("pageerror", str(e))))
                 page.goto(f"http://127.0.0.1:{v.port}/")
                 _wait(lambda: v.server.get_clients(), 30, "the browser to connect")
-                page.get_by_role("button", name="Play").click()
+                _click_until(page, "Play", lambda: v._playing, "playing")
                 _wait(lambda: v.time > src.t0 + 0.5, 20, "the replay to play")
-                page.get_by_role("button", name="Pause").click()
+                _click_until(page, "Pause", lambda: not v._playing, "paused")
                 time.sleep(0.3)
                 t = v.time
                 time.sleep(0.8)
@@ -273,12 +298,12 @@ def test_the_replay_timeline_in_a_real_browser(tmp_path):
                 page.locator("input.mantine-Select-input:visible").first.click()
                 page.get_by_role("option", name="4×", exact=True).click()
                 _wait(lambda: v._speed == 4.0, 10, "the speed")
-                wall = time.monotonic()
-                page.get_by_role("button", name="Play").click()
+                _click_until(page, "Play", lambda: v._playing, "playing")
+                t, wall = v.time, time.monotonic()  # from when it plays (a click may repeat)
                 _wait(lambda: v.time > t + 2.0, 20, "the replay at 4×")
                 rate = (v.time - t) / (time.monotonic() - wall)
                 assert rate > 2.0, f"at 4× the replay ran at {rate:.1f}× (loaded machine?)"
-                page.get_by_role("button", name="Pause").click()
+                _click_until(page, "Pause", lambda: not v._playing, "paused")
                 box = page.locator("input.mantine-NumberInput-input:visible").first
                 box.fill("3.5")  # scrub: the slider's number field
                 box.press("Enter")
