@@ -6,6 +6,8 @@
 * Built into a temporary copy of the sources (never into ``src/``), the compiled
   cycle's logs on the shipped thesis scenarios equal the pure ones bit for bit (only the
   measured compute time differs). Skipped without a C compiler or mypyc.
+* The float-typed forms the compiled period calls instead of a backend-generic formula
+  give the generic one's values bit for bit (in pure Python too).
 """
 
 from __future__ import annotations
@@ -22,6 +24,9 @@ import numpy as np
 import pytest
 
 from cobot3d import _build
+from cobot3d._backend import MATH
+from cobot3d.kinematics.chain import ik_jacobian_scalar
+from cobot3d.kinematics.joint import ik_derivatives_core
 
 ROOT = Path(__file__).resolve().parents[1]
 THESIS = ("thesis-5.2", "thesis-5.4", "thesis-6.3", "thesis-6.4", "thesis-6.3-human")
@@ -54,6 +59,18 @@ def test_an_installed_build_matches_its_sources() -> None:
 def test_every_compiled_module_exists() -> None:
     for m in _build.MODULES:
         assert (_build.SRC / m).is_file(), m
+
+
+def test_the_scalar_joint_jacobian_is_the_generic_one_bit_for_bit() -> None:
+    rng = np.random.default_rng(0)
+    L1, L2 = 0.4, 0.25
+    for t1, t2, t3 in rng.uniform(-3.0, 3.0, size=(2000, 3)).tolist():
+        got = ik_jacobian_scalar(L1, L2, t1, t2, t3)
+        want = ik_derivatives_core(MATH, L1, L2, t1, t2, t3, hessians=False)
+        assert [v.hex() for v in got] == [float(v).hex() for v in want]
+    for form in (ik_jacobian_scalar, lambda *a: ik_derivatives_core(MATH, *a, hessians=False)):
+        with pytest.raises(ZeroDivisionError):  # on the x axis: w = L2 s23 + L1 c2 = 0
+            form(1.0, 1.0, 0.0, 0.0, -0.5 * np.pi)
 
 
 def _dump(pythonpath: Path, names: tuple[str, ...], out: Path) -> dict[str, object]:

@@ -45,6 +45,7 @@ MODULES: tuple[str, ...] = (
     "cobot3d/estimation/state.py",
     "cobot3d/steering/motion.py",
     "cobot3d/kinematics/chain.py",
+    "cobot3d/kinematics/reach.py",
     "cobot3d/control/laws.py",
     "cobot3d/control/modes.py",
     "cobot3d/paths/shapes.py",
@@ -58,6 +59,7 @@ MODULES: tuple[str, ...] = (
     "cobot3d/sim/person.py",
     "cobot3d/sim/sensors.py",
     "cobot3d/hw/sim.py",
+    "cobot3d/runtime/clock.py",
     "cobot3d/runtime/loop.py",
 )
 GROUP = "cobot3d_fast"  # the shared library: <src>/cobot3d_fast__mypyc.<ext>

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Final
 
 from cobot3d.errors import Cobot3dError, LinkFault
 from cobot3d.safety import lock_setting
@@ -43,9 +43,9 @@ __all__ = ["ControlCycle", "columns"]
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
 # looked up once: an enum member read from its class costs a descriptor call (~50 ns), and
 # the period reads these every time
-_NOT_SAFE = SafeState.NONE
-_ARMED = WatchdogState.ARMED
-_clock = time.perf_counter
+_NOT_SAFE: Final = SafeState.NONE
+_ARMED: Final = WatchdogState.ARMED
+_clock: Final = time.perf_counter
 
 
 def columns(with_truth: bool) -> tuple[tuple[str, int], ...]:
@@ -283,8 +283,12 @@ class ControlCycle:
                 nan = math.nan
                 cmd = SteeringCommand((nan, nan, nan), (nan, nan, nan))
                 self.recorder.event(t, EventKind.WATCHDOG, f"the law failed: {exc}")
-            (a1, a2, a3), (r1, r2, r3) = cmd
-            if math.isfinite(a1 + a2 + a3 + r1 + r2 + r3):
+            angles: Vec3 = cmd.steering
+            rates: Vec3 = cmd.rates
+            a1, a2, a3 = angles
+            r1, r2, r3 = rates
+            total = a1 + a2 + a3 + r1 + r2 + r3
+            if total - total == 0.0:  # every value finite (a NaN or ±inf makes it NaN)
                 prev = self._ls
                 self._ls = ls
                 mode = ls.mode
@@ -316,7 +320,8 @@ class ControlCycle:
         except LinkFault as exc:
             return self._link_lost(t, exc)
         self.last_sample, self.last_applied = sample, applied
-        p1, p2, p3 = est.steering
+        measured: Vec3 = est.steering  # typed: floats for the compiled build's trigonometry
+        p1, p2, p3 = measured
         c1, c2, c3 = math.cos(p1), math.cos(p2), math.cos(p3)
         iac = math.tan(p1) * math.tan(p2) * math.tan(p3) if c1 and c2 and c3 else math.inf
         row = (

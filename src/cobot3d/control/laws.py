@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import partial
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 from cobot3d._backend import MATH
 from cobot3d.kinematics.chain import ChainConstants, constants, rates_core, steering_scalar
@@ -57,7 +57,7 @@ __all__ = [
     "update_path_parameter",
 ]
 
-_new = tuple.__new__  # a NamedTuple without its Python-level __new__ (every cycle)
+_new: Final = tuple.__new__  # a NamedTuple without its Python-level __new__ (every cycle)
 
 
 @dataclass(frozen=True, slots=True)
@@ -203,10 +203,10 @@ def update_path_parameter(path: Path, s_p: float, x: float, y: float, z: float) 
 
 #: |T̂ · T_p| above which the direction of travel along the path is decided (hysteresis:
 #: a handle crossing the path at a steep angle keeps the direction it had)
-DIRECTION_THRESHOLD = 0.3
+DIRECTION_THRESHOLD: Final = 0.3
 #: ... and only while the measured wheels are consistent to this σ_min(N) estimate (the
 #: creep model's σ_c: beyond it a ball creeps at under half the pushed speed)
-DIRECTION_SIGMA = 0.01
+DIRECTION_SIGMA: Final = 0.01
 
 
 class Steering:
@@ -363,7 +363,7 @@ class _PathFollower(Steering):
 
 
 #: the wheels have reached a command when each is within this of it, modulo π (rad)
-ARRIVED = 0.05
+ARRIVED: Final = 0.05
 
 
 def _arrived(measured: Vec3, commanded: Vec3) -> bool:

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple, Protocol
+from typing import Any, Final, NamedTuple, Protocol
 
 from cobot3d.control.laws import (
     Command,
@@ -72,10 +72,10 @@ ZERO3: Vec3 = (0.0, 0.0, 0.0)
 #: the tracker state a mode without a path reports (never re-acquires)
 NO_TRACK = TrackState(math.nan, 0.0, 0, 0)
 #: a force below this (N) steers nothing: the line is kept (sensor noise, a resting hand)
-FORCE_DEADBAND = 1.0
+FORCE_DEADBAND: Final = 1.0
 #: the speed below which a caster turns as at this speed (m/s): a handle just starting
 #: to move still turns toward the push
-CASTER_MIN_SPEED = 0.01
+CASTER_MIN_SPEED: Final = 0.01
 
 
 class ModeState(NamedTuple):
@@ -689,7 +689,8 @@ class ModeSwitcher:
         # follow faster than rate_max anyway
         blending = False
         step = self.rate_max * dt
-        (p1, p2, p3), (c1, c2, c3) = s.steering, cmd.steering
+        p1, p2, p3 = s.steering
+        c1, c2, c3 = cmd.steering
         d1, d2, d3 = c1 - p1, c2 - p2, c3 - p3
         if abs(d1) > step or abs(d2) > step or abs(d3) > step:
             inv = 1.0 / dt

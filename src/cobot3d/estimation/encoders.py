@@ -12,6 +12,7 @@ take those (the estimator shares them with FK every period).
 from __future__ import annotations
 
 import math
+from typing import Final
 
 from cobot3d.types import Vec3
 
@@ -24,7 +25,7 @@ __all__ = [
     "force_B_from_L2_trig",
 ]
 
-TWO_PI = 2.0 * math.pi
+TWO_PI: Final = 2.0 * math.pi
 
 
 def counts_from_angles(

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from math import cos, sin  # module-level: a compiled build calls them natively
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 from cobot3d.estimation.encoders import TWO_PI, force_B_from_L2_trig
 from cobot3d.params import RobotParams
@@ -38,7 +38,7 @@ from cobot3d.types import Estimate, RawSample, Truth, Vec3
 
 __all__ = ["EncoderEstimator", "EstimatorState", "TruthEstimator"]
 
-_new = tuple.__new__  # a NamedTuple without its Python-level __new__ (every period)
+_new: Final = tuple.__new__  # a NamedTuple without its Python-level __new__ (every period)
 
 
 class EstimatorState(NamedTuple):
@@ -49,6 +49,13 @@ class EstimatorState(NamedTuple):
     tangent: Vec3  # last valid unit tangent
     t: float = math.nan  # the previous sample's timestamp (s)
     force: Vec3 | None = None  # the low-passed handle force in {B} (N; None: not yet)
+
+
+def _quanta(counts_per_rev: tuple[int, int, int]) -> Vec3:
+    """2π / counts per revolution of three encoders (typed as three floats, so that the
+    period unpacks them without an iterator in the compiled build)."""
+    n1, n2, n3 = counts_per_rev
+    return (TWO_PI / n1, TWO_PI / n2, TWO_PI / n3)
 
 
 class EncoderEstimator:
@@ -105,8 +112,8 @@ class EncoderEstimator:
         )
         self._tare = se.force_tare_n
         # the counts' quanta 2π / counts per revolution (as angles_from_counts computes them)
-        self._jq = tuple(TWO_PI / n for n in self._jc)
-        self._sq = tuple(TWO_PI / n for n in self._sc)
+        self._jq = _quanta(self._jc)
+        self._sq = _quanta(self._sc)
         self._k = motion_constants(params)
         self.tau_v = tau_v
         self._dt_a = (period, 1.0 - math.exp(-period / tau_v))  # the filter gain at dt
@@ -135,21 +142,18 @@ class EncoderEstimator:
         time between the robot's own sample timestamps (the robot's clock, which a plant
         stepped per command also keeps); ``dt`` (the measured period) only when the
         samples carry no usable time."""
-        # angles_from_counts, inlined (same arithmetic): this runs every period
-        (k1, k2, k3), (n1, n2, n3), (d1, d2, d3), (o1, o2, o3) = (
-            sample.joint_counts,
-            self._jq,
-            self._jd,
-            self._jo,
-        )
+        # angles_from_counts, inlined (same arithmetic): this runs every period. One
+        # unpacking a line: a compiled build unpacks a nested target through iterators
+        k1, k2, k3 = sample.joint_counts
+        n1, n2, n3 = self._jq
+        d1, d2, d3 = self._jd
+        o1, o2, o3 = self._jo
         t1, t2, t3 = d1 * (k1 - o1) * n1, d2 * (k2 - o2) * n2, d3 * (k3 - o3) * n3
         theta = (t1, t2, t3)
-        (k1, k2, k3), (n1, n2, n3), (d1, d2, d3), (o1, o2, o3) = (
-            sample.steering_counts,
-            self._sq,
-            self._sd,
-            self._so,
-        )
+        k1, k2, k3 = sample.steering_counts
+        n1, n2, n3 = self._sq
+        d1, d2, d3 = self._sd
+        o1, o2, o3 = self._so
         phi = (d1 * (k1 - o1) * n1, d2 * (k2 - o2) * n2, d3 * (k3 - o3) * n3)
         # θ's trigonometry, once: FK (4.5), the allowed motion and R_BL2 all use it
         s1, c1, s2, c2 = sin(t1), cos(t1), sin(t2), cos(t2)

@@ -24,7 +24,7 @@ the zero offsets and returns them, then the person sets the arm at the run's sta
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Final
 
 from cobot3d.hw.base import SampleStatus, lock_setting
 from cobot3d.types import (
@@ -40,7 +40,8 @@ from cobot3d.types import (
 __all__ = ["SimRobotIO"]
 
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
-_NOT_SAFE = SafeState.NONE  # looked up once (an enum member read from its class is slow)
+_NOT_SAFE: Final = SafeState.NONE  # looked up once (an enum member read from its class is slow)
+_new: Final = tuple.__new__  # a NamedTuple without its Python-level __new__ (every period)
 
 
 class SimRobotIO:
@@ -129,12 +130,15 @@ class SimRobotIO:
             x, self._cycles * self._period, self._cycles, self.power_on_counts
         )
         fs = self.force_sensor
-        if fs is not None:
-            s = s._replace(force_L2=fs.read(s.t, s.force_L2))
         status = 0 if self._safe == _NOT_SAFE else int(SampleStatus.SAFE_STATE)
         if not self._homed:
             status |= int(SampleStatus.NOT_HOMED)
-        return s._replace(status=status) if status else s
+        if fs is None and not status:
+            return s
+        # s with the force sensor's reading and the status (s._replace, without its
+        # Python-level cost every period)
+        force = s.force_L2 if fs is None else fs.read(s.t, s.force_L2)
+        return _new(RawSample, (s.t, s.seq, s.joint_counts, s.steering_counts, force, status))
 
     def truth(self) -> Truth:
         """The plant's true state (for the log and the person; never for a law), computed
@@ -154,9 +158,12 @@ class SimRobotIO:
         """No safe state, no steering limits, every value finite: applied as it is."""
         if self._safe or self._limited:
             return False
-        (a1, a2, a3), (r1, r2, r3) = cmd
-        # a NaN or an infinity makes the sum non-finite (inf - inf is NaN)
-        return math.isfinite(a1 + a2 + a3 + r1 + r2 + r3)
+        a1, a2, a3 = cmd.steering
+        r1, r2, r3 = cmd.rates
+        # a NaN or an infinity makes the sum non-finite (inf - inf is NaN), and a
+        # non-finite x has x - x NaN (math.isfinite in arithmetic: native when compiled)
+        total = a1 + a2 + a3 + r1 + r2 + r3
+        return total - total == 0.0
 
     def _applied(self, cmd: SteeringCommand) -> SteeringCommand:
         safe = self._safe
@@ -169,7 +176,8 @@ class SimRobotIO:
             prev = self._last.steering
             out = tuple(p + max(-step, min(step, g - p)) for p, g in zip(prev, target, strict=True))
             return SteeringCommand((out[0], out[1], out[2]), ZERO3)
-        (a1, a2, a3), (r1, r2, r3) = cmd
+        a1, a2, a3 = cmd.steering
+        r1, r2, r3 = cmd.rates
         fin = math.isfinite
         if not (fin(a1) and fin(a2) and fin(a3) and fin(r1) and fin(r2) and fin(r3)):
             self.rejected += 1

@@ -34,7 +34,7 @@ one power: ``test_wheel_singularity_rate_is_zero_and_flagged`` measures it).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Final
 
 from cobot3d.params import RobotParams
 
@@ -43,16 +43,17 @@ __all__ = [
     "ChainConstants",
     "chain_core",
     "constants",
+    "ik_jacobian_scalar",
     "rates_core",
     "steering_core",
     "steering_scalar",
 ]
 
 #: |j_wi T_B| / r_ball below which wheel i counts as singular (its contact does not move).
-WHEEL_TOL = 1e-6
-_TINY = 1e-300
-_PI = math.pi
-_INV_PI = 1.0 / math.pi
+WHEEL_TOL: Final = 1e-6
+_TINY: Final = 1e-300
+_PI: Final = math.pi
+_INV_PI: Final = 1.0 / math.pi
 
 ChainConstants = tuple[float, ...]
 
@@ -226,6 +227,25 @@ def steering_scalar(
     step = _PI * math.floor((raw - p3) * _INV_PI + 0.5) * has_previous
     o3 = mv * (raw - step) + (1.0 - mv) * p3
     return o1, o2, o3
+
+
+def ik_jacobian_scalar(
+    L1: float, L2: float, t1: float, t2: float, t3: float
+) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """J_J = ∂θ/∂R row-major on floats: :func:`cobot3d.kinematics.joint.ik_derivatives_core`
+    with ``hessians=False`` — the same operations in the same order, hence the same
+    entries bit for bit (``tests/test_compiled.py``) —, typed as floats for the compiled
+    build (docs/speed.md). ZeroDivisionError at full stretch or on the x axis."""
+    s1, c1, s2, c2 = math.sin(t1), math.cos(t1), math.sin(t2), math.cos(t2)
+    s23, c23 = math.sin(t2 + t3), math.cos(t2 + t3)
+    x = L2 * c23 - L1 * s2
+    w = L2 * s23 + L1 * c2
+    Ls, Lc = L2 * s23, L2 * c23
+    iw = 1.0 / w
+    iD = 1.0 / (x * Ls - w * Lc)  # = −1/(L1 L2 c3)
+    A2x, A2w = Lc * iD, Ls * iD
+    A3x, A3w = -x * iD, -w * iD
+    return (0.0 * w, c1 * iw, -s1 * iw, A2x, A2w * s1, A2w * c1, A3x, A3w * s1, A3w * c1)
 
 
 def rates_core(

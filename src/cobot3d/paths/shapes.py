@@ -49,7 +49,8 @@ class Line(Path):
     def evaluate(self, s: float) -> Eval:
         """R_p, T_p, kN_p at arc length ``s`` (see :meth:`Path.evaluate`)."""
         s = clamp_open(s, self.length)
-        (x0, y0, z0), (tx, ty, tz) = self.start, self._t
+        x0, y0, z0 = self.start
+        tx, ty, tz = self._t
         return (x0 + s * tx, y0 + s * ty, z0 + s * tz, tx, ty, tz, 0.0, 0.0, 0.0)
 
 
@@ -91,7 +92,9 @@ class Arc(Path):
             bad_arc_length(s)
         r = self.radius
         c, sn = math.cos(s / r), math.sin(s / r)
-        (a1, a2, a3), (b1, b2, b3), (o1, o2, o3) = self.e1, self.e2, self.centre
+        a1, a2, a3 = self.e1
+        b1, b2, b3 = self.e2
+        o1, o2, o3 = self.centre
         ux, uy, uz = c * a1 + sn * b1, c * a2 + sn * b2, c * a3 + sn * b3
         k = -1.0 / r
         return (
@@ -165,7 +168,9 @@ class Helix(Path):
         r, b, ell = self.radius, self.b, self.ell
         u = s / ell
         c, sn = math.cos(u), math.sin(u)
-        (a1, a2, a3), (b1, b2, b3), (n1, n2, n3) = self.e1, self.e2, self.axis
+        a1, a2, a3 = self.e1
+        b1, b2, b3 = self.e2
+        n1, n2, n3 = self.axis
         o1, o2, o3 = self.centre
         ux, uy, uz = c * a1 + sn * b1, c * a2 + sn * b2, c * a3 + sn * b3
         vx, vy, vz = -sn * a1 + c * b1, -sn * a2 + c * b2, -sn * a3 + c * b3

@@ -58,7 +58,7 @@ closest point — what the metrics report whatever s_p the controller had.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -86,34 +86,34 @@ METHODS = ("thesis", "safeguarded")
 #: Newton on g where g' = 1 − (R − R_p)·kN_p exceeds this (a tiny g' > 0 only makes the
 #: Newton step long, and the trust radius cuts it); where g' < −NEWTON_MIN (concave) the
 #: step is the trust radius down the slope; in between g' counts as NEWTON_MIN
-NEWTON_MIN = 1e-6
+NEWTON_MIN: Final = 1e-6
 #: trust radius: at most this fraction of the local radius of curvature 1/|kN_p| ...
-TRUST_FRACTION = 0.5
+TRUST_FRACTION: Final = 0.5
 #: ... and at most this many metres
-TRUST_MAX_M = 0.02
-_TRUST_K2 = (TRUST_FRACTION / TRUST_MAX_M) ** 2  # |kN_p|² below which Δ = TRUST_MAX_M
+TRUST_MAX_M: Final = 0.02
+_TRUST_K2: Final = (TRUST_FRACTION / TRUST_MAX_M) ** 2  # |kN_p|² below which Δ = TRUST_MAX_M
 #: step halvings tried before a step that would increase the distance is dropped
-MAX_HALVINGS = 12
+MAX_HALVINGS: Final = 12
 #: while the error exceeds ``reacquire_distance``, a global check every this many cycles
 #: (amortising its cost: a few µs, more when it refines a candidate)
-FAR_CHECK_PERIOD = 4
+FAR_CHECK_PERIOD: Final = 4
 #: the coarse global search samples the path at most this far apart (m of arc length)
-GRID_SPACING_M = 0.002
+GRID_SPACING_M: Final = 0.002
 #: a step must decrease the distance strictly, except one shorter than _TINY_STEP (m),
 #: which may increase the squared distance by rounding: a relative _ACCEPT_REL plus
 #: _ACCEPT_ABS m² (a handle exactly on the path)
-_TINY_STEP = 1e-9
-_ACCEPT_REL = 1e-12
-_ACCEPT_ABS = 1e-20
+_TINY_STEP: Final = 1e-9
+_ACCEPT_REL: Final = 1e-12
+_ACCEPT_ABS: Final = 1e-20
 #: iterations of the refine (a converged refine stops after ~3-5 Newton steps)
-_REFINE_ITERATIONS = 60
+_REFINE_ITERATIONS: Final = 60
 #: |g| (m) below which a point where g' < 0 counts as a maximum (rounding)
-_FLAT_GT = 1e-12
+_FLAT_GT: Final = 1e-12
 #: the refine stops when the step is below this (m)
-_REFINE_TOL = 1e-13
+_REFINE_TOL: Final = 1e-13
 #: elements per chunk of the (rows × samples) distance matrix in :func:`true_distance`
-_CHUNK_ELEMENTS = 1 << 18
-_new = tuple.__new__  # a NamedTuple without its Python-level __new__ (every cycle)
+_CHUNK_ELEMENTS: Final = 1 << 18
+_new: Final = tuple.__new__  # a NamedTuple without its Python-level __new__ (every cycle)
 
 
 class TrackState(NamedTuple):

@@ -34,7 +34,7 @@ import subprocess
 import sys
 from array import array
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 from cobot3d.runtime.clock import DEFAULT_SPIN_S, Body, Clock, MonotonicClock
 
@@ -47,10 +47,10 @@ __all__ = [
 
 #: Default reservoir capacity (cycles whose lateness and compute time are kept).
 #: 65 536 cycles = 65 s at 1 kHz exactly; 1 MiB of samples whatever the run length.
-DEFAULT_SAMPLES = 1 << 16
+DEFAULT_SAMPLES: Final = 1 << 16
 
 #: Past a deadline by less than this is on time (floating-point noise of t0 + k·period).
-_EPS_S = 1e-9
+_EPS_S: Final = 1e-9
 
 
 class LoopStats(NamedTuple):
@@ -345,12 +345,14 @@ class DeadlineLoop:
                     break
         finally:
             self._elapsed = end - t0
+            # the statistics before the collector runs again (its first pass walks every
+            # object the run made)
+            self._stats = self.snapshot()
             if self._gc_control:
                 if gc_froze:
                     gc.unfreeze()
                 if gc_enabled:
                     gc.enable()
-            self._stats = self.snapshot()
         return self._stats
 
     def __repr__(self) -> str:

@@ -19,15 +19,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 from cobot3d.params import RobotParams
 
 __all__ = ["MotorState", "SteeringMotors"]
 
 Vec3 = tuple[float, float, float]
-_HALF_PI = 0.5 * math.pi
-_new = tuple.__new__  # a NamedTuple without its Python-level __new__ (every step)
+_HALF_PI: Final = 0.5 * math.pi
+_new: Final = tuple.__new__  # a NamedTuple without its Python-level __new__ (every step)
 
 
 def _wrap_half_pi(e: float) -> float:
@@ -110,8 +110,11 @@ class SteeringMotors:
             return state.angle
         q = self.resolution
         a1, a2, a3 = state.angle
-        f = math.floor
-        return (f(a1 / q + 0.5) * q, f(a2 / q + 0.5) * q, f(a3 / q + 0.5) * q)
+        return (
+            math.floor(a1 / q + 0.5) * q,
+            math.floor(a2 / q + 0.5) * q,
+            math.floor(a3 / q + 0.5) * q,
+        )
 
     def step(
         self, state: MotorState, command: Vec3, feedforward: Vec3, measured: Vec3, dt: float
@@ -124,10 +127,11 @@ class SteeringMotors:
         tau = self.tau
         alpha = 1.0 - math.exp(-dt / tau) if tau > 0 else 1.0
         dv_max, vmax, kp = self.accel_max * dt, self.rate_max, self.kp
-        (a1, a2, a3), (v1, v2, v3) = state
-        (c1, c2, c3), (f1, f2, f3) = command, feedforward
+        a1, a2, a3 = state.angle
+        v1, v2, v3 = state.velocity
+        c1, c2, c3 = command
+        f1, f2, f3 = feedforward
         m1, m2, m3 = measured
-        isfinite = math.isfinite
         e1, e2, e3 = c1 - m1, c2 - m2, c3 - m3
         if self.wrap:  # modulo π: untouched (bit for bit) within [−π/2, π/2)
             if not -_HALF_PI <= e1 < _HALF_PI:
@@ -137,17 +141,19 @@ class SteeringMotors:
             if not -_HALF_PI <= e3 < _HALF_PI:
                 e3 = _wrap_half_pi(e3)
         # per wheel (unrolled: this runs every period): velocity command, rate limit,
-        # first-order lag, acceleration limit, angle integrated at the mean velocity
+        # first-order lag, acceleration limit, angle integrated at the mean velocity;
+        # vc - vc != 0 is "not isfinite(vc)" (NaN or ±inf) in arithmetic, which a
+        # compiled build does natively
         vc = f1 + kp * e1
-        vc = 0.0 if not isfinite(vc) else (vmax if vc > vmax else (-vmax if vc < -vmax else vc))
+        vc = 0.0 if vc - vc != 0.0 else (vmax if vc > vmax else (-vmax if vc < -vmax else vc))
         d = alpha * (vc - v1)
         d1 = dv_max if d > dv_max else (-dv_max if d < -dv_max else d)
         vc = f2 + kp * e2
-        vc = 0.0 if not isfinite(vc) else (vmax if vc > vmax else (-vmax if vc < -vmax else vc))
+        vc = 0.0 if vc - vc != 0.0 else (vmax if vc > vmax else (-vmax if vc < -vmax else vc))
         d = alpha * (vc - v2)
         d2 = dv_max if d > dv_max else (-dv_max if d < -dv_max else d)
         vc = f3 + kp * e3
-        vc = 0.0 if not isfinite(vc) else (vmax if vc > vmax else (-vmax if vc < -vmax else vc))
+        vc = 0.0 if vc - vc != 0.0 else (vmax if vc > vmax else (-vmax if vc < -vmax else vc))
         d = alpha * (vc - v3)
         d3 = dv_max if d > dv_max else (-dv_max if d < -dv_max else d)
         angle = (a1 + (v1 + 0.5 * d1) * dt, a2 + (v2 + 0.5 * d2) * dt, a3 + (v3 + 0.5 * d3) * dt)

@@ -31,11 +31,10 @@ This is the groundwork for simulating the experiments the way a person pushes th
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
-from cobot3d._backend import MATH
 from cobot3d.dynamics.lagrange import GRAVITY, Sphere
-from cobot3d.kinematics.joint import ik_derivatives_core
+from cobot3d.kinematics.chain import ik_jacobian_scalar
 from cobot3d.kinematics.reach import Reach, branch_of
 from cobot3d.params import RobotParams
 from cobot3d.steering.motion import allowed_motion, motion_constants
@@ -46,7 +45,8 @@ __all__ = ["DynamicCobot", "DynamicState"]
 Vec3 = tuple[float, float, float]
 
 
-_RATE = int(Contact.RATE)
+_RATE: Final = int(Contact.RATE)
+_new: Final = tuple.__new__  # a NamedTuple without its Python-level __new__ (every step)
 
 
 class DynamicState(NamedTuple):
@@ -64,6 +64,8 @@ class DynamicCobot:
     """The constrained dynamic 3D Cobot (see module docstring). Stateless."""
 
     __slots__ = (
+        "_L1",
+        "_L2",
         "_c",
         "_cap",
         "_k",
@@ -111,6 +113,7 @@ class DynamicCobot:
                 f"joint_rate_max = {joint_rate_max!r}: must be > 0 rad/s (math.inf: no cap)"
             )
         self.params = params
+        self._L1, self._L2 = float(params.L1), float(params.L2)
         self._k = motion_constants(params)
         self.creep_sigma = creep_sigma
         self.damping, self.lock_damping = damping, lock_damping
@@ -216,9 +219,7 @@ class DynamicCobot:
                 nv = -nv
             u = (vx / nv, vy / nv, vz / nv)
         try:
-            a, b, c, d, e, f, g, h, i = ik_derivatives_core(
-                MATH, self.params.L1, self.params.L2, t1, t2, t3, hessians=False
-            )
+            a, b, c, d, e, f, g, h, i = ik_jacobian_scalar(self._L1, self._L2, t1, t2, t3)
         except ZeroDivisionError:  # full stretch or the x axis: no joint direction
             return (0.0, 0.0, 0.0), u, m.sigma, True
         ux, uy, uz = u
@@ -235,7 +236,7 @@ class DynamicCobot:
         branch = state.branch or branch_of(th[2])
         q, u, sigma, stopped = self.allowed(th, phi, direction)
         if stopped:
-            return DynamicState(th, 0.0, None, branch, 0, True), u, sigma
+            return _new(DynamicState, (th, 0.0, None, branch, 0, True)), u, sigma
         m_eff, qv, qg, qmr = self.terms(th, q, state.q, dt)
         v = state.speed
         fx, fy, fz = force
@@ -259,9 +260,7 @@ class DynamicCobot:
         if self.slip_compliance:
             sc = self.slip_compliance * dt
             lx, ly, lz = (fx - fu * ux) * sc, (fy - fu * uy) * sc, (fz - fu * uz) * sc
-            a, b_, c, d, e, f, g, h, i = ik_derivatives_core(
-                MATH, self.params.L1, self.params.L2, th[0], th[1], th[2], hessians=False
-            )
+            a, b_, c, d, e, f, g, h, i = ik_jacobian_scalar(self._L1, self._L2, th[0], th[1], th[2])
             n1 += a * lx + b_ * ly + c * lz
             n2 += d * lx + e * ly + f * lz
             n3 += g * lx + h * ly + i * lz
@@ -271,5 +270,5 @@ class DynamicCobot:
             if bits:  # on the stop: it takes the momentum (RATE only if the arm moved)
                 stopped = alpha == 0.0
                 bits |= 0 if stopped else contact
-                return DynamicState(theta_new, 0.0, q, branch, bits, stopped), u, sigma
-        return DynamicState(theta_new, v_new, q, branch, contact, False), u, sigma
+                return _new(DynamicState, (theta_new, 0.0, q, branch, bits, stopped)), u, sigma
+        return _new(DynamicState, (theta_new, v_new, q, branch, contact, False)), u, sigma

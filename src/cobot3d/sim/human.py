@@ -17,7 +17,7 @@ the anti-windup bound). Memory is bounded: one chunk of normals at a time.
 from __future__ import annotations
 
 import math
-from typing import Protocol
+from typing import Final, Protocol
 
 import numpy as np
 
@@ -27,7 +27,8 @@ from cobot3d.types import HumanInput, Vec3
 __all__ = ["Human", "PushingOperator"]
 
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
-_CHUNK = 4096
+_CHUNK: Final = 4096
+_new: Final = tuple.__new__  # a NamedTuple without its Python-level __new__ (every period)
 
 
 class Human(Protocol):
@@ -105,18 +106,20 @@ class PushingOperator:
         lateral = self._lateral()
         op = self.force
         if op is None:
-            return HumanInput(u, lateral, ZERO3)
+            return _new(HumanInput, (u, lateral, ZERO3))
         if t <= self.speed.start:  # not pushing yet: holding the handle (or not)
             if not op.holds:
-                return HumanInput(u, lateral, ZERO3)
+                return _new(HumanInput, (u, lateral, ZERO3))
             self._held += speed * self.period
             f = op.hold_force(self._held, speed)
             if op.integral_gain:  # bumpless: the push starts from the weight carried
                 self._integral = f / op.integral_gain
-            return HumanInput(u, lateral, op.along(f, direction, lateral))
+            return _new(HumanInput, (u, lateral, op.along(f, direction, lateral)))
         if not op.integral_gain:
-            return HumanInput(u, lateral, op.force(u, speed, direction, lateral))
+            return _new(HumanInput, (u, lateral, op.force(u, speed, direction, lateral)))
         bound = op.integral_max()
         i = self._integral + (u - speed) * self.period
         self._integral = i = bound if i > bound else (-bound if i < -bound else i)
-        return HumanInput(u, lateral, op.along(op.push_force(u, speed, i), direction, lateral))
+        return _new(
+            HumanInput, (u, lateral, op.along(op.push_force(u, speed, i), direction, lateral))
+        )

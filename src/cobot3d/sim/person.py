@@ -47,7 +47,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from typing import Any, Final, Literal
 
 import numpy as np
 
@@ -57,15 +57,15 @@ from cobot3d.types import HumanInput, Truth, Vec3
 __all__ = ["PRESETS", "ArmImpedance", "HumanModel", "Person"]
 
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
-_CHUNK = 4096
-_new = tuple.__new__  # a NamedTuple without its Python-level __new__ (every period)
+_CHUNK: Final = 4096
+_new: Final = tuple.__new__  # a NamedTuple without its Python-level __new__ (every period)
 #: correlation time of the force noise (s)
-NOISE_TAU = 0.05
+NOISE_TAU: Final = 0.05
 #: the low-pass of the handle's acceleration the hand's mass reacts to (s)
-ACCEL_TAU = 0.02
+ACCEL_TAU: Final = 0.02
 #: the goal is reached within this (m); the approach slows over this time (s)
-GOAL_RADIUS = 0.01
-GOAL_SLOWDOWN = 0.5
+GOAL_RADIUS: Final = 0.01
+GOAL_SLOWDOWN: Final = 0.5
 
 
 @dataclass(frozen=True, slots=True)

@@ -44,7 +44,7 @@ from __future__ import annotations
 
 import math
 from math import cos, sin  # module-level: a compiled build calls them natively
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 from cobot3d.kinematics.reach import Reach, branch_of
 from cobot3d.params import RobotParams
@@ -55,8 +55,8 @@ __all__ = ["ArmStep", "KinematicCobot", "PlantStep"]
 
 Vec3 = tuple[float, float, float]
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
-_RATE = int(Contact.RATE)
-_new = tuple.__new__  # a NamedTuple without its Python-level __new__ (the hot path)
+_RATE: Final = int(Contact.RATE)
+_new: Final = tuple.__new__  # a NamedTuple without its Python-level __new__ (the hot path)
 
 
 class PlantStep(NamedTuple):

@@ -29,7 +29,7 @@ tangent × sign(speed), and |speed|.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Protocol
+from typing import Final, NamedTuple, Protocol
 
 from cobot3d._mypyc import mypyc_attr
 from cobot3d.estimation.encoders import R_BL2
@@ -43,7 +43,7 @@ from cobot3d.types import HumanInput, RawSample, SteeringCommand, Truth, Vec3
 __all__ = ["DynamicPlant", "KinematicPlant", "Plant", "PlantState"]
 
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
-_new = tuple.__new__  # a NamedTuple without its Python-level __new__ (every step)
+_new: Final = tuple.__new__  # a NamedTuple without its Python-level __new__ (every step)
 
 
 class PlantState(NamedTuple):
@@ -98,10 +98,11 @@ class _PlantBase:
         self.L1, self.L2 = params.L1, params.L2
         se = params.sensors
         q = 2.0 * math.pi
+        (j1, j2, j3), (w1, w2, w3) = se.joint_counts_per_rev, se.steering_counts_per_rev
         self._sensors = (  # (quanta 2π/counts, directions) of the joints, then the wheels
-            tuple(q / n for n in se.joint_counts_per_rev),
+            (q / j1, q / j2, q / j3),
             se.joint_direction,
-            tuple(q / n for n in se.steering_counts_per_rev),
+            (q / w1, q / w2, q / w3),
             se.steering_direction,
             se.steering_offset_counts,
             se.force_tare_n,
@@ -141,21 +142,20 @@ class _PlantBase:
     ) -> RawSample:
         """Encoder counts of θ and φ (nearest count), the force in link 2's frame + tare."""
         (q1, q2, q3), (d1, d2, d3), (s1, s2, s3), (e1, e2, e3), (o1, o2, o3), tare = self._sensors
-        floor = math.floor
         # counts_from_angles, inlined (same arithmetic; math.floor returns an int): this
         # runs every period
         a1, a2, a3 = x.theta
         j1, j2, j3 = joint_offsets
         joints = (
-            j1 + floor(d1 * a1 / q1 + 0.5),
-            j2 + floor(d2 * a2 / q2 + 0.5),
-            j3 + floor(d3 * a3 / q3 + 0.5),
+            j1 + math.floor(d1 * a1 / q1 + 0.5),
+            j2 + math.floor(d2 * a2 / q2 + 0.5),
+            j3 + math.floor(d3 * a3 / q3 + 0.5),
         )
         a1, a2, a3 = x.motors.angle
         steer = (
-            o1 + floor(e1 * a1 / s1 + 0.5),
-            o2 + floor(e2 * a2 / s2 + 0.5),
-            o3 + floor(e3 * a3 / s3 + 0.5),
+            o1 + math.floor(e1 * a1 / s1 + 0.5),
+            o2 + math.floor(e2 * a2 / s2 + 0.5),
+            o3 + math.floor(e3 * a3 / s3 + 0.5),
         )
         fx, fy, fz = x.force
         if fx == 0.0 and fy == 0.0 and fz == 0.0:
@@ -290,7 +290,11 @@ class DynamicPlant(_PlantBase):
         ms = self._servo(x, applied, h)
         branch = x.branch or branch_of(x.theta[2])
         ds, tangent, sigma = self.arm.step(
-            DynamicState(x.theta, x.speed, x.q, branch), ms.angle, human.force, x.tangent, h
+            _new(DynamicState, (x.theta, x.speed, x.q, branch, 0, False)),
+            ms.angle,
+            human.force,
+            x.tangent,
+            h,
         )
         return _new(
             PlantState,

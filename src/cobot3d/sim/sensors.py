@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Final
 
 import numpy as np
 
@@ -26,7 +27,7 @@ from cobot3d.types import Vec3
 
 __all__ = ["ForceSensor", "ForceSensorModel"]
 
-_CHUNK = 4096
+_CHUNK: Final = 4096
 
 
 @dataclass(frozen=True, slots=True)
@@ -79,7 +80,8 @@ class ForceSensorModel:
         if held is not None and k == self._next:
             return held
         self._next = k
-        (bx, by, bz), (dx, dy, dz) = s.bias, s.drift
+        bx, by, bz = s.bias
+        dx, dy, dz = s.drift
         fx, fy, fz = true_L2
         fx, fy, fz = fx + bx + dx * t, fy + by + dy * t, fz + bz + dz * t
         if s.noise:

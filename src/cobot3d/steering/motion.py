@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from math import cos, sin  # module-level: a compiled build calls them natively
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 from cobot3d.params import RobotParams
 
@@ -30,7 +30,7 @@ __all__ = [
     "motion_constants",
 ]
 
-_new = tuple.__new__  # a NamedTuple without its Python-level __new__
+_new: Final = tuple.__new__  # a NamedTuple without its Python-level __new__
 
 #: :func:`allowed_motion_from_trig`'s result, (q1, q2, q3, vx, vy, vz, nv, det, sigma,
 #: singular) as a plain tuple (the fields of :class:`AllowedMotion`): the per-period
