@@ -9,12 +9,18 @@ Targets (issue 2): full chain ≤ 10 µs median in plain Python; batch ≥ 1e6 c
 
 from __future__ import annotations
 
+import importlib.util
+import json
 import math
+import os
+import shutil
 import statistics
 import subprocess
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from rich.console import Console
@@ -255,56 +261,154 @@ def main() -> None:
     realtime.main()
 
 
-def simulation_benchmarks(console: Console) -> None:
-    """Simulated seconds per wall second: cobot3d's scalar loop vs a numpy-per-step loop."""
+#: The runs timed pure and compiled: (label, scenario, overrides).
+SPEED_RUNS: tuple[tuple[str, str, dict[str, str]], ...] = (
+    ("thesis-5.4", "thesis-5.4", {}),
+    ("thesis-6.3", "thesis-6.3", {}),
+    ("thesis-6.3-human (dynamic + person + force sensor)", "thesis-6.3-human", {}),
+    (
+        "thesis-6.3-human, kinematic plant",
+        "thesis-6.3-human",
+        {"plant.model": "kinematic"},
+    ),
+)
+#: The runs compared with the numpy-per-step loop (benchmarks/sim_numpy.py).
+NUMPY_REFERENCE = ("thesis-5.4", "thesis-6.3")
+
+# One process's timings: the build is whatever ``cobot3d`` imports first on PYTHONPATH.
+_SPEED_CODE = """
+import json, statistics, sys
+import cobot3d.step
+from cobot3d.scenario import load_scenario
+from cobot3d.sim import simulate
+from sim_numpy import simulate_numpy
+runs, numpy_ref, repeats = json.loads(sys.argv[1])
+out = {"compiled": not cobot3d.step.__file__.endswith(".py"), "rt": {}, "numpy": {}}
+for label, name, overrides in runs:
+    sim = load_scenario(name, overrides).simulation
+    walls = [simulate(sim).wall_time for _ in range(repeats)]
+    out["rt"][label] = sim.duration / statistics.median(walls)
+    if label in numpy_ref:
+        out["numpy"][label] = 2.0 / min(simulate_numpy(sim, 2.0)[1] for _ in range(2))
+print(json.dumps(out))
+"""
+
+
+def _time_runs(pythonpath: Path, repeats: int = 3) -> dict[str, Any]:
+    """Simulated s per wall s of :data:`SPEED_RUNS` (median of ``repeats``) and of the
+    numpy loop (best of 2), in a fresh process with ``pythonpath`` first."""
+    bench = Path(__file__).resolve().parent
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(pythonpath), str(bench)]))
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            _SPEED_CODE,
+            json.dumps([SPEED_RUNS, NUMPY_REFERENCE, repeats]),
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    result: dict[str, Any] = json.loads(run.stdout.strip().splitlines()[-1])
+    return result
+
+
+def _compiled_copy(tmp: Path) -> tuple[Path | None, str]:
+    """Build the compiled modules into a copy of ``src/`` under ``tmp`` (as
+    tests/test_compiled.py does; never into ``src/``): (its path, "") or (None, why not)."""
+    from cobot3d import _build
+
+    if shutil.which("cc") is None and shutil.which("gcc") is None:
+        return None, "no C compiler"
+    if importlib.util.find_spec("mypyc") is None:
+        return None, "mypyc not installed (the dev extra)"
+    root = Path(__file__).resolve().parents[1]
+    copy = tmp / "src"
+    shutil.copytree(
+        root / "src", copy, ignore=shutil.ignore_patterns("__pycache__", "*.so", "_compiled.json")
+    )
+    shutil.copy(root / "pyproject.toml", tmp / "pyproject.toml")
+    try:
+        _build.build(copy)
+    except (RuntimeError, FileNotFoundError, OSError) as exc:
+        return None, f"the build failed: {str(exc).splitlines()[0]}"
+    return copy, ""
+
+
+def _median_range(values: list[float], unit: str = "×") -> str:
+    if not values:
+        return "–"
+    med = statistics.median(values)
+    return f"{med:.1f}{unit} ({min(values):.1f}–{max(values):.1f})"
+
+
+def simulation_benchmarks(console: Console, rounds: int = 3) -> None:
+    """Simulated seconds per wall second through the shared cycle, pure Python and the
+    compiled build (docs/speed.md) side by side, against a numpy-per-step loop.
+
+    Each round runs one process per build, alternated (pure, compiled, pure, …), each
+    timing every run 3 times (its median); the table gives the median over the rounds
+    and their range. Targets: the cycle ≥ 10× the numpy loop (issues 6 and 7), the
+    dynamic plant with the person ≥ 30× real time (issue 9).
+    """
     import tempfile
-    from pathlib import Path
 
     from cobot3d.cli.reproduce import run_scenarios
     from cobot3d.scenario import builtin_scenarios, load_scenario
-    from cobot3d.sim import simulate
-    from sim_numpy import simulate_numpy
 
-    table = Table(title="simulation speed: simulated s per wall s (1 kHz control)")
-    for col in ("run", "cobot3d median", "best", "numpy-per-step loop", "ratio", "target"):
+    root = Path(__file__).resolve().parents[1]
+    with tempfile.TemporaryDirectory(prefix="cobot3d-bench-") as tmp:
+        t0 = time.perf_counter()
+        compiled_src, why = _compiled_copy(Path(tmp))
+        build_s = time.perf_counter() - t0
+        builds = {"pure": root / "src"}
+        if compiled_src is not None:
+            builds["compiled"] = compiled_src
+        results: dict[str, list[dict[str, Any]]] = {b: [] for b in builds}
+        for _ in range(rounds):
+            for build, path in builds.items():
+                results[build].append(_time_runs(path))
+    if compiled_src is None:
+        console.print(f"[yellow]compiled build skipped: {why}[/yellow]")
+    else:
+        console.print(f"compiled build (mypyc, into a temporary copy): {build_s:.0f} s")
+        assert all(r["compiled"] for r in results["compiled"]), "the copy did not import"
+    assert not any(r["compiled"] for r in results["pure"]), "src/ holds a compiled build"
+
+    def rt(build: str, label: str) -> list[float]:
+        return [r["rt"][label] for r in results.get(build, [])]
+
+    def ratio(build: str, label: str) -> list[float]:
+        return [r["rt"][label] / r["numpy"][label] for r in results.get(build, [])]
+
+    table = Table(
+        title=f"simulation speed through the shared cycle: simulated s per wall s (1 kHz); "
+        f"median of {rounds} alternated rounds (range)"
+    )
+    for col in ("run", "pure", "compiled", "numpy loop", "pure / loop", "compiled / loop"):
         table.add_column(col, justify="right" if col != "run" else "left")
-    for name in ("thesis-5.4", "thesis-6.3"):
-        sim = load_scenario(name).simulation
-        walls = [simulate(sim).wall_time for _ in range(5)]
-        ours_med = sim.duration / statistics.median(walls)
-        ours_best = sim.duration / min(walls)
-        ref_dur = 2.0
-        ref = ref_dur / min(simulate_numpy(sim, ref_dur)[1] for _ in range(2))
+    table.add_column("target")
+    for label, _, _ in SPEED_RUNS:
+        ref = label in NUMPY_REFERENCE
+        loop = [r["numpy"][label] for b in builds for r in results[b]] if ref else []
+        if ref:
+            target = "compiled ≥ 10× the loop"
+        elif "dynamic" in label:
+            target = "≥ 30× real time"
+        else:
+            target = ""
         table.add_row(
-            name,
-            f"{ours_med:.0f}×",
-            f"{ours_best:.0f}×",
-            f"{ref:.1f}×",
-            f"{ours_med / ref:.0f}×",
-            "≥ 50× real time",
+            label,
+            _median_range(rt("pure", label)),
+            _median_range(rt("compiled", label)),
+            _median_range(loop),
+            _median_range(ratio("pure", label)) if ref else "",
+            _median_range(ratio("compiled", label)) if ref else "",
+            target,
         )
     console.print(table)
-    dyn = Table(
-        title="the dynamic plant with the human model, through the shared cycle: "
-        "simulated s per wall s"
-    )
-    for col in ("run", "plant", "median", "best", "target"):
-        dyn.add_column(col, justify="right" if col not in ("run", "plant") else "left")
-    for name, overrides, plant in (
-        ("thesis-6.3-human", {}, "dynamic + person + force sensor"),
-        ("thesis-6.3-human", {"plant.model": "kinematic"}, "kinematic + person + force sensor"),
-        ("thesis-6.3", {}, "kinematic, speed-profile operator"),
-    ):
-        sim = load_scenario(name, overrides).simulation
-        walls = [simulate(sim).wall_time for _ in range(5)]
-        dyn.add_row(
-            name,
-            plant,
-            f"{sim.duration / statistics.median(walls):.0f}×",
-            f"{sim.duration / min(walls):.0f}×",
-            "≥ 30× (dynamic)" if plant.startswith("dynamic") else "",
-        )
-    console.print(dyn)
     with tempfile.TemporaryDirectory() as tmp:
         quiet = Console(file=open("/dev/null", "w"))  # noqa: SIM115
         t0 = time.perf_counter()
