@@ -4,7 +4,7 @@
   the build must match the sources (an extension module does not follow edits of its
   ``.py``: a stale build would test old code).
 * Built into a temporary copy of the sources (never into ``src/``), the compiled
-  cycle's logs on the shipped thesis scenarios equal the pure ones bit for bit (only the
+  cycle's logs on every shipped scenario equal the pure ones bit for bit (only the
   measured compute time differs). Skipped without a C compiler or mypyc.
 * The float-typed forms the compiled period calls instead of a backend-generic formula
   give the generic one's values bit for bit (in pure Python too).
@@ -27,9 +27,11 @@ from cobot3d import _build
 from cobot3d._backend import MATH
 from cobot3d.kinematics.chain import ik_jacobian_scalar
 from cobot3d.kinematics.joint import ik_derivatives_core
+from cobot3d.scenario import builtin_scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
-THESIS = ("thesis-5.2", "thesis-5.4", "thesis-6.3", "thesis-6.4", "thesis-6.3-human")
+# every shipped scenario: the thesis runs, the people, both plants, every path and mode
+SCENARIOS = tuple(builtin_scenarios())
 # the one column that is a wall-clock measurement, not a result
 TIMED = ("compute_s",)
 
@@ -106,11 +108,11 @@ def test_the_compiled_cycle_logs_equal_the_pure_ones(tmp_path: Path) -> None:
     )
     (tmp_path / "c").mkdir()
     (tmp_path / "p").mkdir()
-    compiled = _dump(copy, THESIS, tmp_path / "c")
-    pure = _dump(pure_src, THESIS, tmp_path / "p")
+    compiled = _dump(copy, SCENARIOS, tmp_path / "c")
+    pure = _dump(pure_src, SCENARIOS, tmp_path / "p")
     assert compiled.pop("compiled") is True
     assert pure.pop("compiled") is False
-    for name in THESIS:
+    for name in SCENARIOS:
         assert compiled[name] == pure[name], name  # the same events, at the same times
         with (
             np.load(tmp_path / "c" / f"{name}.npz") as c,

@@ -575,6 +575,8 @@ class ModeSwitcher:
     _request: int | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
+        # set here as well: the compiled build's dataclass leaves an init=False field unset
+        self._request = None
         if not self.entries:
             raise ValueError("modes: at least one mode is needed")
         for i, e in enumerate(self.entries[1:], start=1):

@@ -7,6 +7,7 @@ import itertools
 import math
 from collections.abc import Sequence
 
+from cobot3d._mypyc import mypyc_attr
 from cobot3d.paths.base import (
     Eval,
     Path,
@@ -188,6 +189,7 @@ class Helix(Path):
         )
 
 
+@mypyc_attr(allow_interpreted_subclasses=True)  # curves.Polyline (docs/speed.md)
 class CompositePath(Path):
     """Pieces joined end to start (G1: tangents continuous), e.g. lines with corner arcs."""
 
