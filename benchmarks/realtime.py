@@ -4,7 +4,8 @@
   side *in the same run* with the numpy-per-step reference loop (``sim_numpy.py``);
 * ``cobot3d run`` for ``BENCH_RT_SECONDS`` (default 60) s at 1 kHz in wall time: lateness
   median / p99 / max and missed cycles, with the in-process plant and with the UDP plant
-  process, quiet and with the other core busy; the UDP round trip;
+  process, quiet and with the other core busy, each without and with ``--realtime``; the
+  UDP round trip;
 * the log writer's sustained rows per second.
 """
 
@@ -43,6 +44,7 @@ def cycle_speed(console: Console) -> None:
     for label, name, over in (
         ("thesis-5.4", "thesis-5.4", {}),
         ("thesis-6.3", "thesis-6.3", {}),
+        ("thesis-6.3, safeguarded", "thesis-6.3", {"controller.path_parameter": "safeguarded"}),
         ("thesis-6.3, default guidance", "thesis-6.3", default),
     ):
         sim = load_scenario(name, over).simulation
@@ -60,16 +62,14 @@ def _busy() -> subprocess.Popen[bytes]:
     return subprocess.Popen([sys.executable, "-c", code])
 
 
-def _plant() -> tuple[subprocess.Popen[bytes], int]:
+def _plant(realtime: bool = False) -> tuple[subprocess.Popen[bytes], int]:
     """A plant process; its stderr goes to a file (a pipe nobody drains would block it)."""
     import re
 
     err = Path(tempfile.mkstemp(suffix=".log")[1])
+    cmd = [sys.executable, "-m", "cobot3d.cli", "plant", "--listen", "127.0.0.1:0"]
     with err.open("wb") as f:
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "cobot3d.cli", "plant", "--listen", "127.0.0.1:0"],
-            stderr=f,
-        )
+        proc = subprocess.Popen(cmd + (["--realtime"] if realtime else []), stderr=f)
     for _ in range(200):
         m = re.search(r"udp://127\.0\.0\.1:(\d+)", err.read_text())
         if m:
@@ -89,14 +89,19 @@ def loop_lateness(console: Console) -> None:
     for col in ("robot", "load", "lateness median", "p99", "max", "missed", "UDP RTT p99"):
         table.add_column(col, justify="right" if col not in ("robot", "load") else "left")
     targets = "targets: p99 ≤ 100 µs quiet; ≤ 0.5 % missed with a busy core; UDP RTT p99 ≤ 200 µs"
-    for robot in ("sim", "udp"):
+    # `--realtime` (both processes for UDP): SCHED_FIFO, mlockall, 1 µs timer slack where
+    # permitted (the run's events say which were applied)
+    for robot in ("sim", "udp", "sim --realtime", "udp --realtime"):
+        rt = robot.endswith("--realtime")
         for load in ("quiet", "one core busy"):
             busy = _busy() if load != "quiet" else None
-            plant = _plant() if robot == "udp" else None
+            plant = _plant(rt) if robot.startswith("udp") else None
             try:
                 io = "sim" if plant is None else f"udp://127.0.0.1:{plant[1]}"
                 with tempfile.TemporaryDirectory() as tmp:
-                    out = run_robot(sc, io, Path(tmp) / "run.arrow", SECONDS, quiet=True)
+                    out = run_robot(
+                        sc, io, Path(tmp) / "run.arrow", SECONDS, quiet=True, realtime=rt
+                    )
             finally:
                 for p in (busy, plant[0] if plant else None):
                     if p is not None:

@@ -265,6 +265,8 @@ def main() -> None:
 SPEED_RUNS: tuple[tuple[str, str, dict[str, str]], ...] = (
     ("thesis-5.4", "thesis-5.4", {}),
     ("thesis-6.3", "thesis-6.3", {}),
+    # issue 7's form: thesis-6.3 with the safeguarded path parameter
+    ("thesis-6.3, safeguarded", "thesis-6.3", {"controller.path_parameter": "safeguarded"}),
     ("thesis-6.3-human (dynamic + person + force sensor)", "thesis-6.3-human", {}),
     (
         "thesis-6.3-human, kinematic plant",
@@ -273,7 +275,7 @@ SPEED_RUNS: tuple[tuple[str, str, dict[str, str]], ...] = (
     ),
 )
 #: The runs compared with the numpy-per-step loop (benchmarks/sim_numpy.py).
-NUMPY_REFERENCE = ("thesis-5.4", "thesis-6.3")
+NUMPY_REFERENCE = ("thesis-5.4", "thesis-6.3", "thesis-6.3, safeguarded")
 
 # One process's timings: the build is whatever ``cobot3d`` imports first on PYTHONPATH.
 _SPEED_CODE = """

@@ -19,12 +19,12 @@ CLI = [sys.executable, "-m", "cobot3d.cli"]
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="loopback UDP, signals")
 
 
-def _plant(tmp_path):
+def _plant(tmp_path, *extra):
     """A plant process; its stderr goes to a file (a pipe nobody drains would block it)."""
     err = tmp_path / "plant.err"
     with err.open("wb") as f:
         proc = subprocess.Popen(
-            [*CLI, "plant", "--listen", "127.0.0.1:0", "--command-timeout-s", "1.0"],
+            [*CLI, "plant", "--listen", "127.0.0.1:0", *(extra or ("--command-timeout-s", "1.0"))],
             stderr=f,
             stdout=subprocess.DEVNULL,
         )
@@ -114,6 +114,27 @@ def test_run_against_the_plant_process_over_udp(tmp_path):
         assert np.all(np.diff(seq) > 0)
     finally:
         _stop(plant)
+
+
+def test_a_realtime_run_against_a_realtime_plant(tmp_path):
+    """``--realtime`` on both sides, the plant's default 50-ms command timeout: the
+    runner's real-time settings (mlockall takes tens of ms) come before CONFIGURE, so the
+    plant is not in its safe state before the first period (it was, at every try)."""
+    plant, port = _plant(tmp_path, "--realtime")
+    try:
+        log = tmp_path / "run.arrow"
+        args = ["thesis-6.4", "--io", f"udp://127.0.0.1:{port}", "--duration", "1.0"]
+        run = _run([*args, "--log", str(log), "--realtime"])
+        _, err = run.communicate(timeout=60)
+        assert run.returncode == 0, err
+        rl = read_log(log)
+        assert rl.complete and len(rl) == _periods(err)
+        starts = [e.message for e in rl.events if e.kind == EventKind.START]
+        assert any(m.startswith("realtime: SCHED_FIFO") for m in starts), starts
+        assert not [e for e in rl.events if e.kind == EventKind.SAFE_STATE]
+    finally:
+        _stop(plant)
+    assert "cobot3d plant realtime: SCHED_FIFO" in (tmp_path / "plant.err").read_text()
 
 
 def test_killing_the_plant_trips_the_watchdog_exit_3(tmp_path):

@@ -352,11 +352,18 @@ def plant(
     command_timeout_s: Annotated[
         float, typer.Option(help="Safe state after this long without a valid command.")
     ] = 0.05,
+    realtime: Annotated[
+        bool,
+        typer.Option(
+            "--realtime",
+            help="SCHED_FIFO, mlockall, timer slack if allowed (as `run --realtime`).",
+        ),
+    ] = False,
 ) -> None:
     """The networked simulated robot (configured by the runner's CONFIGURE)."""
     from cobot3d.cli.run import serve_plant
 
-    serve_plant(listen, command_timeout_s)
+    serve_plant(listen, command_timeout_s, realtime=realtime)
 
 
 @app.command()

@@ -437,20 +437,9 @@ def _run(
     # its start is quick (a full one here took tens of ms: past the link's timeout)
     gc.collect()
     gc.freeze()
-    try:
-        io.configure()  # ConfigError (the plant refused the configuration) or LinkFault
-    except ConfigError:
-        recorder.close(complete=False)
-        log_path.unlink(missing_ok=True)  # bad input: nothing written
-        cleanup_slot()
-        gc.unfreeze()
-        raise
-    except LinkFault as exc:
-        recorder.event(0.0, EventKind.WATCHDOG, f"no robot at {io_url}: {exc}")
-        recorder.close(complete=False)
-        cleanup_slot()
-        gc.unfreeze()
-        return RunOutcome(3, f"watchdog: no answer from the robot at {io_url} ({exc})", None, 0)
+    # real-time settings before CONFIGURE too: mlockall of this process takes longer than
+    # the link's command timeout (the plant went to its safe state before the first
+    # period when it came after)
     rt: Any = None
     if realtime:
         from cobot3d.runtime.rt import apply_realtime
@@ -458,6 +447,24 @@ def _run(
         rt = apply_realtime(priority=80, lock_memory=True, timer_slack_ns=1000)
         for m in rt:
             recorder.event(0.0, EventKind.START, f"realtime: {m}")
+    try:
+        io.configure()  # ConfigError (the plant refused the configuration) or LinkFault
+    except ConfigError:
+        if rt is not None:
+            rt.restore()
+        recorder.close(complete=False)
+        log_path.unlink(missing_ok=True)  # bad input: nothing written
+        cleanup_slot()
+        gc.unfreeze()
+        raise
+    except LinkFault as exc:
+        if rt is not None:
+            rt.restore()
+        recorder.event(0.0, EventKind.WATCHDOG, f"no robot at {io_url}: {exc}")
+        recorder.close(complete=False)
+        cleanup_slot()
+        gc.unfreeze()
+        return RunOutcome(3, f"watchdog: no answer from the robot at {io_url} ({exc})", None, 0)
     code, reason = 0, "done"
     cycle: Any = None
     loop = DeadlineLoop(MonotonicClock(), period)
@@ -584,9 +591,13 @@ def _run(
     return RunOutcome(code, reason, stats, 0 if cycle is None else cycle.rows, link)
 
 
-def serve_plant(listen: str, command_timeout_s: float = 0.05) -> None:
+def serve_plant(listen: str, command_timeout_s: float = 0.05, *, realtime: bool = False) -> None:
     """``cobot3d plant --listen HOST:PORT``: the networked simulated robot, configured by
-    the runner's CONFIGURE (the scenario's robot, plant, human and start sections)."""
+    the runner's CONFIGURE (the scenario's robot, plant, human and start sections).
+
+    ``realtime``: SCHED_FIFO (priority 80, as the runner's), mlockall and 1 µs timer slack
+    where permitted, each setting's outcome on stderr; the round trip's tail is the two
+    processes' wake-up latency, which a real-time policy shortens (docs/runtime.md)."""
     from cobot3d.errors import ConfigError
     from cobot3d.hw.server import PlantServer
     from cobot3d.scenario import sim_robot_from_config
@@ -601,6 +612,13 @@ def serve_plant(listen: str, command_timeout_s: float = 0.05) -> None:
         bound = server.open()
     except OSError as exc:
         raise ConfigError(f"--listen {listen!r}: cannot listen there ({exc})") from None
+    rt: Any = None
+    if realtime:
+        from cobot3d.runtime.rt import apply_realtime
+
+        rt = apply_realtime(priority=80, lock_memory=True, timer_slack_ns=1000)
+        for m in rt:
+            sys.stderr.write(f"cobot3d plant realtime: {m}\n")
     sys.stderr.write(f"cobot3d plant listening on udp://{bound[0]}:{bound[1]}\n")
     sys.stderr.flush()
     old_term = signal.getsignal(signal.SIGTERM)
@@ -616,3 +634,5 @@ def serve_plant(listen: str, command_timeout_s: float = 0.05) -> None:
     finally:
         signal.signal(signal.SIGTERM, old_term)
         server.close()
+        if rt is not None:
+            rt.restore()
