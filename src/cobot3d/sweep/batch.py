@@ -296,8 +296,8 @@ class _SteeringStats:
     def add(self, c: F64, s: F64, bound: F64 | None = None) -> None:
         """cos φ, sin φ (3 wheels, block, runs); tan φ = sin φ / cos φ (within an ulp or
         two of ``numpy.tan``, what the scalar metrics use). ``bound`` (block, runs): an
-        upper bound of σ_min(N) per sample (|det N| / max |d_i × d_j|): σ_min is then
-        computed only where the bound exceeds the running maximum."""
+        upper bound of σ_min(N) per sample (|det N| / max |d_i × d_j|; computed here when
+        None): σ_min is then computed only where the bound exceeds the running maximum."""
         delta = c[0] * c[1] * c[2] + s[0] * s[1] * s[2]
         with np.errstate(all="ignore"):
             tn = s / c
@@ -308,14 +308,21 @@ class _SteeringStats:
         self.d2 += np.sum(delta * delta, axis=0)
         self.consistent += np.sum(ad <= 1e-3, axis=0)
         self.n += c.shape[1]
-        if bound is None or self.cvt.ndim != 3:
-            self.smax = np.maximum(self.smax, np.max(_sigma_min(c, s, self.cvt), axis=0))
-            return
+        if bound is None:
+            bound = _sigma_bound(c, s, self.cvt)
+        # σ_min first where each run's bound is largest (it raises the maximum the other
+        # samples' bounds must beat), then where a bound still exceeds the maximum
+        runs = np.arange(c.shape[2])
+        top = np.argmax(bound, axis=0)
+        self._add_sigma(c, s, top, runs)
         cand = bound * (1.0 + 1e-12) + 1e-300 > self.smax[None, :]
         if cand.any():
-            bi, ri = np.nonzero(cand)
-            sig = _sigma_min(c[:, bi, ri], s[:, bi, ri], self.cvt)
-            np.maximum.at(self.smax, ri, sig)
+            self._add_sigma(c, s, *np.nonzero(cand))
+
+    def _add_sigma(self, c: F64, s: F64, bi: Any, ri: Any) -> None:
+        """σ_min at the samples (bi, ri) into the running maximum of their runs ri."""
+        cvt = self.cvt if self.cvt.ndim == 3 else self.cvt[ri]  # each sample's run's
+        np.maximum.at(self.smax, ri, _sigma_min(c[:, bi, ri], s[:, bi, ri], cvt))
 
     def result(self) -> dict[str, F64]:
         n = max(self.n, 1)
@@ -328,19 +335,42 @@ class _SteeringStats:
         }
 
 
+def _rows(c: F64, s: F64, cvt: F64) -> list[list[Any]]:
+    """N's rows d_i = cos φ_i x_i + sin φ_i y_i, three numbers (arrays) each. ``c``, ``s``:
+    (3 wheels, …); ``cvt``: (3, 2, 3) or (n, 3, 2, 3) with n the last axis of ``c``."""
+    X: list[list[Any]]
+    if cvt.ndim == 3:
+        X = [[float(cvt[i, r, j]) for j in range(3)] for i in range(3) for r in range(2)]
+    else:
+        X = [[cvt[:, i, r, j] for j in range(3)] for i in range(3) for r in range(2)]
+    return [[c[i] * X[2 * i][j] + s[i] * X[2 * i + 1][j] for j in range(3)] for i in range(3)]
+
+
+def _sigma_bound(c: F64, s: F64, cvt: F64) -> F64:
+    """σ_min(N)'s upper bound |det N| / max |d_i × d_j| (as ``allowed_motion``'s σ and
+    the kernel's ``_bound``): for the statistics' running maximum, σ_min itself only
+    where this bound exceeds it. Arguments as :func:`_sigma_min`."""
+    (u1, u2, u3), (v1, v2, v3), (r1, r2, r3) = _rows(c, s, cvt)
+    x12, y12, z12 = u2 * v3 - u3 * v2, u3 * v1 - u1 * v3, u1 * v2 - u2 * v1
+    x23, y23, z23 = v2 * r3 - v3 * r2, v3 * r1 - v1 * r3, v1 * r2 - v2 * r1
+    x31, y31, z31 = r2 * u3 - r3 * u2, r3 * u1 - r1 * u3, r1 * u2 - r2 * u1
+    n = np.maximum(
+        np.maximum(x12 * x12 + y12 * y12 + z12 * z12, x23 * x23 + y23 * y23 + z23 * z23),
+        x31 * x31 + y31 * y31 + z31 * z31,
+    )
+    with np.errstate(all="ignore"):
+        out = np.abs(u1 * x23 + u2 * y23 + u3 * z23) / np.sqrt(n)
+    # 0/0 (every d_i × d_j zero): no bound — σ_min is computed there
+    return np.asarray(np.where(np.isnan(out), np.inf, out), dtype=np.float64)
+
+
 def _sigma_min(c: F64, s: F64, cvt: F64) -> F64:
     """σ_min(N) (block, runs) of N's rows d_i = cos φ_i x_i + sin φ_i y_i in closed form:
     the two largest eigenvalues λ1 ≥ λ2 of NᵀN by the trigonometric solution of its
     characteristic cubic, then σ_min = |det N| / √(λ1 λ2) (det N² = λ1 λ2 λ3: no
     cancellation when σ_min is small). ``c``, ``s``: (3 wheels, block, runs); ``cvt``: (3, 2, 3)
     or (runs, 3, 2, 3). Equal to the SVD's to ~1e-15 (absolute)."""
-    X: list[list[Any]]
-    if cvt.ndim == 3:
-        X = [[float(cvt[i, r, j]) for j in range(3)] for i in range(3) for r in range(2)]
-    else:
-        X = [[cvt[:, i, r, j] for j in range(3)] for i in range(3) for r in range(2)]
-    d = [[c[i] * X[2 * i][j] + s[i] * X[2 * i + 1][j] for j in range(3)] for i in range(3)]
-    (u1, u2, u3), (v1, v2, v3), (r1, r2, r3) = d
+    (u1, u2, u3), (v1, v2, v3), (r1, r2, r3) = _rows(c, s, cvt)
     det = u1 * (v2 * r3 - v3 * r2) + u2 * (v3 * r1 - v1 * r3) + u3 * (v1 * r2 - v2 * r1)
     a00 = u1 * u1 + v1 * v1 + r1 * r1
     a11 = u2 * u2 + v2 * v2 + r2 * r2
@@ -912,9 +942,10 @@ def _run_compiled(
     ]
     chunk = np.zeros((B, _CHUNK, 3))
     flags = np.zeros(B, dtype=np.int64)
-    err = np.empty((steps, B))
-    gerr = np.empty((steps, B))
-    pos = np.empty((steps, B, 3)) if keep_positions else np.empty((1, 1, 3))
+    # run-major for the kernel (each run's periods contiguous); (steps, runs) views out
+    err = np.empty((B, steps))
+    gerr = np.empty((B, steps))
+    pos = np.empty((B, steps, 3)) if keep_positions else np.empty((1, 1, 3))
     k0 = 0
     while k0 < steps:
         if k0 % _CHUNK == 0:
@@ -953,15 +984,15 @@ def _run_compiled(
             )
         )
     return BatchOutcome(
-        error_m=err,
-        guide_error_m=gerr,
+        error_m=err.T,
+        guide_error_m=gerr.T,
         steering=out_stats,
         joint_limit_events=state[:, K.JL].astype(np.int64),
         flagged=[K.FLAG_REASONS.get(int(f)) for f in flags],
         steps=steps,
         dt=P,
         wall_s=time.perf_counter() - t_wall,
-        positions=pos if keep_positions else None,
+        positions=pos.transpose(1, 0, 2) if keep_positions else None,
         kernel="numba",
         compile_s=compile_s,
     )

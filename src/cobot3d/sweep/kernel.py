@@ -316,8 +316,8 @@ def advance(
 ) -> None:
     """Periods ``k0 … k0 + n − 1`` of every run not yet flagged (the numpy engine's loop
     body, run by run). ``chunk`` (runs, 4096, 3): the person's normals of the periods'
-    chunk (a block never crosses one); ``err``, ``gerr`` (steps, runs), ``pos`` (steps,
-    runs, 3) if ``keep``."""
+    chunk (a block never crosses one); ``err``, ``gerr`` (runs, steps), ``pos`` (runs,
+    steps, 3) if ``keep`` — run-major: a run's periods write contiguously."""
     runs = prm.shape[0]
     inv = 1.0 / P
     for r in range(runs):
@@ -460,9 +460,9 @@ def advance(
             h = dx * p[NRM] + dy * p[NRM + 1] + dz * p[NRM + 2]
             qx, qy, qz = dx - h * p[NRM], dy - h * p[NRM + 1], dz - h * p[NRM + 2]
             dr = math.sqrt(qx * qx + qy * qy + qz * qz) - radius
-            err[k, r] = math.sqrt(dr * dr + h * h)
+            err[r, k] = math.sqrt(dr * dr + h * h)
             if keep:
-                pos[k, r, 0], pos[k, r, 1], pos[k, r, 2] = trx, try_, trz
+                pos[r, k, 0], pos[r, k, 1], pos[r, k, 2] = trx, try_, trz
             if k == 0:  # σ's bound of the true wheels at the start
                 msig = _allowed(k_m, ts1, tc1, ts2, tc2, ts23, tc23, cm1, sm1, cm2, sm2, cm3, sm3)[
                     7
@@ -516,7 +516,7 @@ def advance(
             evty = -sn * p[PE1 + 1] + c * p[PE2 + 1]
             evtz = -sn * p[PE1 + 2] + c * p[PE2 + 2]
             ex, ey, ez = x - evx, y - evy, z - evz
-            gerr[k, r] = math.sqrt(ex * ex + ey * ey + ez * ez)
+            gerr[r, k] = math.sqrt(ex * ex + ey * ey + ez * ez)
             step = speed * P
             gr, gt = p[GR], p[GT]
             cx = kcurv * ev_ux - (gr * ex + gt * (et1 - evtx))
