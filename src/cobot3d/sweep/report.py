@@ -15,17 +15,23 @@ or scalar, and why), the ranking tables, the figures (``figures/<metric>.png``: 
 metric against each parameter) and, when the sweep file's ``[report]`` names a
 ``metric`` and a ``band_mm``, which parameters explain that band (the thesis study: the
 experiments' 0–20 mm).
+
+The metric names a sweep file's ``[report]`` may give are :func:`metric_names`: the
+numeric columns a run's metrics make in ``runs.parquet``, taken from
+:func:`cobot3d.record.metrics.run_metrics` itself (not a list kept here).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
-__all__ = ["DEFAULT_METRICS", "sensitivity", "write_report"]
+__all__ = ["DEFAULT_METRICS", "metric_names", "sensitivity", "write_report"]
 
 DEFAULT_METRICS = (
     "error_mm.final",
@@ -37,6 +43,71 @@ DEFAULT_METRICS = (
     "steering_true.sigma_min_max",
 )
 _BINS = 8
+
+
+class _NoDistance:
+    """A guide at zero distance (the synthetic run of :func:`metric_names`)."""
+
+    def distances(self, pos: np.ndarray) -> np.ndarray:
+        return np.zeros(len(pos))
+
+    penetrations = distances
+
+
+@functools.lru_cache(maxsize=1)
+def metric_names() -> frozenset[str]:
+    """The numeric metric columns a run can have in ``runs.parquet``: the keys of
+    :func:`cobot3d.record.metrics.run_metrics` flattened with dots as the engine flattens
+    them (:func:`cobot3d.sweep.engine.flatten`: ``error_after_convergence_mm.p95``,
+    ``t_reach_s.5mm``, ``steering_true.sigma_min_max``, ``events.JOINT_LIMIT``,
+    ``by_mode.PATH.seconds``), found by running ``run_metrics`` once on a small synthetic
+    log in which every metric has a value (plant truth, the steering of every source,
+    every mode for a few rows, on the path from the start). Text columns (``name``,
+    ``controller``, ``io``, ``error_source``) are not metrics to rank."""
+    from cobot3d.record.metrics import STEERING_COLUMNS, run_metrics
+    from cobot3d.runlog import Event, RunLog
+    from cobot3d.sweep.engine import flatten
+    from cobot3d.types import EventKind, Mode
+
+    rows = 4  # per mode
+    dt = 0.001
+    n = rows * len(Mode)
+    t = np.arange(n) * dt
+    phi = np.tile([0.3, 1.2, 2.1], (n, 1))  # N far from singular: every statistic finite
+    cols: dict[str, np.ndarray] = {
+        "t_s": t,
+        "mode": np.repeat([float(m) for m in Mode], rows),
+        "guide_error_m": np.zeros(n),
+        "position_true_m": np.tile([0.3, 0.0, 0.2], (n, 1)),
+        "theta_true_rad": np.tile([0.1, 0.5, 0.4], (n, 1)),
+        "tangent_true": np.tile([1.0, 0.0, 0.0], (n, 1)),
+        "sigma_min_estimate": np.ones(n),
+        "handle_force_true_n": np.tile([1.0, 0.0, 0.0], (n, 1)),
+        "handle_speed_m_per_s": np.zeros(n),
+        **{STEERING_COLUMNS[w]: phi for w in ("cmd", "meas", "true")},
+    }
+    spec = tuple((k, 1 if v.ndim == 1 else v.shape[1]) for k, v in cols.items())
+    schedule = [SimpleNamespace(mode=m.name.lower(), guide=_NoDistance()) for m in Mode]
+    events = tuple(
+        Event(i * rows * dt, int(EventKind.MODE), f"mode {i}: {m.name.lower()}")
+        for i, m in enumerate(Mode)
+    )
+    meta = {
+        "control_period_s": dt,
+        "wall_time_s": 1.0,
+        "controller": "general",
+        "io": "sim",
+        "scenario": {
+            "controller": {"G_R_per_mm2": 0.09, "G_T_per_mm": 0.0},
+            "operator": {"speed_mm_per_s": 100.0},
+            "actuators": {"ideal": False},
+        },
+    }
+    log = RunLog(spec, cols, meta, events)
+    metrics = run_metrics(log, None, {"error_band_mm": [0.0, 20.0]}, np.zeros(n), None, schedule)
+    return frozenset(
+        k for k, v in flatten(metrics).items() if isinstance(v, int | float) and math.isfinite(v)
+    )
 
 
 def _ranks(x: np.ndarray) -> np.ndarray:
@@ -137,8 +208,12 @@ def write_report(spec: Any, table: Any, out: Path, result: Any = None) -> Path:
     n = len(data.get("run_key", []))
     pcols = [f"in.{p.key}" for p in spec.params]
     params = {c[3:]: _numeric(data.get(c, [math.nan] * n)) for c in pcols}
-    wanted = list(spec.report.get("metrics", DEFAULT_METRICS))
-    metrics = [m for m in wanted if m in data]
+    # every name was checked against metric_names() when the sweep file was read; one
+    # that no run has (e.g. no run came on the path) gets a section saying so
+    metrics = list(dict.fromkeys(spec.report.get("metrics", DEFAULT_METRICS)))
+    target = spec.report.get("metric")
+    if target is not None and target not in metrics:  # the band's metric is ranked too
+        metrics.append(target)
     lines = [f"# Sweep {spec.name}", ""]
     if spec.title:
         lines += [spec.title, ""]
@@ -202,7 +277,7 @@ def write_report(spec: Any, table: Any, out: Path, result: Any = None) -> Path:
     ]
     rankings: dict[str, list[dict[str, Any]]] = {}
     for metric in metrics:
-        m = _numeric(data[metric])
+        m = _numeric(data.get(metric, [None] * n))
         ranking = sensitivity(params, m)
         rankings[metric] = ranking
         fin = m[np.isfinite(m)]
@@ -227,9 +302,8 @@ def write_report(spec: Any, table: Any, out: Path, result: Any = None) -> Path:
             except ImportError:
                 lines += ["", "(figures need matplotlib: pip install 'cobot3d[plot]')"]
     band = spec.report.get("band_mm")
-    target = spec.report.get("metric")
     if band and target in rankings:
-        m = _numeric(data[target])
+        m = _numeric(data.get(target, [None] * n))
         fin = m[np.isfinite(m)]
         lo, hi = float(band[0]), float(band[1])
         ok = np.asarray([not e for e in errors], dtype=bool)
@@ -261,14 +335,18 @@ def write_report(spec: Any, table: Any, out: Path, result: Any = None) -> Path:
             lines += [
                 "",
                 f"{novalue} runs have no `{target}` (they never came on the path: counted "
-                "outside the band). What decides whether a run comes on the path (η² of "
-                "the 0/1 outcome): "
-                + ", ".join(
-                    f"`{r['param']}` {r['eta2']:.2f} "
-                    f"({'higher' if r['spearman'] < 0 else 'lower'} fails)"
-                    for r in fail
-                )
-                + ".",
+                "outside the band)."
+                + (
+                    " What decides whether a run comes on the path (η² of the 0/1 outcome): "
+                    + ", ".join(
+                        f"`{r['param']}` {r['eta2']:.2f} "
+                        f"({'higher' if r['spearman'] < 0 else 'lower'} fails)"
+                        for r in fail
+                    )
+                    + "."
+                    if fail
+                    else ""
+                ),
             ]
         if explain:
             names = ", ".join(

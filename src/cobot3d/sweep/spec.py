@@ -17,11 +17,20 @@ A sweep file (TOML)::
     actuators.encoder_counts = {loguniform = [500, 8192], integer = true}
     robot.geometry.rho = {uniform = [0.9, 1.1]}
 
+    [report]                       # optional
+    metrics = ["error_after_convergence_mm.max", "on_path_s"]   # the metrics ranked
+    metric = "error_after_convergence_mm.max"  # with band_mm: the band it explains
+    band_mm = [0.0, 20.0]
+
 Keys are the scenario's (``operator.speed_mm_per_s``) or, with a ``robot.`` prefix, the
 robot file's (``robot.geometry.rho``, ``robot.limits.steering_rate_max_rad_per_s``): see
 :func:`cobot3d.sweep.resolve.load_run`. Every run's values go through the same validation
 as ``--set``; the sweep file is checked up front by validating each parameter's extreme
-values (one line naming the sweep file, the key and the rule).
+values (one line naming the sweep file, the key and the rule). The metric names of
+``[report]`` are checked when the file is read, against the columns a run's metrics make
+(:func:`cobot3d.sweep.report.metric_names`); ``metric`` (the one whose band ``band_mm``
+the report explains, ranked whether or not ``metrics`` lists it) and ``band_mm`` come
+together.
 
 Designs. ``product``: every combination of the grids, each repeated ``samples`` times
 (default 1) with the ranges drawn independently (seeded). ``lhs``: ``samples`` runs, each
@@ -35,6 +44,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -191,6 +201,62 @@ def _param(where: str, key: str, v: Any) -> Param:
     return Param(key, kind, (vals[0], vals[1]), integer)
 
 
+def _value_line(text: str, key: str, value: str) -> int | None:
+    """The line of ``value`` (a quoted string) in the array of ``key``, else the key's."""
+    start = key_line(text, key)
+    if start is None:
+        return None
+    lines = text.splitlines()
+    quoted = re.compile(r"""(["'])""" + re.escape(value) + r"\1")
+    for n in range(start - 1, len(lines)):
+        if n >= start and re.match(r"^\s*\[", lines[n]):  # the next table
+            break
+        if quoted.search(lines[n].split("#", 1)[0]):
+            return n + 1
+    return start
+
+
+def _check_report_metrics(path: Path, text: str, report: dict[str, Any]) -> None:
+    """Every metric named in ``[report]`` (``metrics`` and ``metric``) is a numeric column
+    of the runs' table (:func:`cobot3d.sweep.report.metric_names`); ``metric`` and
+    ``band_mm`` come together. :class:`ConfigError`: file:line, key, value, close names."""
+    from difflib import get_close_matches
+
+    from cobot3d.sweep.report import DEFAULT_METRICS, metric_names
+
+    known = metric_names()
+    named = [("report.metrics", m) for m in report.get("metrics", [])]
+    if "metric" in report:
+        named.append(("report.metric", report["metric"]))
+    for key, name in named:
+        if name in known:
+            continue
+        line = _value_line(text, key, name)
+        close = get_close_matches(name, sorted(known), n=3, cutoff=0.6)
+        hints = close + [m for m in DEFAULT_METRICS if m not in close][: 5 - len(close)]
+        at = f"{path}:{line}" if line is not None else str(path)
+        raise ConfigError(
+            f"{at}: {key} = {name!r}: not a metric of a run"
+            + (f" (did you mean {close[0]!r}?)" if close else "")
+            + f"; known metrics include {', '.join(hints)} ({len(known)} in all: the "
+            "numeric keys of metrics.json joined with dots, docs/sweeps.md)",
+            key,
+        )
+    band = report.get("band_mm")
+    if band is not None and float(band[0]) >= float(band[1]):
+        raise ConfigError(
+            f"{path}:{key_line(text, 'report.band_mm')}: report.band_mm = {band!r}: needs lo < hi",
+            "report.band_mm",
+        )
+    for have, need in (("metric", "band_mm"), ("band_mm", "metric")):
+        if have in report and need not in report:
+            raise ConfigError(
+                f"{path}:{key_line(text, 'report.' + have)}: report.{have}: needs report.{need}"
+                " too (the band of that metric the report explains)",
+                f"report.{have}",
+            )
+
+
 def load_sweep(source: str | Path) -> SweepSpec:
     """Load a sweep file by path or by the name of a shipped one; :class:`ConfigError`
     naming file:line, key and rule. The parameters' values are validated against the base
@@ -269,6 +335,7 @@ def load_sweep(source: str | Path) -> SweepSpec:
         isinstance(report["metrics"], list) and all(isinstance(m, str) for m in report["metrics"])
     ):
         raise ConfigError(f"{where('report.metrics')}: report.metrics: must be a list of names")
+    _check_report_metrics(path, text, report)
     fixed = _flatten(data.get("set", {}))
     vary = _flatten(data.get("vary", {}))
     if not vary:
