@@ -229,8 +229,8 @@ def test_reproduce_writes_figures_metrics_and_report(tmp_path):
 
         streamed = read_log(tmp_path / run / "log.arrow")
         assert streamed.complete and streamed.meta["scenario_name"] == run
-        np.testing.assert_array_equal(streamed["position_true_m"], log["position_m"])
-        np.testing.assert_array_equal(streamed["position_m"], log["position_est_m"])
+        np.testing.assert_array_equal(streamed["position_true_m"], log["position_true_m"])
+        np.testing.assert_array_equal(streamed["position_m"], log["position_m"])
         from scipy.io import loadmat
 
         mat = loadmat(tmp_path / run / "log.mat")

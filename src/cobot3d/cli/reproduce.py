@@ -2,7 +2,8 @@
 
 For each scenario: ``DIR/<name>/`` gets the streamed log (``log.arrow``, written while the
 run goes, readable with ``cobot3d log info|plot|export``), the figures (PNG),
-``metrics.json`` and the log's exports (``log.npz``, and ``log.mat`` for MATLAB);
+``metrics.json`` and the log's exports (``log.npz``, and ``log.mat`` for MATLAB: the
+files ``cobot3d log export log.arrow --to npz|mat`` writes, metadata and events included);
 ``DIR/report.md`` collects every figure and a table comparing each metric with what the
 thesis reports, ``DIR/summary.json`` every run's metrics. Metrics and figures are
 computed from the run's :class:`~cobot3d.runlog.RunLog` (``cobot3d.record.metrics``,
@@ -27,7 +28,8 @@ from rich.progress import BarColumn, Progress, ProgressColumn, Task, TextColumn
 from rich.text import Text
 
 from cobot3d.cli import outputs
-from cobot3d.record.logs import TeeRecorder, save_log, save_mat
+from cobot3d.record.exports import export_log
+from cobot3d.record.logs import TeeRecorder
 from cobot3d.record.metrics import (
     consistency_series,
     guide_error_series,
@@ -46,6 +48,8 @@ log = logging.getLogger("cobot3d.reproduce")
 
 #: the streamed log's file name in a run folder
 STREAM_LOG = "log.arrow"
+#: the streamed log's exports in a run folder (``log.<format>``, docs/logs.md "Exports")
+RUN_EXPORTS = ("npz", "mat")
 
 
 class _Stopped(Exception):
@@ -133,7 +137,7 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
         finally:
             if signals:
                 code = 143 if signals[0] == signal.SIGTERM else 130
-            report = _rebuild_report(out, time.perf_counter() - wall0)
+            report, listed, not_listed = _build_report(out, time.perf_counter() - wall0)
             for sig, handler in old.items():
                 signal.signal(sig, handler)
     if tripped and not code:
@@ -141,8 +145,7 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
         for line in tripped:
             console.print(f"[red]stopped by the watchdog (safe state entered)[/red] {line}")
     total = time.perf_counter() - wall0
-    runs = "run" if len(scenarios) == 1 else "runs"
-    console.print(f"wrote {report} ({len(done)} of {len(scenarios)} {runs}, {total:.1f} s)")
+    console.print(f"wrote {report} ({_counts(done, scenarios, listed, not_listed, total)})")
     if code in (130, 143):
         console.print(
             f"interrupted: the runs completed are in {out}; the partial run is in "
@@ -178,10 +181,37 @@ def _manifest_extra(sc: Scenario, section: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
+def _counts(
+    done: list[str], scenarios: list[Scenario], listed: list[str], not_listed: int, total: float
+) -> str:
+    """The final message's parenthesis: the runs done of those asked for, the wall time
+    and, when the report lists other folders too (earlier runs in ``--out``, incomplete
+    ones), what it lists — so the counts printed are the report's."""
+    text = f"{len(done)} of {_plural(len(scenarios), 'run')}, {total:.1f} s"
+    earlier = [name for name in listed if name not in done]
+    if earlier or not_listed:
+        text += f"; it lists {_plural(len(listed), 'complete run')}"
+        if earlier:
+            text += f", {len(earlier)} written earlier"
+        if not_listed:
+            text += f", and {_plural(not_listed, 'incomplete folder')}"
+    return text
+
+
 def _rebuild_report(out: Path, total: float) -> Path:
     """``report.md`` and ``summary.json`` from the complete runs' manifests (atomically);
     both also name the folders that are not complete (``<run>.incomplete/``, or no
-    manifest its files match) and why."""
+    manifest its files match) and why. Returns the report's path."""
+    return _build_report(out, total)[0]
+
+
+def _build_report(out: Path, total: float) -> tuple[Path, list[str], int]:
+    """:func:`_rebuild_report`, also returning the complete runs' folder names the report
+    lists and the number of incomplete folders it names."""
     from types import SimpleNamespace
 
     complete, incomplete = outputs.run_folders(out)
@@ -198,14 +228,15 @@ def _rebuild_report(out: Path, total: float) -> Path:
     missing = [{"folder": r.path.name, "reason": r.reason} for r in incomplete]
     report = out / "report.md"
     outputs.write_atomic(report, _report(sections, total, missing))
+    listed = [s["dir"].name for s in sections]
     summary = {
         "wall_time_s": total,
-        "complete": [s["dir"].name for s in sections],
+        "complete": listed,
         "incomplete": missing,
         "runs": [s["metrics"] for s in sections],
     }
     outputs.write_atomic(out / "summary.json", json.dumps(summary, indent=2))
-    return report
+    return report, listed, len(missing)
 
 
 def _simulate_logged(
@@ -271,10 +302,20 @@ def _write_run(sc: Scenario, result: SimResult, out: Path, stopped: Any = None) 
                 np.max(np.abs(consistency_series(projected, "cmd", params)["delta"]))
             ),
         }
-    save_log(runlog, out / "log.npz")
-    save_mat(runlog, out / "log.mat")
+    streamed = _as_streamed(runlog)
+    for fmt in RUN_EXPORTS:
+        export_log(streamed, fmt, out / f"log.{fmt}")
     outputs.write_atomic(out / "metrics.json", json.dumps(metrics, indent=2))
     return {"scenario": sc, "metrics": metrics, "files": files, "dir": out, "result": result}
+
+
+def _as_streamed(runlog: RunLog) -> RunLog:
+    """The run's log as its ``log.arrow`` holds it: the in-memory log (the same rows,
+    events and flag) without the ``wall_time_s`` that :func:`_with_log` added to its
+    metadata after the stream's header was written. So the run folder's ``log.npz`` /
+    ``log.mat`` are what ``cobot3d log export log.arrow --to npz|mat`` writes."""
+    meta = {k: v for k, v in runlog.meta.items() if k != "wall_time_s"}
+    return dataclasses.replace(runlog, meta=meta)
 
 
 def lock_ups(log: RunLog, creep_sigma: float, dt: float) -> dict[str, Any]:
@@ -345,6 +386,25 @@ _ERROR_SOURCES = (
 )
 
 
+#: the report's definitions of the two distances its tables show (docs/outputs.md)
+_DISTANCES = (
+    "Two different distances appear below, both in mm:",
+    "",
+    "- **error to the thesis's path** — from the handle (the plant's true position) to the "
+    "closest point of the scenario's path; *after convergence* means from 1 s after the "
+    "run is first within the thesis's error band's upper end (5 mm where the thesis gives "
+    "no band) on. This is the number the thesis reports (metrics.json "
+    "`error_after_convergence_mm`).",
+    "- **distance to the active guide** — to the guide in force at each row (the path, a "
+    "surface, a wall's penetration), over the rows in guided modes only, each guided "
+    "stretch counted from its first row within that same threshold on, without the 1-s "
+    "wait (metrics.json `guide_error_mm`). On a run with the path alone the guide is the "
+    "path, so this is the same distance as the error, counted from the first row within "
+    "the threshold rather than 1 s later: its maximum is then usually about the threshold "
+    "itself.",
+)
+
+
 def _human_section(sections: list[dict[str, Any]]) -> list[str]:
     """The experiments re-run with a person (``<name>-human``) beside the thesis's band
     and the runs with the estimated error sources (``<name>``)."""
@@ -369,8 +429,8 @@ def _human_section(sections: list[dict[str, Any]]) -> list[str]:
         "`firm` preset (docs/modes.md), beside the thesis's band and the kinematic-plant "
         "runs whose error sources are estimated.",
         "",
-        "| experiment | thesis error band (mm) | estimated error sources: p5–p95 (max) mm, "
-        "on path at | a person pushing: p5–p95 (max) mm, on path at |",
+        "| experiment | thesis error band (mm) | estimated error sources: error to the path "
+        "after convergence, p5–p95 (max) mm, on path at | a person pushing: the same |",
         "|---|---|---|---|",
     ]
     for base, human in pairs:
@@ -397,11 +457,12 @@ def _modes_section(sections: list[dict[str, Any]]) -> list[str]:
     lines = [
         "## The cobot modes",
         "",
-        "Runs with a schedule of modes (docs/modes.md): the guide error is the distance to "
-        "the guide in force — the path, the surface, a wall's penetration — after each "
-        "guided stretch first comes within the threshold.",
+        "Runs with a schedule of modes (docs/modes.md): the distance to the active guide "
+        "is to the guide in force — the path, the surface, a wall's penetration — after "
+        "each guided stretch first comes within the threshold.",
         "",
-        "| run | modes (s) | guide error p5–p95 (max) mm | free: apparent mass, median "
+        "| run | modes (s) | distance to the active guide, p5–p95 (max) mm | free: apparent "
+        "mass, median "
         "(kg) | lock: contacts hold / handle force, median (N) | × real time |",
         "|---|---|---|---|---|---|",
     ]
@@ -429,6 +490,14 @@ def _modes_section(sections: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
+def _guides(m: dict[str, Any]) -> str:
+    """Which guides a run's "distance to the active guide" is to, for its table's label."""
+    modes = [x for x in m.get("modes") or [] if x in ("path", "surface", "wall")]
+    if not modes or set(modes) == {"path"}:
+        return "the path"
+    return ", ".join(dict.fromkeys(modes))
+
+
 def _report(
     sections: list[dict[str, Any]], total: float, missing: list[dict[str, str]] | None = None
 ) -> str:
@@ -444,12 +513,14 @@ def _report(
         "",
         f"Total wall time: {total:.1f} s.",
         "",
+        *_DISTANCES,
+        "",
         *_completeness(sections, missing or []),
         "## Summary",
         "",
-        "| run | controller | thesis reports | on path at (ours / thesis) | error after "
-        "convergence, p5–p95 (max) mm | thesis error band | i_ac within ±0.05 of −1 "
-        "(cmd / meas) | max \\|δ\\| wheels | × real time |",
+        "| run | controller | thesis reports | on path at (ours / thesis) | error to the "
+        "thesis's path from 1 s after reaching it, p5–p95 (max) mm | thesis error band | "
+        "i_ac within ±0.05 of −1 (cmd / meas) | max \\|δ\\| wheels | × real time |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     thesis_runs = [s for s in sections if not s["metrics"].get("modes")]
@@ -498,7 +569,8 @@ def _report(
             "",
             "| metric | ours | thesis |",
             "|---|---|---|",
-            f"| initial / final / max error (mm) | {m['error_mm']['initial']:.1f} / "
+            f"| error to the thesis's path: initial / final / max (mm) | "
+            f"{m['error_mm']['initial']:.1f} / "
             f"{m['error_mm']['final']:.2f} / {m['error_mm']['max']:.1f} | — |",
             f"| time to reach 20 / 5 / 1 mm (s) | {_fmt(m['t_reach_s']['20mm'], '', 2)} / "
             f"{_fmt(m['t_reach_s']['5mm'], '', 2)} / {_fmt(m['t_reach_s']['1mm'], '', 2)} | — |",
@@ -507,7 +579,8 @@ def _report(
             f"{_fmt(m['t_settle_s']['1mm'], '', 2)} | — |",
             f"| on the path (e ≤ {m['on_path_threshold_mm']:g} mm) at (s) | "
             f"{_fmt(m['on_path_s'], '', 2)} | {_fmt(sc.thesis.get('on_path_by_s'), '', 1)} |",
-            f"| error after convergence, min–max (median) mm | "
+            f"| error to the thesis's path from 1 s after it is first within "
+            f"{m['on_path_threshold_mm']:g} mm (the thesis comparison), min–max (median) mm | "
             f"{_fmt(m['error_after_convergence_mm'].get('min'), '', 2)}–"
             f"{_fmt(m['error_after_convergence_mm'].get('max'), '', 2)} "
             f"({_fmt(m['error_after_convergence_mm'].get('median'), '', 2)}) | "
@@ -546,12 +619,13 @@ def _report(
         lines.append(f"| guidance events (docs/guidance.md) | {'; '.join(seen) or 'none'} | — |")
         ge = m.get("guide_error_mm")
         lines.append(
-            "| distance to the guide in force after convergence, p5–p95 (max) mm | "
+            f"| distance to the active guide ({_guides(m)}), from its first row within "
+            f"{m['on_path_threshold_mm']:g} mm (no 1-s wait), p5–p95 (max) mm | "
             + (
                 f"{_fmt(ge.get('p5'), '', 2)}–{_fmt(ge.get('p95'), '', 2)} "
                 f"({_fmt(ge.get('max'), '', 2)})"
                 if ge
-                else "— (no guided time)"
+                else f"— (never within {m['on_path_threshold_mm']:g} mm in a guided mode)"
             )
             + " | — |"
         )
@@ -561,7 +635,15 @@ def _report(
             extra = []
             if d.get("guide_error_mm"):
                 g2 = d["guide_error_mm"]
-                extra.append(f"guide error p95 {g2['p95']:.2f} mm, max {g2['max']:.2f} mm")
+                extra.append(
+                    f"distance to the guide p95 {g2['p95']:.2f} mm, max {g2['max']:.2f} mm"
+                )
+            if d.get("penetration_mm"):
+                pm = d["penetration_mm"]
+                extra.append(
+                    f"outside the box (every wall row): max {pm['max']:.2f} mm, median "
+                    f"{pm['median']:.2f} mm, min {pm['min']:.2f} mm"
+                )
             if d.get("apparent_mass_kg"):
                 extra.append(f"apparent mass {d['apparent_mass_kg']['median']:.2f} kg (median)")
             if d.get("holding_force_n"):
@@ -590,7 +672,7 @@ def _report(
             ("consistency", "δ and σ_min(N) vs time"),
             ("drift", "drift of the integrated steering, Euler vs projected"),
             ("force", "the operator's force and the handle speed (dynamic plant)"),
-            ("modes", "the modes in force, the guide error, the push and the speed"),
+            ("modes", "the modes in force, the distance to the guide, the push and the speed"),
         ):
             if key in files:
                 lines.append(f"![{m['name']}: {caption}]({rel}/{files[key].name})")

@@ -14,7 +14,10 @@ Every export carries every row, the metadata and the events (see ``docs/logs.md`
 
 Files are written atomically: a temporary file in the target's folder, then
 ``os.replace``. :func:`read_export` reads npz, mat, csv and parquet; :func:`load_log` any
-log file cobot3d writes (``.arrow`` streams too).
+log file cobot3d writes (``.arrow`` streams too). A file that is not a cobot3d log — no
+``cobot3d`` metadata (arrow, parquet, csv), neither a ``columns_json`` entry nor the
+``t_s`` and ``position_m`` arrays of an older run folder's export (npz, mat), or no
+``t_s`` column — is a :class:`~cobot3d.record.stream.LogFileError`.
 """
 
 from __future__ import annotations
@@ -34,6 +37,8 @@ from cobot3d.record.stream import (
     META_KEY,
     LogFileError,
     _jsonable,
+    _names,
+    check_columns,
     events_from_json,
     header_json,
     parse_header,
@@ -165,15 +170,31 @@ def export_log(log: RunLog, to: str, path: str | os.PathLike[str]) -> Path:
 
 
 # -- reading back ------------------------------------------------------------------------
+#: the arrays every run folder's ``log.npz`` / ``log.mat`` held before the exports had a
+#: ``columns_json`` entry: a file without that entry is read as a log only if it has them
+_OLDER_LOG = ("t_s", "position_m")
+
+
 def _spec_from_arrays(p: Path, data: Any, names: list[str]) -> Columns:
     if "columns_json" in names:
         raw = data["columns_json"]
         try:
-            return tuple((str(n), int(w)) for n, w in json.loads(str(np.asarray(raw).item())))
+            listed = tuple((str(n), int(w)) for n, w in json.loads(_text(raw)))
         except (TypeError, ValueError):
             raise LogFileError(p, "malformed 'columns_json' entry") from None
-    # today's log.npz (before the columns_json entry): the arrays' own widths
-    spec = []
+        check_columns(p, listed)
+        return listed
+    # an older run folder's log.npz / log.mat (before the columns_json entry): the arrays'
+    # own widths; any other .npz / .mat is not a cobot3d log
+    missing = [n for n in _OLDER_LOG if n not in names]
+    if missing:
+        raise LogFileError(
+            p,
+            f"not a cobot3d log (no 'columns_json' entry, and no {', '.join(map(repr, missing))}"
+            f" array{'s' if len(missing) > 1 else ''} as an older log{p.suffix} has; "
+            f"entries: {_names(names)})",
+        )
+    spec: list[tuple[str, int]] = []
     for name in names:
         if name in _RESERVED or name == "complete":
             continue
@@ -181,8 +202,7 @@ def _spec_from_arrays(p: Path, data: Any, names: list[str]) -> Columns:
         if a.ndim not in (1, 2) or a.dtype.kind not in "fiub":
             raise LogFileError(p, f"entry {name!r} is not a log column (shape {a.shape})")
         spec.append((name, 1 if a.ndim == 1 else int(a.shape[1])))
-    if not spec:
-        raise LogFileError(p, "no log columns in the file")
+    check_columns(p, tuple(spec))
     return tuple(spec)
 
 
@@ -191,10 +211,13 @@ def _from_arrays(p: Path, data: Any, names: list[str]) -> RunLog:
     missing = [n for n, _ in spec if n not in names]
     if missing:
         raise LogFileError(p, f"columns missing from the file: {', '.join(missing)}")
-    n = np.asarray(data[spec[0][0]]).size // spec[0][1]
+    n = np.asarray(data["t_s"]).size
     cols: dict[str, F64] = {}
     for name, width in spec:
-        a = np.asarray(data[name], dtype=np.float64)
+        try:
+            a = np.asarray(data[name], dtype=np.float64)
+        except (TypeError, ValueError):
+            raise LogFileError(p, f"column {name!r} does not hold numbers") from None
         try:
             a = a.reshape(n) if width == 1 else a.reshape(n, width)
         except ValueError:
@@ -202,17 +225,27 @@ def _from_arrays(p: Path, data: Any, names: list[str]) -> RunLog:
                 p, f"column {name!r} has shape {a.shape}; expected {n} rows of width {width}"
             ) from None
         cols[name] = a
-    meta: dict[str, Any] = {}
+    meta: Any = {}
     if "meta_json" in names:
         try:
             meta = json.loads(_text(data["meta_json"]))
         except (TypeError, ValueError):
             raise LogFileError(p, "malformed 'meta_json' entry") from None
+        if not isinstance(meta, dict):
+            raise LogFileError(p, "the 'meta_json' entry is not a JSON object")
     events: list[Event] = []
     if "events_t_s" in names:
-        t = np.asarray(data["events_t_s"], dtype=np.float64).reshape(-1)
-        k = np.asarray(data["events_kind"]).reshape(-1)
-        m = [_text(x) for x in np.asarray(data["events_message"], dtype=object).reshape(-1)]
+        absent = [k for k in ("events_kind", "events_message") if k not in names]
+        if absent:
+            raise LogFileError(p, f"'events_t_s' without {' and '.join(map(repr, absent))}")
+        try:
+            t = np.asarray(data["events_t_s"], dtype=np.float64).reshape(-1)
+            k = np.asarray(data["events_kind"]).reshape(-1)
+            m = [_text(x) for x in np.asarray(data["events_message"], dtype=object).reshape(-1)]
+        except (TypeError, ValueError):
+            raise LogFileError(p, "malformed event entries") from None
+        if not (t.size == k.size == len(m)):
+            raise LogFileError(p, "the event entries differ in length")
         events = events_from_json(p, list(zip(t.tolist(), k.tolist(), m, strict=True)))
     complete = bool(np.asarray(data["complete"]).reshape(-1)[0]) if "complete" in names else True
     return RunLog(spec, cols, meta, tuple(events), complete)
@@ -260,6 +293,7 @@ def _read_csv(p: Path) -> RunLog:
             spec: Columns = doc["columns"]
             if header.split(",") != log_column_names(spec):
                 raise LogFileError(p, "the header does not match the column list")
+            check_columns(p, spec)
             width = sum(w for _, w in spec)
             body = f.read()
             if body.strip():
@@ -292,6 +326,7 @@ def _read_parquet(p: Path) -> RunLog:
     names = log_column_names(spec)
     if table.column_names != names:
         raise LogFileError(p, "the fields do not match the column list in the metadata")
+    check_columns(p, spec)
     rows = np.empty((table.num_rows, len(names)))
     for j in range(len(names)):
         rows[:, j] = table.column(j).to_numpy()
@@ -312,8 +347,10 @@ _READERS: dict[str, Callable[[Path], RunLog]] = {
 def read_export(path: str | os.PathLike[str]) -> RunLog:
     """Read a log exported by :func:`export_log` (``.npz``, ``.mat``, ``.csv``, ``.parquet``).
 
-    Today's ``log.npz`` (column arrays only) reads too, with empty metadata. A missing or
-    malformed file raises :class:`~cobot3d.record.stream.LogFileError`.
+    An older run folder's ``log.npz`` / ``log.mat`` (column arrays only, ``t_s`` and
+    ``position_m`` among them) reads too, with empty metadata. A missing, malformed or
+    foreign file (one that is not a cobot3d log: another program's ``.npz`` or ``.mat``)
+    raises :class:`~cobot3d.record.stream.LogFileError` naming the path and what is missing.
     """
     p = Path(path)
     reader = _READERS.get(p.suffix.lower())

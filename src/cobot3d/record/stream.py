@@ -47,6 +47,7 @@ __all__ = [
     "ArrowStreamRecorder",
     "LogFileError",
     "bench_writer",
+    "check_columns",
     "read_log",
 ]
 
@@ -129,6 +130,21 @@ def parse_header(path: str | os.PathLike[str], raw: bytes | str | None) -> dict[
     if not isinstance(doc.get("meta", {}), dict):
         raise LogFileError(path, "the 'cobot3d' metadata's 'meta' is not a mapping")
     return doc
+
+
+def _names(names: list[str] | tuple[str, ...], most: int = 8) -> str:
+    """A file's entry names for a message: the first ``most`` of them."""
+    shown = ", ".join(names[:most])
+    return (shown + f", … ({len(names)} in all)" if len(names) > most else shown) or "none"
+
+
+def check_columns(path: str | os.PathLike[str], spec: Columns) -> None:
+    """Refuse a column list without the ``t_s`` column of width 1 that every cobot3d log
+    has (row times: ``RunLog.duration_s``, ``cobot3d log info|plot``, the viewer need it):
+    :class:`LogFileError` naming ``path``, what is missing and the columns found."""
+    if ("t_s", 1) not in spec:
+        found = _names([name for name, _ in spec])
+        raise LogFileError(path, f"not a cobot3d log (no 't_s' column; columns: {found})")
 
 
 def events_to_json(events: tuple[Event, ...] | list[Event]) -> list[list[Any]]:
@@ -301,6 +317,7 @@ def read_log(path: str | os.PathLike[str]) -> RunLog:
         names = log_column_names(spec)
         if reader.schema.names != names:
             raise LogFileError(p, "the fields do not match the column list in the metadata")
+        check_columns(p, spec)
         batches: list[pa.RecordBatch] = []
         events: list[Event] = []
         end: dict[str, Any] | None = None

@@ -344,7 +344,7 @@ def simulate(
         "physics_substeps": sim.physics_substeps,
         "estimator": estimator,
         "io": "sim",
-        "start_time": datetime.now(UTC).isoformat(),
+        "start_time": datetime.now(UTC).isoformat(timespec="seconds"),
         **(meta or {}),
     }
     rec.open(columns(True), run_meta)
