@@ -514,11 +514,18 @@ def load_scenario(
     data, text = read_toml(path) if cache is None else cache.read_toml(path)
     overrides = overrides or {}
     robot_over = {k[6:]: v for k, v in overrides.items() if k.startswith("robot.")}
-    scenario_over = {k: v for k, v in overrides.items() if not k.startswith("robot.")}
+    entry_over = {k: v for k, v in overrides.items() if _ENTRY_KEY.match(k)}
+    scenario_over = {
+        k: v for k, v in overrides.items() if not k.startswith("robot.") and k not in entry_over
+    }
     if scenario_over:
         data = apply_overrides(data, scenario_over)
+    overridden = frozenset(scenario_over) | frozenset(f"robot.{k}" for k in robot_over)
+    if entry_over:
+        data, entry_keys = _apply_entry_overrides(data, entry_over)
+        overridden |= entry_keys
     if not robot_over:
-        return _build(path, text, data, frozenset(overrides), require_push, strict, cache)
+        return _build(path, text, data, overridden, require_push, strict, cache)
     # ``robot.<section>.<key>``: the robot file the scenario names, with those set,
     # validated as a robot file (its errors name the file and the --set)
     import tempfile
@@ -533,7 +540,7 @@ def load_scenario(
                 path,
                 text,
                 {**data, "robot": name},
-                frozenset(overrides),
+                overridden,
                 require_push,
                 strict,
                 cache,
@@ -545,6 +552,117 @@ def load_scenario(
         FilePath(name).unlink(missing_ok=True)
     sc.resolved["robot"] = str(rpath.resolve())  # its overridden text: sc.robot_toml
     return sc
+
+
+#: a ``--set`` key of one ``[[modes]]`` entry: ``modes.N.KEY`` or ``modes[N].KEY``
+_ENTRY_KEY = re.compile(r"^modes(?:\.([^.\[\]]*)|\[([^\]]*)\])(?:\.(.*))?$")
+
+
+def _apply_entry_overrides(
+    data: dict[str, Any], overrides: dict[str, Any]
+) -> tuple[dict[str, Any], frozenset[str]]:
+    """``data`` with keys of its ``[[modes]]`` entries set (``--set modes.2.at_s=4``: the
+    entry counted from 0, as the errors name it, ``modes[2]``; ``modes[2].at_s`` is
+    read alike), and those keys as ``modes.N.KEY`` (what the errors name as ``--set``).
+    The values are validated with the file's, by the same rules; an entry cannot be
+    added or replaced: that is the file's to say."""
+    entries = data.get("modes")
+    n = len(entries) if isinstance(entries, list) else 0
+    have = (
+        f"the scenario has {n} [[modes]] entries, modes.0 to modes.{n - 1} (counted from 0, "
+        f"as the errors name them: modes[0] is the first)"
+        if n
+        else "the scenario has no [[modes]] entries"
+    )
+    new = list(entries) if isinstance(entries, list) else []
+    keys = set()
+    for dotted, value in overrides.items():
+        m = _ENTRY_KEY.match(dotted)
+        assert m is not None
+        index, key = m.group(1) if m.group(1) is not None else m.group(2), m.group(3)
+        if not index.isdigit():
+            raise ConfigError(
+                f"--set {dotted}: modes.N.KEY sets KEY of the N-th [[modes]] entry, N a "
+                f"whole number counted from 0 ({have})",
+                "modes",
+            )
+        i = int(index)
+        if not key:
+            raise ConfigError(
+                f"--set {dotted}: name a key of the entry (--set modes.{i}.at_s=4); an entry "
+                "cannot be replaced with --set: edit the file",
+                "modes",
+            )
+        if i >= n or not isinstance(new[i], dict):
+            raise ConfigError(
+                f"--set {dotted}: no entry modes[{i}] ({have}); an entry cannot be added with "
+                "--set: edit the file",
+                "modes",
+            )
+        try:
+            new[i] = apply_overrides(new[i], {key: value})
+        except ConfigError as exc:
+            message = str(exc).replace(f"--set {key}:", f"--set {dotted}:")
+            raise ConfigError(message, "modes") from None
+        keys.add(f"modes.{i}.{key}")
+    return {**data, "modes": new}, frozenset(keys)
+
+
+#: a ``[[modes]]`` header, and any table header (where an entry's keys end)
+_MODES_HEADER = re.compile(r"^\s*\[\[\s*modes\s*\]\]\s*(#.*)?$")
+_ANY_HEADER = re.compile(r"^\s*\[")
+#: a key inside a ``[[modes]]`` entry, as the errors name it: ``modes[2].region.low_mm``
+_ENTRY_ERROR_KEY = re.compile(r"^modes\[(\d+)\](?:\.([A-Za-z_][\w.\[\]]*))?")
+
+
+def _entry_line(text: str, n: int, key: str) -> int | None:
+    """1-based line where the first part of ``key`` is written in the ``n``-th (from 0)
+    ``[[modes]]`` entry of ``text``; the entry's header line when the key is not
+    written there; None when the file has no such entry."""
+    lines = text.splitlines()
+    headers = [i for i, line in enumerate(lines) if _MODES_HEADER.match(line)]
+    if n >= len(headers):
+        return None
+    start = headers[n]
+    first = re.sub(r"\[\d+\]", "", key.split(".")[0]) if key else ""
+    if first:
+        pat = re.compile(r"^\s*" + re.escape(first) + r"\s*=")
+        for j in range(start + 1, len(lines)):
+            if _ANY_HEADER.match(lines[j]):
+                break
+            if pat.match(lines[j]):
+                return j + 1
+    return start + 1
+
+
+def _where_entry(path: FilePath, text: str, key: str, overridden: frozenset[str]) -> str | None:
+    """Where a key of a ``[[modes]]`` entry (``modes[2].at_s``) was given: ``FILE
+    (--set modes.2.at_s)`` when a ``--set`` gave it (or its entry, or the whole list),
+    else ``FILE:LINE`` of that entry's key; None for a key outside the entries."""
+    m = _ENTRY_ERROR_KEY.match(key)
+    if m is None:
+        return None
+    n, rest = int(m.group(1)), m.group(2) or ""
+    plain = re.sub(r"\[\d+\]", "", rest)
+    dotted = f"modes.{n}.{plain}" if plain else f"modes.{n}"
+    for o in sorted(overridden):
+        if o == dotted or o.startswith(dotted + ".") or dotted.startswith(o + "."):
+            return f"{path} (--set {o})"
+    line = _entry_line(text, n, rest)
+    return f"{path}:{line}" if line is not None else str(path)
+
+
+def _relocate_entry_errors(
+    message: str, path: FilePath, text: str, overridden: frozenset[str]
+) -> str:
+    """A validation message with each line about a ``[[modes]]`` entry placed at that
+    entry (its line, or the ``--set`` that gave it) rather than at the first entry."""
+    out = []
+    for line in message.split("\n"):
+        _, sep, body = line.partition(": modes[")
+        where = _where_entry(path, text, "modes[" + body, overridden) if sep else None
+        out.append(f"{where}: modes[{body}" if where is not None else line)
+    return "\n".join(out)
 
 
 def scenario_from_dict(
@@ -576,10 +694,15 @@ def _build(
     strict: bool = False,
     cache: LoadCache | None = None,
 ) -> Scenario:
-    raw = validate_mapping(path, text, data, _ScenarioFile, overridden)
+    try:
+        raw = validate_mapping(path, text, data, _ScenarioFile, overridden)
+    except ConfigError as exc:
+        message = _relocate_entry_errors(str(exc), path, text, overridden)
+        raise ConfigError(message, exc.key) from None
 
     def where(key: str) -> str:
-        return where_key(path, text, key, overridden)
+        entry = _where_entry(path, text, key, overridden)
+        return entry if entry is not None else where_key(path, text, key, overridden)
 
     resolved = dict(data)
     robot_toml: str | None = None
@@ -623,6 +746,7 @@ def _build(
     _check_start(raw, curve, where)
     if require_push:
         _check_operator_starts(raw, where)
+        _check_mode_starts(raw, where)
     a, c = raw.actuators, raw.controller
     # one source of truth per limit: the run's steering limits and encoder live in the
     # robot's parameters (the scenario's [actuators] values override the robot file's)
@@ -789,6 +913,17 @@ def _build_surface(g: Any, source: FilePath | None) -> Surface:
 
 def _build_region(g: Any) -> Region:
     if g.type == "box":
+        bad = [
+            f"{axis}: {lo:g} >= {hi:g}"
+            for axis, lo, hi in zip("xyz", g.low_mm, g.high_mm, strict=True)
+            if not lo < hi
+        ]
+        if bad:
+            raise ValueError(
+                f"low_mm = ({', '.join(f'{v:g}' for v in g.low_mm)}), high_mm = "
+                f"({', '.join(f'{v:g}' for v in g.high_mm)}): each of low_mm must be < "
+                f"high_mm ({'; '.join(bad)})"
+            )
         return Box(_mm(g.low_mm), _mm(g.high_mm))
     if g.type == "ball":
         return Ball(_mm(g.centre_mm), g.radius_mm * 1e-3)
@@ -853,6 +988,9 @@ def _build_extras(
             ):
                 raise ValueError(f"mode = {m.mode!r} has no caster (free, surface and wall do)")
             surface = None if m.surface is None else _build_surface(m.surface, source)
+            key = f"modes[{i}].region"
+            region = None if m.region is None else _build_region(m.region)
+            key = f"modes[{i}]"
             if surface is not None:  # evaluable where the handle starts: a bad f shows now
                 key = f"modes[{i}].surface"
                 x0, y0, z0 = _mm(raw.start.position_mm)
@@ -869,7 +1007,7 @@ def _build_extras(
                     None if m.caster_length_mm is None else m.caster_length_mm * 1e-3,
                     m.apparent_mass_kg,
                     surface,
-                    None if m.region is None else _build_region(m.region),
+                    region,
                     m.wall_margin_mm * 1e-3,
                 )
             )
@@ -988,6 +1126,20 @@ def _check_operator_starts(raw: Any, where: Callable[[str], str]) -> None:
             f"{where('run.duration_s')}): no one would push the handle",
             "operator.start_s",
         )
+
+
+def _check_mode_starts(raw: Any, where: Callable[[str], str]) -> None:
+    """Each ``[[modes]]`` entry's ``at_s`` before the run ends (as the operator's start)."""
+    run = raw.run
+    for i, m in enumerate(raw.modes):
+        if m.at_s is not None and m.at_s >= run.duration_s:
+            key = f"modes[{i}].at_s"
+            raise ConfigError(
+                f"{where(key)}: {key} = {m.at_s!r}: the mode must start before the run ends "
+                f"(run.duration_s = {run.duration_s!r}, {where('run.duration_s')}): it would "
+                "never run",
+                "modes.at_s",
+            )
 
 
 def sim_robot_from_config(config: dict[str, Any]) -> Any:

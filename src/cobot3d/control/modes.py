@@ -18,8 +18,11 @@ within the arm's reachable set (:meth:`~cobot3d.control.laws.Steering.guide`):
   dd/ds = −sin atan(k d), the path law's rate (docs/guidance.md).
 * :class:`WallMode` — free inside a region (a caster); within ``margin`` of the wall the
   part of v that leads out is removed, weighted from 0 at the margin's edge to 1 at the
-  wall, so the handle slides along it; a handle beyond the wall is led back as a surface
-  is (the same k).
+  wall, so the handle slides along it; inside a corner pushed out through three faces,
+  the wheels lock. A handle beyond the wall (past one, two or three faces) is led back
+  as a surface is (the same k), the heading kept within 45° of the push and never
+  outward, so that the push moves the handle back in (:meth:`WallMode._back_in`); it
+  is never locked for being outside.
 * :class:`LockMode` — brake: the wheels go to the maximally inconsistent setting nearest
   them (:func:`cobot3d.safety.lock_setting`, |δ| = 1, σ_min(N) largest).
 * :class:`PathMode` — a path law (5.14 / 5.2) as a mode.
@@ -362,10 +365,14 @@ class WallMode(_Guided):
         return ModeState(s_p, steering, max(0.0, d), NO_TRACK, 1, 0, Mode.WALL, est.tangent)
 
     def step(self, state: ModeState, est: Estimate, dt: float) -> tuple[ModeState, Command]:
-        """Caster inside; along the wall where the push leads out (module docstring)."""
+        """Caster inside; along the wall where the push leads out; beyond the wall, back
+        in (module docstring)."""
         u = self.caster.turn(state.v, est.force, est.speed, est.moving, dt)
         x, y, z = est.position
-        pen = max(0.0, self.region.distance(x, y, z)[0])
+        pen, ox, oy, oz = self.region.distance(x, y, z)
+        if pen > 0.0:  # beyond the wall (past one, two or three faces): lean back in
+            return self._back_in(state, est, u, pen, (ox, oy, oz), dt)
+        pen = 0.0
         mg = self.margin
         faces = [f for f in self.region.faces(x, y, z) if f[0] > -mg]
         if not faces:  # well inside: the caster alone
@@ -385,7 +392,7 @@ class WallMode(_Guided):
         n = math.sqrt(vx * vx + vy * vy + vz * vz)
         if n < 0.1:  # pushed (nearly) straight into the wall or a corner
             along = _along_walls(normals, est.force, state.v)
-            if along is None:  # a corner of three faces: no line leads nowhere out
+            if along is None:  # inside, in a corner of three faces: no line leads nowhere out
                 target = lock_setting(est.steering)
                 return (
                     ModeState(state.s_p, target, pen, NO_TRACK, 1, 0, Mode.WALL, u),
@@ -393,14 +400,66 @@ class WallMode(_Guided):
                 )
             (vx, vy, vz), u = along, along
             n = 1.0
-        for d, nx, ny, nz in faces:
-            if d > 0.0:  # beyond the wall: lean back in
-                c = -self._lean(d) * n
-                vx, vy, vz = vx + c * nx, vy + c * ny, vz + c * nz
-        n = math.sqrt(vx * vx + vy * vy + vz * vz)
         v: Vec3 = (vx / n, vy / n, vz / n)
         v, cmd, near, _ = _steer_to(self, state.steering, est, v, dt)
         return ModeState(state.s_p, cmd.steering, pen, NO_TRACK, 1, near, Mode.WALL, u), cmd
+
+    def _back_in(
+        self, state: ModeState, est: Estimate, u: Vec3, pen: float, out: Vec3, dt: float
+    ) -> tuple[ModeState, Command]:
+        """Beyond the wall, at distance ``pen`` from the region along its outward normal
+        ``out`` (the nearest point's: past an edge or a corner of a box it lies between
+        the faces). The heading is the push p turned toward the inside until it leads in
+        by β = atan(k pen) (≤ ``max_approach_deg``; the surface mode's lean) — kept if it
+        already leads in more steeply — and never more than 45° from p, never out: a
+        steer-only cobot moves the handle only the way it is pushed. The push is seen in
+        two parts that need not be alike in size: the motion (the part along the line)
+        and the force (on a kinematic plant the sideways part only); p bisects them, so
+        a heading within 45° of p is within 90° of both: the handle moves along +v, and
+        the distance falls at U sin(inclination) (see :func:`_push_direction`). Pushed
+        straight out, the line lies along the wall: the handle slides or stands — it
+        is never locked merely for being outside."""
+        nx, ny, nz = out
+        px, py, pz = _push_direction(u, est)
+        pn = px * nx + py * ny + pz * nz  # > 0: the push leads further out
+        beta = math.atan(self._lean(pen))
+        a_p = math.asin(max(-1.0, min(1.0, -pn)))  # the push's inclination inward
+        if a_p >= beta:  # the push already leads back in, steeply enough
+            v: Vec3 = (px, py, pz)
+        else:
+            a_v = max(0.0, min(beta, a_p + 0.25 * math.pi))
+            qx, qy, qz = px - pn * nx, py - pn * ny, pz - pn * nz
+            q = math.sqrt(qx * qx + qy * qy + qz * qz)
+            if q < 1e-6:  # pushed straight out: a line along the wall
+                along = _along_walls([out], est.force, state.v)
+                assert along is not None  # one face always leaves a line
+                qx, qy, qz = along
+                q = 1.0
+            c, sn = math.cos(a_v) / q, math.sin(a_v)
+            v = (c * qx - sn * nx, c * qy - sn * ny, c * qz - sn * nz)
+        v, cmd, near, _ = _steer_to(self, state.steering, est, v, dt)
+        return ModeState(state.s_p, cmd.steering, pen, NO_TRACK, 1, near, Mode.WALL, u), cmd
+
+
+def _push_direction(u: Vec3, est: Estimate) -> Vec3:
+    """The unit direction the person pushes the handle: the bisector of the motion's
+    direction (when moving) and the force's (above the deadband) — the push's part along
+    the allowed line shows as motion, its sideways part as force (on a massless handle
+    that is all the sensor reads), and their relative size depends on the arm's damping,
+    which the cobot does not know; the caster's line ``u`` (in the push's sense) when
+    neither is seen."""
+    fx, fy, fz = est.force
+    f = math.sqrt(fx * fx + fy * fy + fz * fz)
+    px = py = pz = 0.0
+    if est.moving and est.speed > 0.0:
+        px, py, pz = est.tangent
+    if f >= FORCE_DEADBAND:
+        px, py, pz = px + fx / f, py + fy / f, pz + fz / f
+    n = math.sqrt(px * px + py * py + pz * pz)
+    if n < 1e-6:
+        sg = _travel_sign(u, est)
+        return (sg * u[0], sg * u[1], sg * u[2])
+    return (px / n, py / n, pz / n)
 
 
 def _dot(a: Vec3, b: Vec3) -> float:

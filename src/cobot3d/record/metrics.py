@@ -447,7 +447,8 @@ def _by_mode_stats(
     params: RobotParams,
 ) -> dict[str, dict[str, Any]]:
     """Per mode: rows, seconds, its guide error after convergence (guided modes), the
-    apparent mass (free), the holding force and the largest speed (lock)."""
+    distance outside the box over all its rows (wall: ``penetration_mm``), the apparent
+    mass (free), the holding force and the largest speed (lock)."""
     out: dict[str, dict[str, Any]] = _by_mode(log, dt)
     if "mode" not in log:
         return out
@@ -462,6 +463,8 @@ def _by_mode_stats(
         d = out[key]
         if m in GUIDED:
             d["guide_error_mm"] = _stats(e_guide[rows & converged] * 1e3) or None
+        if m == Mode.WALL:  # every wall row: a stretch begun outside the box counts too
+            d["penetration_mm"] = _stats(e_guide[rows & np.isfinite(e_guide)] * 1e3) or None
         if m == Mode.FREE and truth and rows.any():
             th = np.asarray(log["theta_true_rad"])[rows]
             T = np.asarray(log["tangent_true"])[rows]
