@@ -21,6 +21,7 @@ import json
 import os
 import re
 import shutil
+import tempfile
 import time
 from pathlib import Path
 from types import TracebackType
@@ -77,9 +78,15 @@ def check_out(out: Path) -> Path:
         raise ConfigError(f"--out {out}: is a file, not a folder")
     if base != out and not base.is_dir():
         raise ConfigError(f"--out {out}: cannot create the folder ({base} is a file)")
+    what = "the folder is not writable" if base == out else f"{base} is not writable"
     if not os.access(base, os.W_OK | os.X_OK):
-        what = "the folder is not writable" if base == out else f"{base} is not writable"
         raise ConfigError(f"--out {out}: {what}")
+    # access() says yes to root everywhere, also on /proc or a read-only mount: a folder
+    # made and removed at once is the one sure test (it leaves nothing behind)
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".cobot3d-probe-", dir=base))
+    except OSError as exc:
+        raise ConfigError(f"--out {out}: {what} ({exc.strerror})") from None
     return out
 
 

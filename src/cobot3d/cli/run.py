@@ -327,10 +327,21 @@ def run_robot(
                 drag = DragHuman(lambda: io.truth().position, idle=io.human)
                 io.human = drag
         elif io_url.startswith("udp://"):
+            import socket
+
             from cobot3d.hw.udp import UdpRobotIO, parse_udp_address
 
+            address = parse_udp_address(io_url)
+            try:  # a host that does not resolve is bad input, not a watchdog stop
+                socket.getaddrinfo(address[0], address[1], socket.AF_INET, socket.SOCK_DGRAM)
+            except (socket.gaierror, UnicodeError) as exc:
+                why = exc.strerror if isinstance(exc, socket.gaierror) else str(exc)
+                raise ConfigError(
+                    f"--io {io_url!r}: host {address[0]!r} does not resolve to an IPv4 "
+                    f"address ({why})"
+                ) from None
             io = UdpRobotIO(
-                parse_udp_address(io_url),
+                address,
                 {"scenario": scenario.resolved, "robot_toml": scenario.robot_toml},
                 link_timeout_s,
             )
@@ -412,7 +423,7 @@ def _run(
         "control_period_s": period,
         "io": io_url,
         "estimator": "encoders",
-        "start_time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "start_time": time.strftime("%Y-%m-%dT%H:%M:%S+00:00", time.gmtime()),
     }
     law = build_law(sim)
     watchdog = Watchdog(watchdog_cfg)
@@ -627,12 +638,17 @@ def serve_plant(listen: str, command_timeout_s: float = 0.05, *, realtime: bool 
         raise _Terminated
 
     signal.signal(signal.SIGTERM, on_term)
+    code = 0
     try:
         server.serve_forever()
-    except (KeyboardInterrupt, _Terminated):
-        pass
+    except KeyboardInterrupt:
+        code = 130  # contracts.md: interrupted by SIGINT / SIGTERM
+    except _Terminated:
+        code = 143
     finally:
         signal.signal(signal.SIGTERM, old_term)
         server.close()
         if rt is not None:
             rt.restore()
+    if code:
+        raise SystemExit(code)
