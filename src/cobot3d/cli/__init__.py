@@ -115,8 +115,10 @@ def ik(
     ] = False,
     robot: RobotOpt = None,
 ) -> None:
-    """Inverse kinematics: joint angles for a handle position (within the joint limits;
-    with ``--branch all`` a branch outside them is reported as such)."""
+    """Inverse kinematics: joint angles for a handle position (within the joint limits).
+
+    With --branch all, a branch outside the limits is reported as such.
+    """
     from cobot3d.errors import JointLimitError, WorkspaceError
 
     given = _three(
@@ -380,8 +382,10 @@ def robustness(
         float, typer.Option("--min-pass", help="Pass rate inside the envelope to exit 0.")
     ] = 0.9,
 ) -> None:
-    """Generated paths: N random reachable cases against bounds from theory (exit 1 below
-    --min-pass); DIR/report.md, cases.csv, figures of the worst."""
+    """Generated paths: N random reachable cases against bounds from theory.
+
+    Exit 1 below --min-pass; DIR/report.md, cases.csv, figures of the worst cases.
+    """
     from cobot3d.cli.robustness import run_robustness
 
     code = run_robustness(n, seed, out, workers, min_pass)
@@ -400,8 +404,10 @@ def sweep(
         int | None, typer.Option(help="Worker processes (default: one per core; 0: no Dask).")
     ] = None,
 ) -> None:
-    """Vary a scenario's parameters: one Parquet row per run, report.md with sensitivity
-    figures (docs/sweeps.md); a rerun resumes."""
+    """Vary a scenario's parameters: a Parquet row per run, a sensitivity report.
+
+    report.md with sensitivity figures (docs/sweeps.md); a rerun resumes.
+    """
     from cobot3d.cli.sweep import run_sweep_command
 
     code = run_sweep_command(spec, out, scheduler, workers)

@@ -306,7 +306,13 @@ def run_robot(
         log_path = _check_log(Path(log_path), overwrite)
         from cobot3d.cli.outputs import check_budget
 
-        check_budget(math.ceil(duration / sim.dt), log_path.parent, "--duration", in_memory=False)
+        check_budget(
+            math.ceil(duration / sim.dt),
+            log_path.parent,
+            f"--duration {duration:g}",
+            in_memory=False,
+            hint="--duration",
+        )
         tel_addr = None if telemetry is None else _check_telemetry(telemetry)
         if accept_push and (tel_addr is None or io_url != "sim"):
             raise ConfigError(

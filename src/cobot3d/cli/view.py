@@ -75,8 +75,10 @@ def view(
         ),
     ] = True,
 ) -> None:
-    """The cobot in 3-D in the browser: a live simulation you can push, a running robot, or
-    a replayed log."""
+    """The cobot in 3-D in the browser: a live simulation, a running robot or a log.
+
+    A live simulation you can push, a running robot (--attach), or a replayed log.
+    """
     t_start = time.perf_counter()
     chosen = [n for n, v in (("--log", log), ("--attach", attach)) if v is not None]
     if scenario is not None and not chosen:

@@ -17,8 +17,9 @@ other column of the log under its own name:
 * every other column (``theta_rad``, ``mode``, ``lateness_s``, the ``*_true`` columns, …)
   under its log name, at its width.
 
-These are the run folder's convenience exports; the lossless ones (metadata and events
-included, readable back into a ``RunLog``) are ``cobot3d.record.exports``.
+This is the older layout (column arrays only, ``position_m`` the truth), kept for code
+that reads it; run folders and ``cobot3d log export`` write the lossless one (metadata and
+events included, readable back into a ``RunLog``: ``cobot3d.record.exports``).
 :class:`TeeRecorder` sends one run's rows to several recorders (e.g. a
 :class:`~cobot3d.runlog.MemoryRecorder` for the analysis and a streaming file writer).
 """
