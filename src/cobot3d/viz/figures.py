@@ -566,9 +566,26 @@ def modes_figure(log: RunLog, guide_error_m: F64, out: Path, stride: int = 5) ->
                 label=m.name.lower() if ax is axes[0] else None,
             )
     ok = np.isfinite(e)
-    axes[0].semilogy(t[ok], np.maximum(e[ok], 1e-4), "k", lw=1, label="distance to the guide")
+    # NaN where no guide is in force (free, lock): the line breaks there instead of
+    # bridging the gap with a straight segment
+    shown = np.where(ok, np.maximum(np.where(ok, e, 1.0), 1e-4), np.nan)
+    axes[0].set_yscale("log")
+    if ok.any():
+        axes[0].plot(t, shown, "k", lw=1, label="distance to the guide")
+        axes[0].set_ylim(1e-4, None)
+    else:
+        axes[0].set_ylim(1e-4, 1e3)
+        axes[0].text(
+            0.5,
+            0.5,
+            "no guide in force in this run (free / lock modes only)",
+            transform=axes[0].transAxes,
+            ha="center",
+            va="center",
+            fontsize=9,
+            color="0.3",
+        )
     axes[0].set_ylabel("guide error (mm)\n(wall: penetration)")
-    axes[0].set_ylim(1e-4, None)
     axes[0].legend(loc="upper right", fontsize=8, ncol=2)
     axes[0].set_title(f"{log.meta.get('scenario_name', 'run')}: modes, guide error, push")
     axes[1].plot(t, np.linalg.norm(F, axis=1), "C3", lw=1)
