@@ -843,7 +843,7 @@ def _build(
         )
     except ValueError as exc:
         raise ConfigError(f"{path}: {exc}") from None
-    extras = _build_extras(raw, where, path)
+    extras = _build_extras(raw, where, path, sim.path.closed)
     if extras:
         sim = dataclasses.replace(sim, **extras)
     sc = Scenario(raw.name, raw.title, sim, raw.thesis.model_dump(), path)
@@ -931,9 +931,13 @@ def _build_region(g: Any) -> Region:
 
 
 def _build_extras(
-    raw: _ScenarioFile, where: Callable[[str], str], source: FilePath | None
+    raw: _ScenarioFile,
+    where: Callable[[str], str],
+    source: FilePath | None,
+    closed: bool = False,
 ) -> dict[str, Any]:
-    """The [human], [force_sensor] and [[modes]] sections as Simulation fields."""
+    """The [human], [force_sensor] and [[modes]] sections as Simulation fields
+    (``closed``: whether the run's path is closed — it has no end to trigger on)."""
     out: dict[str, Any] = {}
     key = "human"
     try:
@@ -942,6 +946,15 @@ def _build_extras(
         key = "force_sensor"
         fs = raw.force_sensor
         if fs is not None:
+            from cobot3d.control.modes import FORCE_DEADBAND
+
+            if fs.saturation_n is not None and fs.saturation_n <= FORCE_DEADBAND:
+                key = "force_sensor.saturation_n"
+                raise ValueError(
+                    f"saturation_n = {fs.saturation_n:g}: must exceed the modes' force "
+                    f"deadband, {FORCE_DEADBAND:g} N (a sensor saturating below it never "
+                    "reads a push)"
+                )
             out["force_sensor"] = ForceSensor(
                 (fs.bias_n[0], fs.bias_n[1], fs.bias_n[2]),
                 (fs.drift_n_per_s[0], fs.drift_n_per_s[1], fs.drift_n_per_s[2]),
@@ -977,6 +990,16 @@ def _build_extras(
                 any(x is not None for x in (m.at_s, m.on_guide_mm, m.force_above_n)) or m.path_end
             ):
                 raise ValueError("the first mode starts the run: it takes no trigger")
+            if m.path_end and closed:  # it could never fire
+                raise ValueError(
+                    "path_end = true: the run's path is closed, it has no end (use at_s, "
+                    "on_guide_mm or force_above_n)"
+                )
+            if m.path_end and raw.modes[i - 1].mode != "path":
+                raise ValueError(
+                    f"path_end = true: it fires when the path mode reaches the path's end, "
+                    f"but the mode before it (modes[{i - 1}]) is {raw.modes[i - 1].mode!r}"
+                )
             if m.caster_length_mm is not None and m.apparent_mass_kg is not None:
                 raise ValueError("give caster_length_mm or apparent_mass_kg, not both")
             if m.surface is not None and m.mode != "surface":

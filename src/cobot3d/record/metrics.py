@@ -387,13 +387,24 @@ def guide_error_series(
     return e
 
 
-def _converged(t: F64, e: F64, segment: NDArray[np.bool_], threshold: float) -> NDArray[np.bool_]:
-    """The rows of each contiguous segment from its first row with e ≤ threshold (m) on."""
+def _converged(
+    t: F64,
+    e: F64,
+    segment: NDArray[np.bool_],
+    threshold: float,
+    labels: NDArray[Any] | None = None,
+) -> NDArray[np.bool_]:
+    """The rows of each contiguous segment from its first row with e ≤ threshold (m) on;
+    a segment also ends where ``labels`` (the mode) changes: a surface entered straight
+    from a converged path has converged only once *its* distance came within."""
     out = np.zeros(t.size, dtype=bool)
     idx = np.flatnonzero(segment)
     if idx.size == 0:
         return out
-    breaks = np.flatnonzero(np.diff(idx) > 1) + 1
+    cut = np.diff(idx) > 1
+    if labels is not None:
+        cut |= np.diff(np.asarray(labels)[idx]) != 0
+    breaks = np.flatnonzero(cut) + 1
     for run in np.split(idx, breaks):
         ok = np.flatnonzero(e[run] <= threshold)
         if ok.size:
@@ -478,10 +489,15 @@ def _by_mode_stats(
             F = np.asarray(log["handle_force_true_n"])[held]
             plant = _mapping(_mapping(log.meta.get("scenario")).get("plant"))
             weight = plant.get("model") == "dynamic" and not plant.get("counterbalance", False)
+            # a run whose person models no force (the speed operator on the kinematic
+            # plant) logs exact zeros in every row: no force to report, not 0 N
+            modeled = bool(np.any(np.asarray(log["handle_force_true_n"]) != 0.0))
             d["holding_force_n"] = (
-                _stats(holding_forces(params, th, phi, F, weight)) if held.any() else None
+                _stats(holding_forces(params, th, phi, F, weight))
+                if held.any() and modeled
+                else None
             )
-            d["handle_force_n"] = _stats(np.linalg.norm(F, axis=1))
+            d["handle_force_n"] = _stats(np.linalg.norm(F, axis=1)) if modeled else None
             d["speed_max_mm_per_s"] = float(np.max(log["handle_speed_m_per_s"][rows]) * 1e3)
     return out
 
@@ -550,7 +566,7 @@ def run_metrics(
         np.asarray(log["mode"]).astype(np.int64) if "mode" in log else np.zeros(t.size, np.int64)
     )
     guided = np.isin(mode_col, [int(m) for m in GUIDED]) & np.isfinite(e_guide) & pushing
-    converged = _converged(t, e_guide, guided, threshold * 1e-3)
+    converged = _converged(t, e_guide, guided, threshold * 1e-3, mode_col)
     guide = _stats(e_guide[converged] * 1e3) or None
     dt, wall = facts.dt, facts.wall_time_s
     kinds = {ev.kind for ev in log.events}
