@@ -25,6 +25,7 @@ from cobot3d.errors import Cobot3dError, LinkFault
 from cobot3d.safety import lock_setting
 from cobot3d.types import (
     LOG_COLUMNS,
+    START_LEFT_M,
     TRUTH_COLUMNS,
     Contact,
     EventKind,
@@ -84,6 +85,9 @@ class ControlCycle:
         self.tripped = False
         self.link_lost = False
         self.reached_end = False
+        #: the handle has been more than START_LEFT_M along the open path: from then on
+        #: its start, reached going backward, is its end
+        self._left_start = False
         #: commands the law produced that were not finite (never sent: the cycle trips)
         self.rejected = 0
         self._last_est: Any = None
@@ -383,9 +387,14 @@ class ControlCycle:
                 self.stop_reason = str(reason or "tripped")
                 return False
         end = self.path_end
-        if end is not None and (
-            ls.s_p >= end or (ls.s_p <= 0.0 and getattr(ls, "direction", 1) < 0)
-        ):
+        if end is None:
+            return True
+        s_p = ls.s_p
+        if s_p > START_LEFT_M:
+            self._left_start = True
+        # the start is the end only for a handle that left it (a reversed run coming
+        # back), not for one held at s = 0 that sags or wobbles backward by a hair
+        if s_p >= end or (s_p <= 0.0 and self._left_start and getattr(ls, "direction", 1) < 0):
             self.reached_end = True
             self.stop_reason = "path_end"
             self.recorder.event(t, EventKind.PATH_END, "the open path's end was reached")

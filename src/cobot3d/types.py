@@ -18,10 +18,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum, IntFlag
-from typing import Any, NamedTuple, Protocol
+from typing import Any, Final, NamedTuple, Protocol
 
 __all__ = [
     "LOG_COLUMNS",
+    "START_LEFT_M",
     "TRUTH_COLUMNS",
     "Contact",
     "Estimate",
@@ -41,6 +42,15 @@ __all__ = [
 
 Vec3 = tuple[float, float, float]
 ZERO3: Vec3 = (0.0, 0.0, 0.0)
+
+
+#: how far along an open path (m) the handle must have been before its start counts as
+#: its end (reached going backward). A handle held at s = 0 wobbles about it by the
+#: person's force noise through the hand's stiffness (σ/K: 1.5 N / 300 N/m = 5 mm for
+#: the careless preset, which wobbles up to 11 mm in a 5-s hold) and by what the hold
+#: leaves unbalanced; it has not "reached the end". A reversed run comes back from
+#: farther.
+START_LEFT_M: Final[float] = 0.025
 
 
 class RawSample(NamedTuple):

@@ -15,14 +15,21 @@ within the arm's reachable set (:meth:`~cobot3d.control.laws.Steering.guide`):
   the motion is fed forward, and the distance d to the surface is corrected as the field
   law corrects a path's: the heading leans toward the surface by atan(k d), k = G_R U_ref
   Δt, capped at ``max_approach_deg`` — so d decays per metre travelled as
-  dd/ds = −sin atan(k d), the path law's rate (docs/guidance.md).
+  dd/ds = −sin atan(k d), the path law's rate (docs/guidance.md). The lean is taken in
+  the sense the handle travels along the line (the push's, as the motion and the force
+  show it: :func:`_travel_sign`), and at most 45° steeper than the push's own
+  inclination, never away from the surface (:func:`_leaned`): a push that leads away
+  more steeply holds the heading along the surface until it comes round — a line
+  leaning toward the surface that the push drives along its other sense would carry
+  the handle away.
 * :class:`WallMode` — free inside a region (a caster); within ``margin`` of the wall the
   part of v that leads out is removed, weighted from 0 at the margin's edge to 1 at the
   wall, so the handle slides along it; inside a corner pushed out through three faces,
   the wheels lock. A handle beyond the wall (past one, two or three faces) is led back
   as a surface is (the same k), the heading kept within 45° of the push and never
-  outward, so that the push moves the handle back in (:meth:`WallMode._back_in`); it
-  is never locked for being outside.
+  outward (nor out through a face it is beyond: past an edge, a line along both), so
+  that the push moves the handle back in (:meth:`WallMode._back_in`); it is never locked
+  for being outside.
 * :class:`LockMode` — brake: the wheels go to the maximally inconsistent setting nearest
   them (:func:`cobot3d.safety.lock_setting`, |δ| = 1, σ_min(N) largest).
 * :class:`PathMode` — a path law (5.14 / 5.2) as a mode.
@@ -31,9 +38,11 @@ within the arm's reachable set (:meth:`~cobot3d.control.laws.Steering.guide`):
 ``at_s``, or when the guide error falls below ``on_guide`` (m), or the force exceeds
 ``force_above`` (N), or the path mode reaches its open path's end) and takes requests at
 run time (:meth:`ModeSwitcher.request`: from Python, and from the runtime's telemetry
-port; a requested entry is not cut short by time triggers already past). Each wheel's
-command moves by at most the steering rate limit × Δt a period — at a switch and within
-a mode alike: no jump in the steering.
+port; a requested entry is not cut short by time triggers already past; otherwise an
+entry whose ``at_s`` has passed when it becomes next starts at once, one a period, in
+order). With servo actuators each wheel's command moves by at most the steering rate
+limit × Δt a period — at a switch and within a mode alike: no jump in the steering; with
+ideal wheels (``rate_max`` inf) the command is not limited — they turn in one period.
 
 Pure and scalar like the laws: state in, (state, command) out; floats and small tuples.
 """
@@ -57,7 +66,7 @@ from cobot3d.paths.surfaces import Region, Surface
 from cobot3d.paths.tracking import TrackState
 from cobot3d.robot import Robot
 from cobot3d.safety import lock_setting
-from cobot3d.types import Estimate, Mode, Vec3
+from cobot3d.types import START_LEFT_M, Estimate, Mode, Vec3
 
 __all__ = [
     "FreeMode",
@@ -246,13 +255,29 @@ class _Guided(Steering):
 
 
 def _travel_sign(v: Vec3, est: Estimate) -> float:
-    """+1 if the handle is pushed (or moves) along +v, −1 along −v."""
-    fx, fy, fz = est.force
-    s = v[0] * fx + v[1] * fy + v[2] * fz
-    if abs(s) < FORCE_DEADBAND * 0.5:
-        tx, ty, tz = est.tangent
-        s = v[0] * tx + v[1] * ty + v[2] * tz
-    return 1.0 if s >= 0.0 else -1.0
+    """+1 if the handle goes along +v, −1 along −v: the sense of the person's push as
+    the motion and the force show it (:func:`_push`) — not the force alone, whose part
+    along v may point against the motion (a hand holding up the arm's weight on the way
+    down) or be dwarfed by its part square to v; the handle's direction when neither is
+    seen."""
+    p = _push(est)
+    tx, ty, tz = p if p is not None else est.tangent
+    return 1.0 if v[0] * tx + v[1] * ty + v[2] * tz >= 0.0 else -1.0
+
+
+def _leaned(t: Vec3, out: Vec3, beta: float, p: Vec3) -> tuple[Vec3, float]:
+    """The heading along t (unit) leaning toward a guide by the inclination ``beta``
+    (rad, ≥ 0), ``out`` the unit normal that leads away from it, limited by the push's
+    direction p (see :func:`_push_direction`): at most 45° steeper than p's own
+    inclination toward the guide, and never away from it (inclination ≥ 0). A heading
+    within 45° of p is within 90° of both the motion's and the force's directions, so
+    the push moves the handle along +heading — the lean is toward the guide in the sense
+    the handle travels. Returns (heading, inclination used)."""
+    pn = p[0] * out[0] + p[1] * out[1] + p[2] * out[2]
+    a_p = math.asin(max(-1.0, min(1.0, -pn)))  # p's inclination toward the guide
+    b = max(0.0, min(beta, a_p + 0.25 * math.pi))
+    c, sn = math.cos(b), math.sin(b)
+    return (c * t[0] - sn * out[0], c * t[1] - sn * out[1], c * t[2] - sn * out[2]), b
 
 
 class SurfaceMode(_Guided):
@@ -311,12 +336,16 @@ class SurfaceMode(_Guided):
         fx, fy, fz = est.force
         s = fx * nx + fy * ny + fz * nz
         u = self.caster.turn(u, (fx - s * nx, fy - s * ny, fz - s * nz), est.speed, est.moving, dt)
+        # the sense the handle travels along u: its motion's (the force's at rest)
         sg = _travel_sign(u, est)
-        tx, ty, tz = sg * u[0], sg * u[1], sg * u[2]
-        # the heading: along the surface, bent with it (κ_n fed forward), leaning back
-        kn = self.surface.curvature(x, y, z, tx, ty, tz) * est.speed * dt
-        c = -self._lean(d) - kn
-        vx, vy, vz = tx + c * nx, ty + c * ny, tz + c * nz
+        t: Vec3 = (sg * u[0], sg * u[1], sg * u[2])
+        # the heading: along the surface in that sense, leaning back toward it by
+        # atan(k d) as far as the push lets it (never away: _leaned), bent with the
+        # surface (κ_n fed forward)
+        out: Vec3 = (nx, ny, nz) if d >= 0.0 else (-nx, -ny, -nz)
+        (hx, hy, hz), b = _leaned(t, out, math.atan(abs(self._lean(d))), _push_direction(t, est))
+        kn = self.surface.curvature(x, y, z, t[0], t[1], t[2]) * est.speed * dt * math.cos(b)
+        vx, vy, vz = hx - kn * nx, hy - kn * ny, hz - kn * nz
         n = math.sqrt(vx * vx + vy * vy + vz * vz)
         v: Vec3 = (vx / n, vy / n, vz / n)
         v, cmd, near, _ = _steer_to(self, state.steering, est, v, dt)
@@ -420,14 +449,14 @@ class WallMode(_Guided):
         straight out, the line lies along the wall: the handle slides or stands — it
         is never locked merely for being outside."""
         nx, ny, nz = out
-        px, py, pz = _push_direction(u, est)
+        p = _push_direction(u, est)
+        px, py, pz = p
         pn = px * nx + py * ny + pz * nz  # > 0: the push leads further out
         beta = math.atan(self._lean(pen))
         a_p = math.asin(max(-1.0, min(1.0, -pn)))  # the push's inclination inward
         if a_p >= beta:  # the push already leads back in, steeply enough
-            v: Vec3 = (px, py, pz)
+            v: Vec3 = p
         else:
-            a_v = max(0.0, min(beta, a_p + 0.25 * math.pi))
             qx, qy, qz = px - pn * nx, py - pn * ny, pz - pn * nz
             q = math.sqrt(qx * qx + qy * qy + qz * qz)
             if q < 1e-6:  # pushed straight out: a line along the wall
@@ -435,31 +464,53 @@ class WallMode(_Guided):
                 assert along is not None  # one face always leaves a line
                 qx, qy, qz = along
                 q = 1.0
-            c, sn = math.cos(a_v) / q, math.sin(a_v)
-            v = (c * qx - sn * nx, c * qy - sn * ny, c * qz - sn * nz)
+            v, _ = _leaned((qx / q, qy / q, qz / q), out, beta, p)
+            # past an edge the nearest point's normal turns fast (the distance's level
+            # set is a cylinder of radius pen there): a heading square to it that leads
+            # out through a face the handle is beyond would carry it around the edge and
+            # out; a line along those faces instead (either sense leads out through none)
+            x, y, z = est.position
+            beyond = [(f[1], f[2], f[3]) for f in self.region.faces(x, y, z) if f[0] > 0.0]
+            if any(_dot(v, nf) > 1e-9 for nf in beyond):
+                along = _along_walls(beyond, est.force, state.v)
+                if along is not None:  # None: beyond three faces (a corner): keep v
+                    sg = 1.0 if _dot(along, p) >= 0.0 else -1.0
+                    v = (sg * along[0], sg * along[1], sg * along[2])
         v, cmd, near, _ = _steer_to(self, state.steering, est, v, dt)
         return ModeState(state.s_p, cmd.steering, pen, NO_TRACK, 1, near, Mode.WALL, u), cmd
 
 
-def _push_direction(u: Vec3, est: Estimate) -> Vec3:
+def _push(est: Estimate) -> Vec3 | None:
     """The unit direction the person pushes the handle: the bisector of the motion's
     direction (when moving) and the force's (above the deadband) — the push's part along
     the allowed line shows as motion, its sideways part as force (on a massless handle
     that is all the sensor reads), and their relative size depends on the arm's damping,
-    which the cobot does not know; the caster's line ``u`` (in the push's sense) when
-    neither is seen."""
+    which the cobot does not know. A force against the motion (by more than the
+    deadband) is not what moves the handle — a hand holding up the arm's weight on the
+    way down, a braking hand —: the motion alone then shows the push. None when neither
+    is seen."""
     fx, fy, fz = est.force
     f = math.sqrt(fx * fx + fy * fy + fz * fz)
     px = py = pz = 0.0
-    if est.moving and est.speed > 0.0:
+    moving = est.moving and est.speed > 0.0
+    if moving:
         px, py, pz = est.tangent
-    if f >= FORCE_DEADBAND:
+    if f >= FORCE_DEADBAND and not (moving and fx * px + fy * py + fz * pz < -FORCE_DEADBAND):
         px, py, pz = px + fx / f, py + fy / f, pz + fz / f
     n = math.sqrt(px * px + py * py + pz * pz)
     if n < 1e-6:
+        return None
+    return (px / n, py / n, pz / n)
+
+
+def _push_direction(u: Vec3, est: Estimate) -> Vec3:
+    """:func:`_push`, or the caster's line ``u`` in the handle's sense when neither the
+    motion nor the force is seen."""
+    p = _push(est)
+    if p is None:
         sg = _travel_sign(u, est)
         return (sg * u[0], sg * u[1], sg * u[2])
-    return (px / n, py / n, pz / n)
+    return p
 
 
 def _dot(a: Vec3, b: Vec3) -> float:
@@ -569,8 +620,10 @@ class PathMode:
 class ModeEntry:
     """One mode of a schedule and when it starts (the first entry starts the run).
 
-    Exactly one trigger for every entry but the first: ``at_s`` (controller time, s; not
-    when the previous entry started after it, e.g. on a request), ``on_guide`` (m: the
+    Exactly one trigger for every entry but the first: ``at_s`` (controller time, s; an
+    entry whose T has passed when it becomes next — the previous entry's T, or a later
+    one — starts at once, a period after that one; not when the previous entry was
+    started by a request after T), ``on_guide`` (m: the
     current mode's guide error below this when it is a path or a surface; else the
     handle's distance to this entry's own guide — come near the surface, the path),
     ``force_above`` (the estimated handle force above this, N) or ``path_end`` (the
@@ -619,6 +672,7 @@ class SwitchState(NamedTuple):
     inner: Any  # the active mode's own state
     blending: bool  # the command was held back by the rate limit this period
     since: float  # controller time the entry started (s)
+    requested: bool = False  # the entry was started by a request (not by its trigger)
 
 
 @dataclass
@@ -632,10 +686,14 @@ class ModeSwitcher:
     dt: float
     path_length: float | None = None
     _request: int | None = field(default=None, init=False, repr=False)
+    #: the path mode's handle has been more than START_LEFT_M along the open path (its
+    #: start counts as its end only after that, as the cycle's own check: step.py)
+    _left_start: bool = field(default=False, init=False, repr=False)
 
     def __post_init__(self) -> None:
         # set here as well: the compiled build's dataclass leaves an init=False field unset
         self._request = None
+        self._left_start = False
         if not self.entries:
             raise ValueError("modes: at least one mode is needed")
         for i, e in enumerate(self.entries[1:], start=1):
@@ -669,12 +727,21 @@ class ModeSwitcher:
     # the law's interface ----------------------------------------------------------------
     def initial_state(self, est: Estimate, s_p0: float) -> SwitchState:
         """The first entry, started from the estimate."""
+        self._left_start = False
         return self.enter(0, est, est.steering, s_p0, est.t, blending=False)
 
     def enter(
-        self, i: int, est: Estimate, steering: Vec3, s_p: float, t: float, blending: bool = True
+        self,
+        i: int,
+        est: Estimate,
+        steering: Vec3,
+        s_p: float,
+        t: float,
+        blending: bool = True,
+        requested: bool = False,
     ) -> SwitchState:
-        """Entry ``i`` taking over now (the command from ``steering`` on)."""
+        """Entry ``i`` taking over now (the command from ``steering`` on); ``requested``:
+        on a request (then time triggers already past do not cut it short)."""
         m = self.entries[i].mode
         inner = m.start(est, steering, s_p)
         return SwitchState(
@@ -689,6 +756,7 @@ class ModeSwitcher:
             inner,
             blending,
             t,
+            requested,
         )
 
     def _next_due(self, s: SwitchState, est: Estimate) -> bool:
@@ -697,8 +765,11 @@ class ModeSwitcher:
             return False
         e = self.entries[i]
         if e.at_s is not None:
-            # an entry started after T (a request) is not cut short by it
-            return est.t >= e.at_s > s.since
+            # due once T is reached — also when T had already passed as the entry became
+            # next (the same T as the previous entry's, or an earlier one: the entries
+            # fire in order, one a period); only an entry started by a request after T
+            # is not cut short by it
+            return est.t >= e.at_s and not (s.requested and e.at_s <= s.since)
         if e.on_guide is not None:
             if est.t <= s.since:
                 return False
@@ -710,11 +781,11 @@ class ModeSwitcher:
             return fx * fx + fy * fy + fz * fz > e.force_above * e.force_above
         if e.path_end:
             end = self.path_length
-            return (
-                end is not None
-                and s.mode == Mode.PATH
-                and (s.s_p >= end - 1e-9 or (s.s_p <= 0.0 and s.direction < 0))
-            )
+            if end is None or s.mode != Mode.PATH:
+                return False
+            if s.s_p > START_LEFT_M:
+                self._left_start = True
+            return s.s_p >= end - 1e-9 or (s.s_p <= 0.0 and self._left_start and s.direction < 0)
         return False
 
     @staticmethod
@@ -740,7 +811,7 @@ class ModeSwitcher:
         req = self._request
         if req is not None:
             self._request = None
-            s = self.enter(req, est, s.steering, s.s_p, est.t, blending=True)
+            s = self.enter(req, est, s.steering, s.s_p, est.t, blending=True, requested=True)
         elif self._next_due(s, est):
             s = self.enter(s.entry + 1, est, s.steering, s.s_p, est.t, blending=True)
         m = self.entries[s.entry].mode
@@ -779,6 +850,7 @@ class ModeSwitcher:
                 inner,
                 blending,
                 s.since,
+                s.requested,
             ),
             cmd,
         )
@@ -839,7 +911,8 @@ def build_switcher(
     reach: Reach | None = None,
 ) -> ModeSwitcher:
     """The :class:`ModeSwitcher` of ``specs``: the path modes share ``path_law``; the
-    others take its gain G_R, reference speed, approach cap and guidance margin."""
+    others take its gain G_R, reference speed, approach cap and guidance margin; the
+    command is rate limited at ``rate_max`` (rad/s; inf for ideal wheels: none)."""
     g = path_law.guidance
     G_R = path_law.gains.G_R
     entries: list[ModeEntry] = []

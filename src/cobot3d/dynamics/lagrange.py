@@ -29,7 +29,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from cobot3d.kinematics.joint import _as3, fk_hessian, fk_jacobian
+from cobot3d.kinematics.joint import _as3, fk_hessian, fk_jacobian, ik_jacobian
 from cobot3d.params import MassProperties, RobotParams
 
 __all__ = [
@@ -43,6 +43,7 @@ __all__ = [
     "mass_matrix",
     "mass_matrix_derivatives",
     "potential_energy",
+    "static_handle_force",
 ]
 
 F64 = NDArray[np.float64]
@@ -197,6 +198,17 @@ def generalized_force(params: RobotParams, theta: ArrayLike, force: ArrayLike) -
     """Q = J_Rᵀ F (C.75–C.78) for a handle force F (..., 3) in N, written in {B}."""
     F = _as3(force, "force")
     out: F64 = np.einsum("...ki,...k->...i", fk_jacobian(params.L1, params.L2, theta), F)
+    return out
+
+
+def static_handle_force(params: RobotParams, theta: ArrayLike, g: float = GRAVITY) -> F64:
+    """The handle force F (..., 3) in N, {B}, that holds the arm still at θ against its
+    weight: at rest (C.42, θ̇ = θ̈ = 0) Q = G(θ), with Q = J_Rᵀ F (C.75–C.78), so
+    F = J_R⁻ᵀ G(θ) = J_Jᵀ G(θ). It balances the weight along *every* direction the
+    wheels may allow: uᵀ F = (J_J u)ᵀ G = qᵀ G. Singular where J_R is (full stretch,
+    the x axis: :func:`~cobot3d.kinematics.joint.ik_jacobian` raises)."""
+    JJ = ik_jacobian(params.L1, params.L2, theta)
+    out: F64 = np.einsum("...ki,...k->...i", JJ, gravity(params, theta, g))
     return out
 
 

@@ -24,6 +24,17 @@ The model (per control period Δt, the person sees the plant's true handle):
 * **force noise** — an OU force (σ ``force_noise``, 50 ms correlation time).
 * **holding** — before U(t) starts, x_h is where the handle was grabbed and v_ref = 0:
   the person holds the arm (against its weight, through F_l).
+* **the grab** — a person who takes hold of the handle already carries the arm's weight
+  (it is felt at the handle the moment the arm is taken over): at the grab (the start,
+  :meth:`HumanModel.reset`) F_l = ``weight``, the handle force that holds the arm static
+  where it is grabbed, J_Rᵀ F = G(θ₀) (:func:`~cobot3d.dynamics.lagrange.static_handle_force`;
+  zero on a counterbalanced arm and on the kinematic plant), limited as F_l always is
+  (|F_l| ≤ F_max / 2). It balances the weight along every direction the wheels allow
+  (uᵀ F = qᵀ G for any u at θ₀), so the hold is in balance from the first period: the
+  arm does not sag while the force builds, and F_l's learning only corrects what remains
+  (the weight's change as the arm moves, a weight beyond F_max / 2). Before, F_l started
+  at 0 and an unbalanced arm sagged ~5 mm in the first 0.2 s — backward, on a path
+  that climbs.
 
 For the kinematic plant (massless handle, HumanInput.speed its speed along the allowed
 line o), the speed is the one at which the force along o vanishes,
@@ -163,7 +174,10 @@ PRESETS: dict[str, Person] = {
 class HumanModel:
     """The :class:`Person` as a stream of :class:`~cobot3d.types.HumanInput`, one per
     period, seeing the plant's truth (:meth:`act`). ``direction0``: where a "guide"
-    person pushes before the handle moves (the guide's start tangent)."""
+    person pushes before the handle moves (the guide's start tangent). ``weight``: the
+    handle force (N, {B}) that holds the arm static where it is grabbed — what the
+    person feels and carries from the grab on (module docstring, "the grab"; zero: a
+    massless or counterbalanced arm)."""
 
     __slots__ = (
         "_F",
@@ -190,10 +204,17 @@ class HumanModel:
         "direction0",
         "period",
         "person",
+        "weight",
     )
 
-    def __init__(self, person: Person, period: float, direction0: Vec3) -> None:
+    def __init__(
+        self, person: Person, period: float, direction0: Vec3, weight: Vec3 = ZERO3
+    ) -> None:
+        wx, wy, wz = weight
+        if not all(math.isfinite(v) for v in (wx, wy, wz)):
+            raise ValueError(f"weight = {weight!r}: must be finite (N)")
         self.person, self.period, self.direction0 = person, period, direction0
+        self.weight: Vec3 = (float(wx), float(wy), float(wz))
         w = person.sideways
         self._a = math.exp(-period / w.tau)
         self._b = w.sigma * math.sqrt(1.0 - self._a * self._a)
@@ -232,7 +253,12 @@ class HumanModel:
         self._side = ZERO3
         self._noise = ZERO3
         self._xh: Vec3 | None = None
-        self._learned = ZERO3
+        # the grab: the arm's weight carried at once, within |F_l| <= F_max / 2
+        wx, wy, wz = self.weight
+        wn = math.sqrt(wx * wx + wy * wy + wz * wz)
+        lmax = self._k[7]
+        f = lmax / wn if wn > lmax else 1.0
+        self._learned: Vec3 = (wx * f, wy * f, wz * f)
         self._prev_v: Vec3 | None = None
         self._acc: tuple[float, ...] = ZERO3
         self._push = 0.0
@@ -379,6 +405,11 @@ class HumanModel:
         """The last force on the handle (N, {B})."""
         return self._F
 
+    @property
+    def learned(self) -> Vec3:
+        """The learned force F_l (N, {B}); at the grab, the ``weight`` carried."""
+        return self._learned
+
     def describe(self) -> dict[str, Any]:
         """The person's parameters (for a run's metadata)."""
         p = self.person
@@ -393,4 +424,5 @@ class HumanModel:
             "reaction_delay_s": p.reaction_delay,
             "force_noise_n": p.force_noise,
             "force_max_n": p.force_max,
+            "weight_n": list(self.weight),
         }

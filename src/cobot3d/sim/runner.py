@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from cobot3d.control.laws import Gains, GeneralController, Guidance, TangentController
 from cobot3d.control.modes import ModeSpec, ModeSwitcher, build_switcher
+from cobot3d.dynamics.lagrange import static_handle_force
 from cobot3d.estimation.state import EncoderEstimator, TruthEstimator
 from cobot3d.hw.sim import SimRobotIO
 from cobot3d.kinematics.reach import Reach
@@ -224,6 +225,18 @@ def start_reference(sim: Simulation) -> tuple[float, Vec3]:
     return s_p, (ev[3], ev[4], ev[5])
 
 
+def _weight_at_handle(sim: Simulation, theta: Vec3) -> Vec3:
+    """The handle force that holds the arm static at ``theta`` (J_Rᵀ F = G(θ)): what a
+    person taking hold of the handle feels and carries. Zero where the force does not
+    move the arm (the kinematic plant, mujoco driven by speed) or springs balance its
+    weight (``counterbalance``; the mujoco model has gravity and no springs)."""
+    d = sim.dynamics
+    if d is None or (d.counterbalance and sim.plant_model != "mujoco"):
+        return (0.0, 0.0, 0.0)
+    F = static_handle_force(sim.robot.params, theta)
+    return (float(F[0]), float(F[1]), float(F[2]))
+
+
 def build_robot_io(sim: Simulation) -> tuple[SimRobotIO, float, Vec3]:
     """The simulated robot of ``sim`` (plant, person, timing) at its start; also the
     starting path parameter and tangent."""
@@ -265,7 +278,7 @@ def build_robot_io(sim: Simulation) -> tuple[SimRobotIO, float, Vec3]:
     human: PushingOperator | HumanModel = (
         PushingOperator(sim.speed, sim.wander, sim.dt, force)
         if sim.person is None
-        else HumanModel(sim.person, sim.dt, tangent)
+        else HumanModel(sim.person, sim.dt, tangent, _weight_at_handle(sim, theta))
     )
     timing = Timing(sim.dt, sim.physics_substeps)
     sensor = None if sim.force_sensor is None else ForceSensorModel(sim.force_sensor)
