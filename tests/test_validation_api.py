@@ -396,9 +396,10 @@ def test_implausible_params_are_config_errors_keyed_by_field(build, key, words):
 
 def test_plausible_edges_are_accepted():
     assert P.mass is not None
-    dataclasses.replace(P, L1=10.0, L2=10.0, r_ball=10.0)
+    dataclasses.replace(P, L1=10.0, L2=10.0, r_ball=0.5)  # the ball: 5–500 mm
     full_turn = ((-2 * math.pi, 2 * math.pi),) * 3
-    dataclasses.replace(P, joint_limits=full_turn, steering_limits=(-2 * math.pi, math.inf))
+    dataclasses.replace(P, joint_limits=full_turn, steering_limits=(-2 * math.pi, 2 * math.pi))
+    dataclasses.replace(P, steering_limits=(-math.inf, math.inf))  # unlimited wheels
     dataclasses.replace(P, joint_limits=((0.0, 1.0), (-1.0, 0.0), (-1.0, 1.0)))  # 0 on a limit
     dataclasses.replace(P, mass=dataclasses.replace(P.mass, com_link1=0.0, com_link2=L2))
 

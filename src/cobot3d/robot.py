@@ -11,6 +11,17 @@ argument, the value and what is allowed): real numbers only (complex →
 the singular sets (:class:`~cobot3d.errors.SingularityError`) and, where documented,
 inside the joint limits (:class:`~cobot3d.errors.JointLimitError`). A batch with some
 bad rows raises one error whose ``rows`` attribute lists them all.
+
+Joint limits: :meth:`Robot.forward_kinematics` and :meth:`Robot.inverse_kinematics` honour
+them by default (``check_limits=False`` opts out) — they answer where the handle is or
+should be, and a configuration the arm may not take is a caller's mistake there. The
+differential maps :meth:`Robot.chain`, :meth:`Robot.steering_rates` and
+:meth:`Robot.steering_for_tangent` do not by default (``check_limits=True`` opts in): they
+are the batched twins of :class:`ChainKernel`, tested equal to it, and the kernel must
+evaluate wherever the arm actually is — the limits are soft (estimates on the prototype,
+MuJoCo soft constraints on the physics plant, which θ penetrates a little), and a
+controller has to keep steering, back inside, when a joint is pushed past one. Their
+domain is the regular set (the singular sets are always refused).
 """
 
 from __future__ import annotations
@@ -26,7 +37,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from cobot3d import steering as _steer
 from cobot3d._backend import MATH, backend, columns
-from cobot3d.errors import InputError
+from cobot3d.errors import InputError, WorkspaceError, check_real
 from cobot3d.kinematics import chain as _chain
 from cobot3d.kinematics import joint as _joint
 from cobot3d.kinematics.coupling import coupling_jacobians
@@ -120,10 +131,15 @@ class ChainKernel:
         names: tuple[str, ...],
     ) -> None:
         """Raise for non-finite arguments, a non-unit tangent or a singular θ."""
-        total = t1 + t2 + t3 + Tx + Ty + Tz + sum(more)
-        if total - total != 0.0:  # NaN or inf somewhere (or an overflowing sum)
+        try:
+            total = t1 + t2 + t3 + Tx + Ty + Tz + sum(more)
+            bad = total - total != 0.0 or not isinstance(total, float)
+        except TypeError:  # text, None, ...
+            bad = True
+        if bad:  # NaN, inf or not a real float somewhere (or an overflowing sum)
             values = (t1, t2, t3, Tx, Ty, Tz, *more)
             for name, v in zip(("t1", "t2", "t3", "Tx", "Ty", "Tz", *names), values, strict=True):
+                check_real(name, v)  # InputTypeError for complex, text, None
                 if not math.isfinite(v):
                     raise InputError(f"{name} = {v!r}: must be a finite number", name, v)
         n2 = Tx * Tx + Ty * Ty + Tz * Tz
@@ -281,7 +297,11 @@ class Robot:
         error's ``rows`` lists the bad rows; :meth:`inverse_kinematics_masked` marks them
         instead of raising.
         """
-        th = _joint.inverse_kinematics(self.params.L1, self.params.L2, position, branch)
+        p = _joint._as3(position, "position")
+        far = self._far(p)
+        if np.any(far):
+            raise self._far_error(p, far)
+        th = _joint.inverse_kinematics(self.params.L1, self.params.L2, p, branch)
         if check_limits:
             _joint.check_joint_limits(self.params.joint_limits, th)
         return th
@@ -293,11 +313,21 @@ class Robot:
         with ``theta`` (..., 3) NaN and ``valid`` (...,) False in every row that
         :meth:`inverse_kinematics` would refuse (non-finite, unreachable, y = z = 0, the
         workspace boundary, and with ``check_limits`` (default) outside the joint limits).
-        Wrong types, shapes or branch names still raise."""
+        Wrong types, shapes or branch names still raise. A row so far out that |R|²
+        would overflow (a component beyond 2 (L1 + L2)) is unreachable: masked too."""
         limits = self.params.joint_limits if check_limits else None
-        return _joint.inverse_kinematics_masked(
-            self.params.L1, self.params.L2, position, branch, limits=limits
+        p = _joint._real(position, "position")
+        far = self._far(p) if p.ndim and p.shape[-1] == 3 else np.zeros((), dtype=bool)
+        if np.any(far):  # a harmless stand-in (FK(0)) for the IK, then masked
+            home = np.array([self.params.L2, 0.0, self.params.L1])
+            p = np.where(far[..., None], home, p)
+        out = _joint.inverse_kinematics_masked(
+            self.params.L1, self.params.L2, p, branch, limits=limits
         )
+        if not np.any(far):
+            return out
+        theta = np.where(far[..., None], np.nan, out.theta)
+        return MaskedIK(theta, np.asarray(out.valid & ~far))
 
     def inverse_kinematics_all(
         self, position: ArrayLike, *, check_limits: bool = False
@@ -346,15 +376,24 @@ class Robot:
 
     # -- the chain ----------------------------------------------------------------------
     def chain(
-        self, theta: ArrayLike, tangent: ArrayLike, curvature: ArrayLike, speed: ArrayLike
+        self,
+        theta: ArrayLike,
+        tangent: ArrayLike,
+        curvature: ArrayLike,
+        speed: ArrayLike,
+        *,
+        check_limits: bool = False,
     ) -> ChainResult:
         """Walk the five spaces for a handle moving at θ with unit tangent T, curvature
         vector kN = dT/ds (1/m) and speed U (m/s); see :class:`ChainResult`.
 
         A component of kN along T has no effect (it would change |T|, not its direction).
-        Raises :class:`SingularityError` on the singular sets of J_J and J_B.
+        Raises :class:`SingularityError` on the singular sets of J_J and J_B. The joint
+        limits are not applied by default (the module docstring says why: this is the
+        kernel's map, evaluated wherever the arm is); ``check_limits=True`` raises
+        :class:`JointLimitError` for a θ outside them, as :meth:`forward_kinematics` does.
         """
-        th = _joint.check_theta(self.params.L1, self.params.L2, theta, sphere=True)
+        th = self._theta(theta, check_limits)
         T = self._unit(tangent, "tangent")
         K = _joint._as3(curvature, "curvature")
         U = self._speed(speed)
@@ -418,10 +457,17 @@ class Robot:
         )
 
     def steering_rates(
-        self, theta: ArrayLike, tangent: ArrayLike, curvature: ArrayLike, speed: ArrayLike
+        self,
+        theta: ArrayLike,
+        tangent: ArrayLike,
+        curvature: ArrayLike,
+        speed: ArrayLike,
+        *,
+        check_limits: bool = False,
     ) -> F64:
-        """φ̇ (..., 3) in rad/s: ``chain(...).steering_rates`` by the compact form (faster)."""
-        th = _joint.check_theta(self.params.L1, self.params.L2, theta, sphere=True)
+        """φ̇ (..., 3) in rad/s: ``chain(...).steering_rates`` by the compact form (faster);
+        ``check_limits`` as for :meth:`chain`."""
+        th = self._theta(theta, check_limits)
         T = self._unit(tangent, "tangent")
         K = _joint._as3(curvature, "curvature")
         U = self._speed(speed)
@@ -441,7 +487,12 @@ class Robot:
         return np.stack([np.broadcast_to(v, shape[:-1]) for v in r], axis=-1)
 
     def steering_for_tangent(
-        self, theta: ArrayLike, tangent: ArrayLike, previous: ArrayLike | None = None
+        self,
+        theta: ArrayLike,
+        tangent: ArrayLike,
+        previous: ArrayLike | None = None,
+        *,
+        check_limits: bool = False,
     ) -> F64:
         """Steering angles φ (..., 3) in rad that let the handle move along ``tangent``
         (Fig. 5.6: T → T_J → T_B → t_wi → φ_i = atan2(t_y, t_x), 4.53).
@@ -449,8 +500,9 @@ class Robot:
         φ_i is defined modulo π; with ``previous`` the representative nearest it is
         returned, otherwise atan2's value in (−π, π]. A wheel whose contact does not move
         (T_B ∥ z_i) keeps ``previous`` (0 without one): any angle satisfies its constraint.
+        ``check_limits`` as for :meth:`chain`.
         """
-        th = _joint.check_theta(self.params.L1, self.params.L2, theta, sphere=True)
+        th = self._theta(theta, check_limits)
         T = self._unit(tangent, "tangent")
         has_prev = previous is not None
         P = np.zeros(3) if previous is None else _steer.noslip._angles(previous, "previous")
@@ -514,6 +566,45 @@ class Robot:
         return _steer.nearest_consistent(steering)
 
     # -- helpers ----------------------------------------------------------------------
+    def _theta(self, theta: ArrayLike, check_limits: bool) -> F64:
+        """θ checked off the singular sets (J_J and J_B) and, with ``check_limits``,
+        inside the joint limits (the singular check first: it is never skipped)."""
+        th = _joint.check_theta(self.params.L1, self.params.L2, theta, sphere=True)
+        if check_limits:
+            _joint.check_joint_limits(self.params.joint_limits, th)
+        return th
+
+    def _far(self, p: F64) -> NDArray[np.bool_]:
+        """Rows (...,) with a component beyond 2 (L1 + L2): unreachable whatever the
+        others are, and far enough out that |R|² may overflow (|x| > 1.3e154 m), which the
+        IK's formulas would turn into NaN. NaN rows are not far (they are refused as such)."""
+        with np.errstate(invalid="ignore"):
+            far: NDArray[np.bool_] = np.max(np.abs(p), axis=-1) > 2.0 * (
+                self.params.L1 + self.params.L2
+            )
+        return far
+
+    def _far_error(self, p: F64, far: NDArray[np.bool_]) -> WorkspaceError:
+        """The :class:`WorkspaceError` of a batch with far rows: |R| computed without
+        overflow (scaled by the largest component), every unreachable row listed."""
+        L1, L2 = self.params.L1, self.params.L2
+        scale = np.max(np.abs(p), axis=-1, keepdims=True)
+        scale = np.where(scale > 0, scale, 1.0)
+        r = scale[..., 0] * np.sqrt(np.sum((p / scale) ** 2, axis=-1))
+        outside = np.maximum(r - (L1 + L2), abs(L1 - L2) - r)
+        bad = far | (outside > _joint.SINGULAR_TOL)
+        idx = np.unravel_index(int(np.argmax(outside)), outside.shape) if outside.ndim else ()
+        rows = _joint._rows(bad)
+        where = f"position row {idx[0] if len(idx) == 1 else idx} " if idx else "position "
+        return WorkspaceError(
+            f"{where}{np.array2string(p[idx], precision=6)} m is unreachable: |R| = "
+            f"{float(r[idx]):.6g} m lies {float(outside[idx]):.3g} m outside the reachable "
+            f"shell {abs(L1 - L2):.6g} <= |R| <= {L1 + L2:.6g} m"
+            + _joint._rows_text(rows, p.shape[:-1], "unreachable"),
+            float(outside[idx]),
+            rows=rows,
+        )
+
     @staticmethod
     def _speed(speed: ArrayLike) -> F64:
         U = _joint._real(speed, "speed")
