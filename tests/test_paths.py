@@ -71,7 +71,7 @@ def test_known_geometry():
     h = PATHS["helix"]
     assert h.evaluate(h.length)[0] == pytest.approx(0.24 + 0.06)  # two turns of 30 mm
     np.testing.assert_allclose(
-        np.linalg.norm(h.evaluate(1.0)[6:9]), 0.06 / (0.06**2 + (0.03 / (2 * math.pi)) ** 2)
+        np.linalg.norm(h.evaluate(0.5)[6:9]), 0.06 / (0.06**2 + (0.03 / (2 * math.pi)) ** 2)
     )
 
 

@@ -8,6 +8,7 @@ Geometric errors carry the signed distance to the limit that was crossed, so a c
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any
 
 __all__ = [
@@ -21,6 +22,7 @@ __all__ = [
     "LockedError",
     "SingularityError",
     "WorkspaceError",
+    "check_real",
 ]
 
 
@@ -57,6 +59,29 @@ class InputError(Cobot3dError, ValueError):
 class InputTypeError(InputError, TypeError):
     """An argument of the wrong type, e.g. complex numbers where real ones are needed
     (numpy would silently drop the imaginary part). Also a :class:`TypeError`."""
+
+
+def check_real(name: str, value: object) -> None:
+    """Raise :class:`InputTypeError` unless ``value`` is a real number (a
+    :class:`numbers.Real`: int, float, bool, numpy's integers and floats; not complex —
+    Python's or numpy's —, text or None). Finiteness is the caller's rule.
+
+    For the slow path of a scalar front door: the fast path of a per-step function checks
+    its arguments with a few comparisons and calls this only when one fails or raises."""
+    if isinstance(value, numbers.Real):
+        return
+    if isinstance(value, numbers.Complex):
+        raise InputTypeError(
+            f"{name} = {value!r}: complex values are not allowed; pass a real number (e.g. "
+            "the .real part, if that is what you mean)",
+            name,
+            value,
+        )
+    raise InputTypeError(
+        f"{name} = {value!r:.80}: expected a real number, got {type(value).__name__}",
+        name,
+        value,
+    )
 
 
 class WorkspaceError(Cobot3dError, ValueError):

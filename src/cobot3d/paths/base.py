@@ -8,27 +8,54 @@ path (nine floats, no numpy); ``sample`` is the batched numpy view for plots and
 A NaN or infinite arc length or position is refused with an
 :class:`~cobot3d.errors.InputError` naming the argument (``evaluate``, ``wrap`` and
 ``closest``); the check costs one comparison on the usual in-range call.
+
+Arc lengths outside an open path (issue 8): ``evaluate`` refuses an ``s`` outside
+[0, length] by more than :data:`S_TOL` (1 nm, the rounding of an arc length computed by a
+caller; within it, ``s`` is taken as the end) with an :class:`~cobot3d.errors.InputError`
+naming ``s`` and the range; ``wrap`` is the projection onto the path and clamps an open
+path's ``s`` to [0, length] on purpose (the path-parameter updates of the controllers
+step past an end and stop there). A closed path takes any finite ``s`` (its period).
+
+Bounds (issue 8): a path is at most :data:`MAX_LENGTH_M` = 1 km long. The workspace check
+(:func:`~cobot3d.paths.check_in_workspace`) samples every :data:`SAMPLE_STEP_M` = 1 mm, so
+a longer path would need more than ``MAX_LENGTH_M / SAMPLE_STEP_M`` = 10⁶ samples
+(≈ 85 s of checking, tens of MB); a helix with ``turns = 1e9`` would need terabytes. Each
+path type refuses a longer (or non-finite) length when it is built, with a
+:class:`PathError` naming the argument that makes it so; ``sample(n)`` takes
+1 <= n <= :data:`MAX_SAMPLES`.
 """
 
 from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from typing import NoReturn
+from collections.abc import Iterable
+from typing import Final, NoReturn
 
 import numpy as np
 from numpy.typing import NDArray
 
-from cobot3d.errors import InputError
+from cobot3d.errors import Cobot3dError, InputError
 
-__all__ = ["Eval", "Path", "PathError"]
+__all__ = ["MAX_LENGTH_M", "MAX_SAMPLES", "SAMPLE_STEP_M", "S_TOL", "Eval", "Path", "PathError"]
 
 #: (x, y, z, Tx, Ty, Tz, kx, ky, kz): R_p (m), T_p, kN_p (1/m) at one arc length.
 Eval = tuple[float, float, float, float, float, float, float, float, float]
 
+#: the longest path (m) any path type accepts (module docstring)
+MAX_LENGTH_M: Final = 1000.0
+#: the sample spacing (m) of the workspace check and of the singular distances
+SAMPLE_STEP_M: Final = 0.001
+#: the most samples ``Path.sample`` takes: the longest path every SAMPLE_STEP_M, both ends
+MAX_SAMPLES: Final = round(MAX_LENGTH_M / SAMPLE_STEP_M) + 1
+#: how far (m) outside an open path's [0, length] ``evaluate`` takes s as the end
+S_TOL: Final = 1e-9
 
-class PathError(ValueError):
-    """A path definition is degenerate (the message names the field, value and rule)."""
+
+class PathError(Cobot3dError, ValueError):
+    """A path definition is degenerate (the message names the field, value and rule).
+
+    A :class:`~cobot3d.errors.Cobot3dError` and a :class:`ValueError`."""
 
 
 class Path(ABC):
@@ -41,10 +68,15 @@ class Path(ABC):
 
     @abstractmethod
     def evaluate(self, s: float) -> Eval:
-        """R_p, T_p, kN_p at arc length ``s`` (clamped to [0, length] on an open path)."""
+        """R_p, T_p, kN_p at arc length ``s``.
+
+        On an open path ``s`` must lie in [0, length] (within :data:`S_TOL`, which is taken
+        as the end): :class:`~cobot3d.errors.InputError` otherwise; a closed path takes any
+        finite ``s``. :meth:`wrap` first to clamp a parameter that may step past an end."""
 
     def wrap(self, s: float) -> float:
-        """``s`` reduced to [0, length) on a closed path, clamped on an open one."""
+        """``s`` reduced to [0, length) on a closed path, clamped to [0, length] on an open
+        one (the projection onto the path: deliberate, unlike :meth:`evaluate`)."""
         if self.closed:
             return wrap_closed(s, self.length)
         return clamp_open(s, self.length)
@@ -104,13 +136,74 @@ class Path(ABC):
         return s
 
     def sample(self, n: int = 400) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """(s, values) with values (n, 9): R_p, T_p, kN_p at n arc lengths along the path."""
+        """(s, values) with values (n, 9): R_p, T_p, kN_p at n arc lengths along the path
+        (an open path's both ends included; a closed path's end, its start again, not).
+
+        Raises :class:`~cobot3d.errors.InputError` unless ``n`` is an integer in
+        [1, :data:`MAX_SAMPLES`]."""
+        n = check_samples(n)
         s = np.linspace(0.0, self.length, n, endpoint=not self.closed)
-        return s, np.array([self.evaluate(float(v)) for v in s])
+        return s, eval_columns(self, s, 9)
 
     def positions(self, n: int = 400) -> NDArray[np.float64]:
-        """(n, 3) points along the path (m), for plots."""
-        return self.sample(n)[1][:, :3]
+        """(n, 3) points along the path (m), for plots (``n`` as for :meth:`sample`)."""
+        n = check_samples(n)
+        s = np.linspace(0.0, self.length, n, endpoint=not self.closed)
+        return eval_columns(self, s, 3)
+
+
+def check_samples(
+    n: object, name: str = "n", most: int = MAX_SAMPLES, what: str = "samples"
+) -> int:
+    """``n`` as an int; InputError unless it is an integer (not a bool) in [1, most]."""
+    if isinstance(n, (int, np.integer)) and not isinstance(n, bool) and 1 <= n <= most:
+        return int(n)
+    raise InputError(
+        f"{name} = {n!r}: must be an integer in [1, {most}] ({what}; at most one every "
+        f"{SAMPLE_STEP_M * 1e3:g} mm along the longest path, {MAX_LENGTH_M:g} m)",
+        name,
+        n,
+    )
+
+
+def eval_columns(path: Path, s: Iterable[float], width: int) -> NDArray[np.float64]:
+    """(len(s), width): the first ``width`` values of ``path.evaluate`` at each s, built
+    without a Python list of tuples (a million samples stay tens of MB)."""
+    values = [float(v) for v in s]
+    flat = np.fromiter(
+        (c for v in values for c in path.evaluate(v)[:width]),
+        dtype=np.float64,
+        count=len(values) * width,
+    )
+    return flat.reshape(len(values), width)
+
+
+def length_text(length: float) -> str:
+    """A path length for a message: ``"1.571e+09 m long"``, or that it overflows."""
+    if math.isfinite(length):
+        return f"{length:.4g} m long"
+    if length > 0:
+        return "longer than any float (its length overflows)"
+    return f"of no finite length ({length!r})"
+
+
+def check_length(length: float, name: str, value: object, how: str, what: str = "path") -> float:
+    """``length`` if it is finite and <= :data:`MAX_LENGTH_M`, else a :class:`PathError`
+    ``"{name} = {value}: makes the {what} … long ({how}); …"`` (``name`` the argument to
+    blame, ``value`` as the caller gave it, ``how`` the formula naming the arguments)."""
+    if length <= MAX_LENGTH_M:  # False for NaN
+        return length
+    raise PathError(
+        f"{name} = {value!r}: makes the {what} {length_text(length)} ({how}); a path "
+        f"may be at most {MAX_LENGTH_M:g} m long (the workspace check samples it every "
+        f"{SAMPLE_STEP_M * 1e3:g} mm: at most {MAX_SAMPLES - 1} intervals)"
+    )
+
+
+def plain(v: Iterable[object]) -> list[object]:
+    """A vector as a list of plain Python values for a message: numpy scalars as Python
+    numbers (no ``np.float64(…)``), everything else as given."""
+    return [c.item() if isinstance(c, np.generic) else c for c in v]
 
 
 def bad_arc_length(s: float) -> NoReturn:
@@ -119,12 +212,31 @@ def bad_arc_length(s: float) -> NoReturn:
 
 
 def clamp_open(s: float, length: float) -> float:
-    """``s`` clamped to [0, length]; InputError for NaN or ±inf."""
+    """``s`` clamped to [0, length]; InputError for NaN or ±inf (for ``Path.wrap``)."""
     if 0.0 <= s <= length:
         return s
     if s - s != 0.0:  # NaN or ±inf (NaN fails both comparisons above)
         bad_arc_length(s)
     return 0.0 if s < 0.0 else length
+
+
+def check_open(s: float, length: float) -> float:
+    """``s`` on an open path of ``length`` (for ``evaluate``): ``s`` itself in [0, length],
+    the end within :data:`S_TOL` outside it (rounding), else InputError naming ``s``."""
+    if 0.0 <= s <= length:
+        return s
+    if -S_TOL <= s < 0.0:
+        return 0.0
+    if length < s <= length + S_TOL:
+        return length
+    if s - s != 0.0:  # NaN or ±inf (NaN fails every comparison above)
+        bad_arc_length(s)
+    raise InputError(
+        f"s = {s!r}: outside the open path's arc lengths [0, {length!r}] m (an open path "
+        "has no points beyond its ends; Path.wrap clamps to them)",
+        "s",
+        s,
+    )
 
 
 def wrap_closed(s: float, length: float) -> float:
@@ -140,10 +252,15 @@ def wrap_closed(s: float, length: float) -> float:
 def unit(v: tuple[float, float, float] | list[float], name: str) -> tuple[float, float, float]:
     """``v`` normalised; PathError naming ``name`` if it is (nearly) zero or not finite."""
     if len(v) != 3:
-        raise PathError(f"{name} = {v!r}: must have 3 components")
-    n = math.sqrt(sum(float(c) * float(c) for c in v))
+        raise PathError(f"{name} = {plain(v)!r}: must have 3 components")
+    try:
+        n = math.sqrt(sum(float(c) * float(c) for c in v))
+    except (TypeError, ValueError):  # not numbers (text, None, complex)
+        raise PathError(f"{name} = {plain(v)!r}: must be 3 finite numbers") from None
+    if n == math.inf:  # the squares overflow: a huge but finite vector has a direction
+        n = math.hypot(float(v[0]), float(v[1]), float(v[2]))
     if not math.isfinite(n) or n < 1e-12:
-        raise PathError(f"{name} = {list(v)!r}: must be a non-zero finite vector")
+        raise PathError(f"{name} = {plain(v)!r}: must be a non-zero finite vector")
     return (float(v[0]) / n, float(v[1]) / n, float(v[2]) / n)
 
 

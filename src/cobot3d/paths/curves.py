@@ -8,24 +8,49 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from cobot3d.paths.base import Eval, Path, PathError, clamp_open, dot, unit, wrap_closed
+from cobot3d.paths.base import (
+    MAX_LENGTH_M,
+    Eval,
+    Path,
+    PathError,
+    check_open,
+    dot,
+    length_text,
+    unit,
+    wrap_closed,
+)
 from cobot3d.paths.shapes import Arc, CompositePath, Line
 
-__all__ = ["Polyline", "Spline"]
+__all__ = ["MIN_CORNER_RADIUS", "MIN_WAYPOINT_GAP", "Polyline", "Spline"]
 
 #: consecutive waypoints closer than this (m) are rejected as coincident
 MIN_WAYPOINT_GAP = 1e-6
+#: the smallest corner radius (m) of a :class:`Polyline`: a smaller arc is lost in the
+#: rounding of its waypoints' coordinates (its centre and ends coincide), and a corner
+#: that sharp is a kink the wheels cannot steer through anyway
+MIN_CORNER_RADIUS = 1e-6
 
 
 def _waypoints(points: ArrayLike, minimum: int) -> np.ndarray:
-    P = np.asarray(points, dtype=np.float64)
+    try:
+        P = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError) as exc:  # text, ragged rows, Python complex numbers
+        raise PathError(f"waypoints: expected rows of 3 real numbers ({exc})") from None
     if P.ndim != 2 or P.shape[1] != 3 or P.shape[0] < minimum:
         raise PathError(
             f"waypoints: expected at least {minimum} points of 3 numbers, got shape {P.shape}"
         )
     if not np.all(np.isfinite(P)):
         raise PathError("waypoints: contain NaN or inf")
-    gaps = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    with np.errstate(over="ignore"):  # waypoints 1e200 m apart: an infinite length
+        gaps = np.linalg.norm(np.diff(P, axis=0), axis=1)
+        total = float(np.sum(gaps))
+    if not total <= MAX_LENGTH_M:  # the path is at least as long as the polygon
+        raise PathError(
+            f"waypoints: the polygon through them is {length_text(total)} (the sum of "
+            f"the distances between consecutive points); a path may be at most "
+            f"{MAX_LENGTH_M:g} m long"
+        )
     bad = np.flatnonzero(gaps < MIN_WAYPOINT_GAP)
     if bad.size:
         i = int(bad[0])
@@ -44,6 +69,12 @@ class Polyline(CompositePath):
         P = _waypoints(points, 2)
         if not (math.isfinite(corner_radius) and corner_radius > 0):
             raise PathError(f"corner_radius = {corner_radius!r}: must be > 0")
+        if corner_radius < MIN_CORNER_RADIUS:
+            raise PathError(
+                f"corner_radius = {corner_radius!r}: must be at least {MIN_CORNER_RADIUS:g} m "
+                f"({MIN_CORNER_RADIUS * 1e3:g} mm): a smaller corner arc is lost in the "
+                "rounding of the waypoints' coordinates"
+            )
         pieces: list[Path] = []
         cursor = tuple(P[0])
         for i in range(1, len(P) - 1):
@@ -66,7 +97,13 @@ class Polyline(CompositePath):
             centre = P[i] + np.array(w) * corner_radius / math.cos(turn / 2)
             if math.dist(cursor, a) > 1e-9:
                 pieces.append(Line(cursor, a))
-            pieces.append(Arc(centre, corner_radius, list(a - centre), list(u), turn))
+            try:
+                pieces.append(Arc(centre, corner_radius, list(a - centre), list(u), turn))
+            except PathError as exc:  # a degenerate corner arc: blame the radius
+                raise PathError(
+                    f"corner_radius = {corner_radius!r}: the corner arc at waypoint {i} is "
+                    f"degenerate ({exc})"
+                ) from None
             cursor = tuple(P[i] + d * np.array(v))
         if math.dist(cursor, P[-1]) > 1e-9:
             pieces.append(Line(cursor, P[-1]))
@@ -125,7 +162,13 @@ class Spline(Path):
                 f"itself near s = {fine[k] * 1e3:.1f} mm (a cusp, no tangent there): spread "
                 "the waypoints out or smooth the turn"
             )
-        self.length = float(s[-1])
+        length = float(s[-1])
+        if not length <= MAX_LENGTH_M:
+            raise PathError(
+                f"waypoints: the spline through them is {length_text(length)}; a path "
+                f"may be at most {MAX_LENGTH_M:g} m long"
+            )
+        self.length = length
         self.closed = closed
         self.waypoints = P
         self._breaks = [float(v) for v in arc.x]
@@ -134,7 +177,7 @@ class Spline(Path):
 
     def evaluate(self, s: float) -> Eval:
         """R_p, T_p, kN_p at arc length ``s`` (see :meth:`Path.evaluate`)."""
-        s = wrap_closed(s, self.length) if self.closed else clamp_open(s, self.length)
+        s = wrap_closed(s, self.length) if self.closed else check_open(s, self.length)
         i = min(max(bisect.bisect_right(self._breaks, s) - 1, 0), len(self._coef) - 1)
         h = s - self._breaks[i]
         a0, a1, a2, b0, b1, b2, c0, c1, c2, d0, d1, d2 = self._coef[i]

@@ -9,13 +9,17 @@ from collections.abc import Sequence
 
 from cobot3d._mypyc import mypyc_attr
 from cobot3d.paths.base import (
+    MAX_LENGTH_M,
     Eval,
     Path,
     PathError,
     bad_arc_length,
-    clamp_open,
+    check_length,
+    check_open,
     cross,
     dot,
+    length_text,
+    plain,
     unit,
     wrap_closed,
 )
@@ -26,8 +30,12 @@ Vec = tuple[float, float, float]
 
 
 def _vec(v: Sequence[float], name: str) -> Vec:
-    if len(v) != 3 or not all(math.isfinite(float(c)) for c in v):
-        raise PathError(f"{name} = {list(v)!r}: must be 3 finite numbers")
+    try:
+        ok = len(v) == 3 and all(math.isfinite(float(c)) for c in v)
+    except (TypeError, ValueError):  # not numbers (text, None, complex)
+        ok = False
+    if not ok:
+        raise PathError(f"{name} = {plain(v)!r}: must be 3 finite numbers")
     return (float(v[0]), float(v[1]), float(v[2]))
 
 
@@ -44,12 +52,14 @@ class Line(Path):
                 f"line: start {list(self.start)} and end {list(self.end)} coincide: a line "
                 "needs a length > 0"
             )
+        how = f"|end − start| with start = {list(self.start)} m"
+        check_length(self.length, "end", list(self.end), how, "line")
         self.closed = False
         self._t = (d[0] / self.length, d[1] / self.length, d[2] / self.length)
 
     def evaluate(self, s: float) -> Eval:
         """R_p, T_p, kN_p at arc length ``s`` (see :meth:`Path.evaluate`)."""
-        s = clamp_open(s, self.length)
+        s = check_open(s, self.length)
         x0, y0, z0 = self.start
         tx, ty, tz = self._t
         return (x0 + s * tx, y0 + s * ty, z0 + s * tz, tx, ty, tz, 0.0, 0.0, 0.0)
@@ -84,11 +94,13 @@ class Arc(Path):
         self.angle = float(angle)
         self.length = self.radius * self.angle
         self.closed = abs(self.angle - 2 * math.pi) < 1e-12
+        how = "2π × radius" if self.closed else "radius × angle"
+        check_length(self.length, "radius", radius, how, "circle" if self.closed else "arc")
 
     def evaluate(self, s: float) -> Eval:
         """R_p, T_p, kN_p at arc length ``s`` (see :meth:`Path.evaluate`)."""
         if not self.closed:
-            s = clamp_open(s, self.length)
+            s = check_open(s, self.length)
         elif s - s != 0.0:  # NaN or ±inf (a closed arc takes any finite s as it is)
             bad_arc_length(s)
         r = self.radius
@@ -155,17 +167,27 @@ class Helix(Path):
             raise PathError(f"turns = {turns!r}: must be > 0")
         if not math.isfinite(pitch):
             raise PathError(f"pitch = {pitch!r}: must be finite")
+        self.b = pitch / (2 * math.pi)
+        self.ell = math.sqrt(radius * radius + self.b * self.b)
+        if self.ell == math.inf:  # the squares overflow (a huge pitch)
+            self.ell = math.hypot(radius, self.b)
+        self.length = 2 * math.pi * turns * self.ell
+        if not self.length <= MAX_LENGTH_M:  # too long (or not finite): name the culprit
+            turn = 2 * math.pi * self.ell  # one turn's length
+            how = f"turns × √((2π radius)² + pitch²), one turn {length_text(turn)}"
+            if turn <= MAX_LENGTH_M:  # too many turns
+                check_length(self.length, "turns", turns, how, "helix")
+            elif abs(pitch) >= 2 * math.pi * radius:  # one turn is too long already
+                check_length(self.length, "pitch", pitch, how, "helix")
+            check_length(self.length, "radius", radius, how, "helix")
         base = Circle(centre, radius, axis, start)
         self.centre, self.radius = base.centre, base.radius
         self.e1, self.e2, self.axis = base.e1, base.e2, base.normal
-        self.b = pitch / (2 * math.pi)
-        self.ell = math.sqrt(radius * radius + self.b * self.b)
-        self.length = 2 * math.pi * turns * self.ell
         self.closed = False
 
     def evaluate(self, s: float) -> Eval:
         """R_p, T_p, kN_p at arc length ``s`` (see :meth:`Path.evaluate`)."""
-        s = clamp_open(s, self.length)
+        s = check_open(s, self.length)
         r, b, ell = self.radius, self.b, self.ell
         u = s / ell
         c, sn = math.cos(u), math.sin(u)
@@ -206,10 +228,11 @@ class CompositePath(Path):
         for p in self.pieces:
             self._starts.append(self._starts[-1] + p.length)
         self.length = self._starts[-1]
+        check_length(self.length, "pieces", f"{len(self.pieces)} pieces", "their lengths' sum")
         self.closed = closed
 
     def evaluate(self, s: float) -> Eval:
         """R_p, T_p, kN_p at arc length ``s`` (see :meth:`Path.evaluate`)."""
-        s = wrap_closed(s, self.length) if self.closed else clamp_open(s, self.length)
+        s = wrap_closed(s, self.length) if self.closed else check_open(s, self.length)
         i = min(bisect.bisect_right(self._starts, s) - 1, len(self.pieces) - 1)
         return self.pieces[i].evaluate(s - self._starts[i])

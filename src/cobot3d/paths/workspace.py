@@ -6,25 +6,66 @@ import math
 
 import numpy as np
 
-from cobot3d.errors import Cobot3dError, InputError
+from cobot3d.errors import Cobot3dError
 from cobot3d.kinematics.joint import check_theta, inverse_kinematics, limit_excess
 from cobot3d.params import RobotParams
-from cobot3d.paths.base import Path, PathError
+from cobot3d.paths.base import (
+    MAX_LENGTH_M,
+    MAX_SAMPLES,
+    SAMPLE_STEP_M,
+    Path,
+    PathError,
+    check_samples,
+    eval_columns,
+    length_text,
+)
 
 __all__ = ["SINGULAR_SETS", "check_in_workspace", "singular_distances"]
 
 #: the singular sets of the arm that :func:`singular_distances` measures
 SINGULAR_SETS = ("full_stretch", "inner_shell", "x_axis")
 
+#: samples checked as one batch (a failing batch is re-checked point by point)
+_CHUNK = 4096
+
+
+def _intervals(path: Path) -> int:
+    """Sample intervals every <= SAMPLE_STEP_M (at least 32); PathError for a path longer
+    than MAX_LENGTH_M or of no finite length (a Path subclass that does not check it)."""
+    length = path.length
+    if not 0.0 <= length <= MAX_LENGTH_M:  # False for NaN
+        raise PathError(
+            f"the path is {length_text(length)} (length = {length!r}): a path may be at "
+            f"most {MAX_LENGTH_M:g} m long (sampled every {SAMPLE_STEP_M * 1e3:g} mm)"
+        )
+    return max(32, math.ceil(length / SAMPLE_STEP_M))
+
 
 def check_in_workspace(path: Path, params: RobotParams, margin: float = 1e-3) -> None:
     """Raise :class:`PathError` naming the first arc length where ``path`` leaves the
     workspace, crosses y = z = 0, the elbow boundary or cos θ2 = 0 (within ``margin``:
     metres for the X axis, |cos| for the others), or leaves the joint limits.
-    Samples every ≤ 1 mm."""
-    n = max(32, math.ceil(path.length / 0.001))
+    Samples every ≤ 1 mm (:data:`~cobot3d.paths.base.SAMPLE_STEP_M`); PathError for a
+    path longer than :data:`~cobot3d.paths.base.MAX_LENGTH_M`.
+
+    The samples are checked in batches; a batch with a bad sample is checked again point
+    by point, so the message names the first bad sample as a point-by-point check would."""
+    n = _intervals(path)
     s = np.linspace(0.0, path.length, n + 1)
-    R = np.array([path.evaluate(float(v))[:3] for v in s])
+    for lo in range(0, n + 1, _CHUNK):
+        R = eval_columns(path, s[lo : lo + _CHUNK], 3)
+        try:
+            th = inverse_kinematics(params.L1, params.L2, R)
+            check_theta(params.L1, params.L2, th, tol=margin, sphere=True)
+            if float(np.max(limit_excess(params.joint_limits, th))) <= 0.0:
+                continue
+        except Cobot3dError:
+            pass
+        _check_points(params, margin, s[lo : lo + _CHUNK], R)
+
+
+def _check_points(params: RobotParams, margin: float, s: np.ndarray, R: np.ndarray) -> None:
+    """:func:`check_in_workspace` for the samples (s, R), one at a time."""
     for i, point in enumerate(R):
         try:
             th = inverse_kinematics(params.L1, params.L2, point)
@@ -61,14 +102,15 @@ def singular_distances(
     The distance to a sphere of radius a is ||R| − a|; to the X axis √(y² + z²). A sample
     grid finds the minimum to within ~½ spacing of arc length (the distances are
     1-Lipschitz in arc length, so to within 0.5 mm at the default spacing).
-    InputError if ``n`` is not an integer >= 1.
+    InputError if ``n`` is not an integer in [1, MAX_SAMPLES − 1]; PathError for a path
+    longer than :data:`~cobot3d.paths.base.MAX_LENGTH_M`.
     """
     if n is None:
-        n = max(32, math.ceil(path.length / 0.001))
-    elif isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise InputError(f"n = {n!r}: must be an integer >= 1 (sample intervals)", "n", n)
+        n = _intervals(path)
+    else:
+        n = check_samples(n, "n", MAX_SAMPLES - 1, "sample intervals")
     s = np.linspace(0.0, path.length, n + 1)
-    R = np.array([path.evaluate(float(v))[:3] for v in s])
+    R = eval_columns(path, s, 3)
     r = np.sqrt(np.einsum("ij,ij->i", R, R))
     L1, L2 = params.L1, params.L2
     dist = {

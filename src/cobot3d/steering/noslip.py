@@ -22,12 +22,13 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from cobot3d.errors import InputError, LockedError
+from cobot3d.errors import InputError, LockedError, check_real
 from cobot3d.kinematics.joint import _as3
 from cobot3d.params import THESIS_CVT, RobotParams
 
 __all__ = [
     "LOCK_TOL",
+    "MAX_ANGLE_RAD",
     "allowed_axis",
     "axis_check_index",
     "axis_vectors",
@@ -196,6 +197,20 @@ def steering_for_axis(
 
 
 _MAX_NEWTON_STEP = 0.3
+#: step halvings of :func:`project_consistent` before it stops at the rounding floor
+_MAX_HALVINGS = 40
+#: |∇δ|² < _FLAT δ²: φ is at or near a stationary point of δ off the set — δ = ±1, or
+#: a saddle such as (π/4, π/4, π/4) (δ = 1/√2), to which descent along ∇δ converges from
+#: a symmetric start, since ∇δ keeps the symmetry — and is nudged off it (asymmetrically)
+_FLAT = 1e-6
+
+#: The largest |φ_i| (rad) :func:`project_consistent` takes. A double near 10⁶ rad is
+#: rounded to 1.2e-10 rad (its ulp), so the projection reaches δ = 0 only to ~1e-10 there,
+#: and at 10¹⁶ rad adjacent doubles are 2 rad apart: the angle has no fraction left and
+#: no step can make the wheels consistent (δ(1e300, 0, 0) = −0.575 whatever is done).
+#: Steering angles are turned continuously (mod π) and stay within a few π; 10⁶ rad is
+#: ~160,000 turns. Reduce a larger angle modulo 2π first (exactly: ``math.remainder``).
+MAX_ANGLE_RAD = 1e6
 
 
 def _delta_grad(p1: float, p2: float, p3: float) -> tuple[float, float, float, float]:
@@ -226,37 +241,74 @@ def project_consistent(
 
     Cheap and allocation-free (for per-step drift removal); the result lies on the
     consistent set within ``tol`` and, from a nearby start, within O(δ²) of the nearest
-    point. Steps are capped at 0.3 rad (far from the set, where |∇δ| is small); where
-    ∇δ = 0 exactly (δ = ±1) the start is nudged by 1e-3 rad.
+    point. Steps are capped at 0.3 rad (far from the set, where |∇δ| is small) and halved
+    until |δ| falls; near a stationary point of δ off the set (δ = ±1, or a saddle such
+    as (π/4, π/4, π/4) that a symmetric start would converge to) φ is nudged by 1e-3 rad.
 
-    Raises :class:`~cobot3d.errors.InputError` naming the angle when p1, p2 or p3 is NaN
-    or infinite (checked with one addition: cheap enough for the per-step path).
+    Raises :class:`~cobot3d.errors.InputError` naming the angle when p1, p2 or p3 is NaN,
+    infinite or larger in magnitude than :data:`MAX_ANGLE_RAD` = 1e6 rad (there the
+    rounding of φ itself limits δ), :class:`~cobot3d.errors.InputTypeError` when one is
+    not a real number (complex, text). Checked with three type tests and six comparisons
+    (cheap enough for the per-step path); other real numbers (ints, numpy scalars — a
+    float32 would otherwise keep the iteration in single precision) are checked, then
+    converted to float. Every accepted input returns a consistent setting: |δ| <= ``tol``
+    or, where the rounding of φ does not allow it, within a few ulp(max |φ_i|) (tested).
     """
-    total = p1 + p2 + p3
-    if total - total != 0.0:
-        _check_finite_angles(p1, p2, p3)
+    if not (
+        type(p1) is float  # Python floats (anything else is checked, then converted)
+        and type(p2) is float
+        and type(p3) is float
+        and -MAX_ANGLE_RAD <= p1 <= MAX_ANGLE_RAD  # and finite: NaN fails these
+        and -MAX_ANGLE_RAD <= p2 <= MAX_ANGLE_RAD
+        and -MAX_ANGLE_RAD <= p3 <= MAX_ANGLE_RAD
+    ):
+        p1, p2, p3 = _checked_angles(p1, p2, p3)
+    d, g1, g2, g3 = _delta_grad(p1, p2, p3)
     for _ in range(max_iter):
-        d, g1, g2, g3 = _delta_grad(p1, p2, p3)
         if abs(d) <= tol:
             break
         gg = g1 * g1 + g2 * g2 + g3 * g3
-        if gg < 1e-24:
+        if gg < _FLAT * d * d:  # at (or converging to) a stationary point of δ ≠ 0
             p1, p2, p3 = p1 + 1e-3, p2 + 2e-3, p3 - 1.5e-3
+            d, g1, g2, g3 = _delta_grad(p1, p2, p3)
             continue
         step = d / gg
         length = abs(step) * math.sqrt(gg)
         if length > _MAX_NEWTON_STEP:  # far from the set (|∇δ| small): damp the step
             step *= _MAX_NEWTON_STEP / length
-        p1, p2, p3 = p1 - step * g1, p2 - step * g2, p3 - step * g3
+        # backtrack until |δ| falls: a capped step can jump across a saddle of δ and back
+        # forever (from (101, 101, 101): δ = 0.80, 0.73, 0.71, 0.73, ...); near the set
+        # the Newton step is taken as it is
+        for _ in range(_MAX_HALVINGS):
+            q1, q2, q3 = p1 - step * g1, p2 - step * g2, p3 - step * g3
+            dq, h1, h2, h3 = _delta_grad(q1, q2, q3)
+            if abs(dq) < abs(d):
+                break
+            step *= 0.5
+        else:  # no decrease at any step: δ is at the rounding of φ
+            break
+        p1, p2, p3, d, g1, g2, g3 = q1, q2, q3, dq, h1, h2, h3
     return p1, p2, p3
 
 
-def _check_finite_angles(p1: float, p2: float, p3: float) -> None:
+def _checked_angles(p1: float, p2: float, p3: float) -> tuple[float, float, float]:
+    """(p1, p2, p3) as floats if each is a real number with |p| <= MAX_ANGLE_RAD (an int,
+    a numpy float); else InputTypeError / InputError."""
     for name, v in (("p1", p1), ("p2", p2), ("p3", p3)):
-        if not math.isfinite(v):
+        check_real(name, v)
+        if v != v or v == math.inf or v == -math.inf:  # (an int may exceed any float)
             raise InputError(
                 f"{name} = {v!r}: a steering angle must be a finite number (rad)", name, v
             )
+        if not -MAX_ANGLE_RAD <= v <= MAX_ANGLE_RAD:
+            raise InputError(
+                f"{name} = {v!r:.40}: |{name}| must be at most {MAX_ANGLE_RAD:g} rad (the "
+                "rounding of an angle this large is too coarse for the wheels' consistency);"
+                " reduce it modulo 2π first (math.remainder(φ, 2π))",
+                name,
+                v,
+            )
+    return float(p1), float(p2), float(p3)
 
 
 def _start_on_set(q: tuple[float, float, float], cvt: F64) -> tuple[float, float, float]:
