@@ -63,9 +63,11 @@ def test_the_plant_exits_143_on_sigterm_and_130_on_sigint(tmp_path, sig, code):
             [*CLI, "plant", "--listen", "127.0.0.1:0"], stderr=f, start_new_session=True
         )
     try:
-        for _ in range(400):
-            if re.search(r"listening on udp://", Path(err).read_text()):
-                break
+        # a signal during the imports (a loaded machine) is another case: wait for the
+        # server to be up
+        t_end = time.monotonic() + 120
+        while not re.search(r"listening on udp://", Path(err).read_text()):
+            assert time.monotonic() < t_end and proc.poll() is None, err.read_text()
             time.sleep(0.05)
         proc.send_signal(sig)
         assert proc.wait(timeout=30) == code
@@ -74,3 +76,68 @@ def test_the_plant_exits_143_on_sigterm_and_130_on_sigint(tmp_path, sig, code):
             proc.kill()
             proc.wait()
     assert "Traceback" not in err.read_text()
+
+
+def _scenario_named(tmp_path, name):
+    from cobot3d.scenario import scenario_dir
+
+    text = (scenario_dir() / "line.toml").read_text(encoding="utf-8")
+    lines = [f'name = "{name}"' if ln.startswith("name =") else ln for ln in text.splitlines()]
+    f = tmp_path / "s.toml"
+    f.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return f
+
+
+@pytest.mark.parametrize("name", ["report.md", "summary.json", "Report.md"])
+def test_a_run_named_like_the_folders_own_files_is_refused_before_anything(tmp_path, name):
+    out = tmp_path / "o"
+    r = subprocess.run(
+        [*CLI, "simulate", str(_scenario_named(tmp_path, name)), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 2, r.stderr
+    assert "run name" in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("over", "words"),
+    [
+        ({"run.duration_s": 1e-300}, "shorter than one control period"),
+        ({"run.duration_s": 0.0005}, "shorter than one control period"),
+        ({"run.dt_s": 1e-300}, "run.dt_s"),
+    ],
+)
+def test_a_run_too_short_to_record_a_row_is_refused(over, words):
+    from cobot3d.errors import ConfigError
+    from cobot3d.scenario import load_scenario
+
+    with pytest.raises(ConfigError, match=words):
+        load_scenario("line", over)
+
+
+@linux
+def test_kinematics_and_log_plot_respect_a_locked_out(tmp_path):
+    """Another process holds --out's lock: both refuse (exit 2, the holder named) and
+    write nothing there."""
+    from cobot3d.cli.outputs import OutLock
+    from cobot3d.record.exports import export_log
+    from cobot3d.scenario import load_scenario
+    from cobot3d.sim import simulate
+
+    sc = load_scenario("line", {"run.duration_s": 0.2})
+    log_file = tmp_path / "log.npz"
+    export_log(simulate(sc.simulation).log, "npz", log_file)
+    out = tmp_path / "locked"
+    out.mkdir()
+    with OutLock(out):
+        for args in (
+            ["kinematics", "--out", str(out)],
+            ["log", "plot", str(log_file), "--out", str(out)],
+        ):
+            r = subprocess.run([*CLI, *args], capture_output=True, text=True, timeout=120)
+            assert r.returncode == 2, (args, r.stderr)
+            assert "another cobot3d process" in r.stderr
+    assert sorted(p.name for p in out.iterdir()) == [".cobot3d.lock"]

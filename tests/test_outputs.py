@@ -217,7 +217,8 @@ def test_interrupts_at_random_moments_never_leave_a_folder_that_lies(tmp_path):
             p.send_signal(sig)
             said, err = p.communicate(timeout=120)
         assert p.returncode in (0, 130, 143, -signal.SIGKILL), (sig, at, p.returncode, err)
-        for d in out.iterdir():
+        # a signal while the process still imports (a loaded machine): nothing written yet
+        for d in out.iterdir() if out.exists() else ():
             if d.name.startswith("."):
                 continue  # the lock, temporary files of an atomic write
             if d.is_dir() and d.name.endswith(".incomplete"):
@@ -226,9 +227,11 @@ def test_interrupts_at_random_moments_never_leave_a_folder_that_lies(tmp_path):
                 assert outputs.verify_run(d) is not None, (sig, at, d)
             else:
                 assert d.name in ("report.md", "summary.json"), d
-        assert sorted(q.name for q in tmp_path.iterdir()) == ["out"]
+        assert sorted(q.name for q in tmp_path.iterdir()) in ([], ["out"])
     # the report lists exactly the runs that are complete, and names the others when
     # the last process rebuilt it ("wrote …": not killed, not stopped while importing)
+    if not (out / "report.md").exists():  # every process stopped before writing one
+        return
     report = (out / "report.md").read_text()
     for d, _ in outputs.complete_runs(out):
         assert f"({d.name}/error.png)" in report

@@ -189,7 +189,8 @@ class _Plant(_Strict):
 
 class _Run(_Strict):
     duration_s: Pos
-    dt_s: Annotated[float, Field(gt=0, le=0.1, allow_inf_nan=False)] = 0.001
+    # 10 µs … 100 ms: a control period a computer can keep (100 kHz) up to a sluggish 10 Hz
+    dt_s: Annotated[float, Field(ge=1e-5, le=0.1, allow_inf_nan=False)] = 0.001
     # the plant steps dt_s / physics_substeps (an integer: a control period is a whole
     # number of physics steps)
     physics_substeps: Annotated[int, Field(ge=1, le=1000)] = 1
@@ -744,6 +745,13 @@ def _build(
             f"{where('start.position_mm')}: start.position_mm: {exc}", "start.position_mm"
         ) from None
     _check_start(raw, curve, where)
+    if raw.run.duration_s < raw.run.dt_s:  # not one period: nothing would be recorded
+        raise ConfigError(
+            f"{where('run.duration_s')}: run.duration_s = {raw.run.duration_s!r}: shorter "
+            f"than one control period (run.dt_s = {raw.run.dt_s!r} s): no row would be "
+            "recorded",
+            "run.duration_s",
+        )
     if require_push:
         _check_operator_starts(raw, where)
         _check_mode_starts(raw, where)

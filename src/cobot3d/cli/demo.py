@@ -15,7 +15,7 @@ import numpy as np
 from rich.console import Console
 from rich.table import Table
 
-from cobot3d.cli.outputs import prepare_out
+from cobot3d.cli.outputs import OutLock, prepare_out
 from cobot3d.errors import ConfigError
 from cobot3d.robot import Robot
 
@@ -83,9 +83,10 @@ def run_demo(robot: Robot, out: Path, speed: float = 0.075, samples: int = 13) -
     ]
     report = out / "kinematics.md"
     tmp = out / ".kinematics.md.tmp"
-    try:  # atomic: a reader never sees half a report
-        tmp.write_text("\n".join(lines), encoding="utf-8")
-        tmp.replace(report)
+    try:  # atomic: a reader never sees half a report; not while another writes there
+        with OutLock(out):
+            tmp.write_text("\n".join(lines), encoding="utf-8")
+            tmp.replace(report)
     except OSError as exc:
         raise ConfigError(f"{report}: cannot write ({exc.strerror})") from None
     console.print(f"wrote {report}")

@@ -161,9 +161,12 @@ def plot(
         from cobot3d.viz.figures import log_figures  # type: ignore[attr-defined,unused-ignore]
     except ImportError as exc:
         raise Cobot3dError(f"plotting logs is not available in this cobot3d ({exc})") from None
+    from cobot3d.cli.outputs import OutLock, prepare_out
+
+    prepare_out(out)  # a bad --out is one line
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        written = log_figures(log, out)
+        with OutLock(out):  # not into a folder another cobot3d process writes
+            written = log_figures(log, out)
     except OSError as exc:
         raise typer.BadParameter(f"{out}: cannot write figures there ({exc})") from None
     for name, path in written.items():

@@ -50,8 +50,20 @@ INCOMPLETE = ".incomplete"
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
 
 
+#: the names of the files an ``--out`` folder holds beside its runs (a run of that name
+#: would be a folder in their place)
+RESERVED = ("report.md", "summary.json", LOCK)
+
+
 def check_run_name(name: str) -> str:
-    """A run name is a plain folder name: letters, digits, ``._-``, no separators."""
+    """A run name is a plain folder name: letters, digits, ``._-``, no separators, not
+    one of the output folder's own files (:data:`RESERVED`)."""
+    if name.lower() in RESERVED:
+        raise ConfigError(
+            f"run name {name!r}: taken by the output folder's own {name} (the report "
+            "files beside the runs): choose another name",
+            "name",
+        )
     if not _NAME.match(name) or name.endswith(INCOMPLETE):
         raise ConfigError(
             f"run name {name!r}: must be 1-100 characters of letters, digits, '.', '_' "

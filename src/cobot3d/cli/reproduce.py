@@ -70,7 +70,8 @@ def run_scenarios(scenarios: list[Scenario], out: Path, console: Console | None 
 
     console = console or Console()
     outputs.check_out(out)
-    for sc in scenarios:  # before anything runs: a run that cannot fit is refused
+    for sc in scenarios:  # before anything runs: a bad name, a run that cannot fit
+        outputs.check_run_name(sc.name)
         extra = 2 if sc.simulation.controller == "general" else 1  # the drift run
         outputs.check_budget(
             sc.simulation.steps * extra, out, f"scenario {sc.name} (run.duration_s)"
