@@ -636,14 +636,21 @@ def serve_plant(listen: str, command_timeout_s: float = 0.05, *, realtime: bool 
         rt = apply_realtime(priority=80, lock_memory=True, timer_slack_ns=1000)
         for m in rt:
             sys.stderr.write(f"cobot3d plant realtime: {m}\n")
-    sys.stderr.write(f"cobot3d plant listening on udp://{bound[0]}:{bound[1]}\n")
-    sys.stderr.flush()
-    old_term = signal.getsignal(signal.SIGTERM)
+    # the handlers before the address is announced (a signal right after it is ours), and
+    # SIGINT's explicitly: a process started with SIGINT ignored (a shell's background
+    # job) inherits that, and Python then installs no KeyboardInterrupt handler
+    old = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)}
 
     def on_term(signum: int, frame: Any) -> None:
         raise _Terminated
 
+    def on_int(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
     signal.signal(signal.SIGTERM, on_term)
+    signal.signal(signal.SIGINT, on_int)
+    sys.stderr.write(f"cobot3d plant listening on udp://{bound[0]}:{bound[1]}\n")
+    sys.stderr.flush()
     code = 0
     try:
         server.serve_forever()
@@ -652,7 +659,8 @@ def serve_plant(listen: str, command_timeout_s: float = 0.05, *, realtime: bool 
     except _Terminated:
         code = 143
     finally:
-        signal.signal(signal.SIGTERM, old_term)
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
         server.close()
         if rt is not None:
             rt.restore()
