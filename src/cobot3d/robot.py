@@ -375,6 +375,25 @@ class Robot:
         return self._jw.copy()
 
     # -- the chain ----------------------------------------------------------------------
+    def _motion(
+        self,
+        theta: ArrayLike,
+        tangent: ArrayLike,
+        curvature: ArrayLike,
+        speed: ArrayLike,
+        check_limits: bool,
+    ) -> tuple[F64, F64, F64, F64, tuple[int, ...]]:
+        """θ, T, kN (checked, broadcast to one shape), U (checked) and that shape: the
+        inputs of :meth:`chain` and :meth:`steering_rates`."""
+        th = self._theta(theta, check_limits)
+        T = self._unit(tangent, "tangent")
+        K = _joint._as3(curvature, "curvature")
+        U = self._speed(speed)
+        shape = np.broadcast_shapes(th.shape, T.shape, K.shape, (*U.shape, 3))
+        if shape != th.shape or shape != T.shape or shape != K.shape:
+            th, T, K = (np.broadcast_to(a, shape) for a in (th, T, K))
+        return th, T, K, U, shape
+
     def chain(
         self,
         theta: ArrayLike,
@@ -393,12 +412,7 @@ class Robot:
         kernel's map, evaluated wherever the arm is); ``check_limits=True`` raises
         :class:`JointLimitError` for a θ outside them, as :meth:`forward_kinematics` does.
         """
-        th = self._theta(theta, check_limits)
-        T = self._unit(tangent, "tangent")
-        K = _joint._as3(curvature, "curvature")
-        U = self._speed(speed)
-        shape = np.broadcast_shapes(th.shape, T.shape, K.shape, (*U.shape, 3))
-        th, T, K = (np.broadcast_to(a, shape) for a in (th, T, K))
+        th, T, K, U, shape = self._motion(theta, tangent, curvature, speed, check_limits)
         o = _chain.chain_core(
             backend(len(shape)),
             self._k,
@@ -467,13 +481,7 @@ class Robot:
     ) -> F64:
         """φ̇ (..., 3) in rad/s: ``chain(...).steering_rates`` by the compact form (faster);
         ``check_limits`` as for :meth:`chain`."""
-        th = self._theta(theta, check_limits)
-        T = self._unit(tangent, "tangent")
-        K = _joint._as3(curvature, "curvature")
-        U = self._speed(speed)
-        shape = np.broadcast_shapes(th.shape, T.shape, K.shape, (*U.shape, 3))
-        if shape != th.shape or shape != T.shape or shape != K.shape:
-            th, T, K = (np.broadcast_to(a, shape) for a in (th, T, K))
+        th, T, K, U, shape = self._motion(theta, tangent, curvature, speed, check_limits)
         r = _chain.rates_core(
             backend(len(shape)),
             self._k,

@@ -254,13 +254,12 @@ class _Guided(Steering):
         return tm if c > tm else (-tm if c < -tm else c)
 
 
-def _travel_sign(v: Vec3, est: Estimate) -> float:
-    """+1 if the handle goes along +v, −1 along −v: the sense of the person's push as
-    the motion and the force show it (:func:`_push`) — not the force alone, whose part
-    along v may point against the motion (a hand holding up the arm's weight on the way
-    down) or be dwarfed by its part square to v; the handle's direction when neither is
-    seen."""
-    p = _push(est)
+def _travel_sign(v: Vec3, est: Estimate, p: Vec3 | None) -> float:
+    """+1 if the handle goes along +v, −1 along −v: the sense of the person's push ``p``
+    as the motion and the force show it (:func:`_push` of ``est``) — not the force alone,
+    whose part along v may point against the motion (a hand holding up the arm's weight
+    on the way down) or be dwarfed by its part square to v; the handle's direction when
+    neither is seen (``p`` None)."""
     tx, ty, tz = p if p is not None else est.tangent
     return 1.0 if v[0] * tx + v[1] * ty + v[2] * tz >= 0.0 else -1.0
 
@@ -337,13 +336,15 @@ class SurfaceMode(_Guided):
         s = fx * nx + fy * ny + fz * nz
         u = self.caster.turn(u, (fx - s * nx, fy - s * ny, fz - s * nz), est.speed, est.moving, dt)
         # the sense the handle travels along u: its motion's (the force's at rest)
-        sg = _travel_sign(u, est)
+        push = _push(est)
+        sg = _travel_sign(u, est, push)
         t: Vec3 = (sg * u[0], sg * u[1], sg * u[2])
         # the heading: along the surface in that sense, leaning back toward it by
         # atan(k d) as far as the push lets it (never away: _leaned), bent with the
         # surface (κ_n fed forward)
         out: Vec3 = (nx, ny, nz) if d >= 0.0 else (-nx, -ny, -nz)
-        (hx, hy, hz), b = _leaned(t, out, math.atan(abs(self._lean(d))), _push_direction(t, est))
+        p = t if push is None else push  # _push_direction(t, est), its push computed once
+        (hx, hy, hz), b = _leaned(t, out, math.atan(abs(self._lean(d))), p)
         kn = self.surface.curvature(x, y, z, t[0], t[1], t[2]) * est.speed * dt * math.cos(b)
         vx, vy, vz = hx - kn * nx, hy - kn * ny, hz - kn * nz
         n = math.sqrt(vx * vx + vy * vy + vz * vz)
@@ -408,7 +409,7 @@ class WallMode(_Guided):
             _, cmd, near, _ = _steer_to(self, state.steering, est, u, dt)
             return ModeState(state.s_p, cmd.steering, pen, NO_TRACK, 1, near, Mode.WALL, u), cmd
         normals = [(f[1], f[2], f[3]) for f in faces]
-        sg = _travel_sign(u, est)
+        sg = _travel_sign(u, est, _push(est))
         t: Vec3 = (sg * u[0], sg * u[1], sg * u[2])  # where the handle goes
         # the nearest direction that leads out through no face, blended in from the
         # margin's edge (weight 0) to the wall (weight 1)
@@ -508,7 +509,7 @@ def _push_direction(u: Vec3, est: Estimate) -> Vec3:
     motion nor the force is seen."""
     p = _push(est)
     if p is None:
-        sg = _travel_sign(u, est)
+        sg = _travel_sign(u, est, None)
         return (sg * u[0], sg * u[1], sg * u[2])
     return p
 
