@@ -88,18 +88,136 @@ def _dump(pythonpath: Path, names: tuple[str, ...], out: Path) -> dict[str, obje
     return result
 
 
-@pytest.mark.skipif(
-    shutil.which("cc") is None and shutil.which("gcc") is None, reason="no C compiler"
+needs_compiler = pytest.mark.skipif(
+    (shutil.which("cc") is None and shutil.which("gcc") is None)
+    or importlib.util.find_spec("mypyc") is None,
+    reason="no C compiler or mypyc not installed",
 )
-@pytest.mark.skipif(importlib.util.find_spec("mypyc") is None, reason="mypyc not installed")
-def test_the_compiled_cycle_logs_equal_the_pure_ones(tmp_path: Path) -> None:
-    copy = tmp_path / "src"
+
+
+@pytest.fixture(scope="module")
+def compiled_src(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The sources built with mypyc into a temporary copy (once for this module)."""
+    root = tmp_path_factory.mktemp("compiled")
+    copy = root / "src"
     shutil.copytree(
         ROOT / "src", copy, ignore=shutil.ignore_patterns("__pycache__", "*.so", "_compiled.json")
     )
-    shutil.copy(ROOT / "pyproject.toml", tmp_path / "pyproject.toml")
+    shutil.copy(ROOT / "pyproject.toml", root / "pyproject.toml")
     built = _build.build(copy)
     assert len(built) == len(_build.MODULES) + 1  # the modules and their shared library
+    return copy
+
+
+# Weak references to compiled objects, then the objects dropped: mypyc before 2.5 left
+# the references dangling in the deallocator of a compiled class with a Python base
+# (paths.shapes' classes derive from paths.base.Path, an ABC): the next garbage
+# collection walked a freed weakref and the interpreter died with SIGSEGV — hypothesis,
+# which keeps weak references to drawn objects, crashed the suite (mypyc#1102).
+_WEAKREFS = """
+import gc, inspect, importlib, weakref
+from cobot3d import _build
+from cobot3d.paths.curves import Polyline
+from cobot3d.paths.shapes import Arc, Circle, CompositePath, Helix, Line
+c = (0.3, 0.0, 0.1)
+make = {
+    Line: lambda: Line(c, (0.3, 0.1, 0.1)),
+    Arc: lambda: Arc(c, 0.05, (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), 2.0),
+    Circle: lambda: Circle(c, 0.05),
+    Helix: lambda: Helix(c, 0.05, 0.02, 1.5),
+    CompositePath: lambda: CompositePath([Line(c, (0.3, 0.1, 0.1))]),
+    Polyline: lambda: Polyline([c, (0.3, 0.1, 0.1), (0.35, 0.1, 0.1)], 0.01),
+}
+# every compiled class whose objects can be weakly referenced is exercised here
+for m in _build.MODULES:
+    mod = importlib.import_module(m[:-3].replace("/", "."))
+    assert not mod.__file__.endswith(".py"), m
+    for cls in vars(mod).values():
+        if (
+            inspect.isclass(cls)
+            and cls.__module__ == mod.__name__
+            and cls.__weakrefoffset__
+            and not getattr(cls, "_is_protocol", False)
+        ):
+            assert cls in make, f"{cls.__qualname__}: weakly referenceable, not tested"
+fired = []
+for cls, new in make.items():
+    cache = weakref.WeakValueDictionary()
+    refs = []
+    for i in range(200):
+        obj = new()
+        refs.append(weakref.ref(obj, fired.append))
+        cache[i] = obj
+        del obj
+    gc.collect()
+    assert len(cache) == 0, cls
+    assert all(r() is None for r in refs), cls
+    gc.collect()
+assert len(fired) == 200 * len(make), len(fired)
+print("ok")
+"""
+
+
+# isinstance against the compiled path classes, the cross-class questions first: mypyc
+# makes its classes without ABCMeta.__new__, so compiled subclasses of an ABC share the
+# base's isinstance cache — isinstance(circle, Helix) (False) made isinstance(circle, Path)
+# False as well, and every generated case of the robustness harness failed. paths.base.Path
+# is therefore a plain class; no compiled class may be an ABC without its own cache.
+_ISINSTANCE = (
+    _WEAKREFS.split("fired = []")[0]
+    + """
+import abc
+from cobot3d.paths.base import Path
+from cobot3d.paths.curves import Spline
+for m in _build.MODULES:
+    mod = importlib.import_module(m[:-3].replace("/", "."))
+    for cls in vars(mod).values():
+        if (
+            inspect.isclass(cls)
+            and cls.__module__ == mod.__name__
+            and not getattr(cls, "_is_protocol", False)  # (typing's; never isinstance'd)
+        ):
+            assert not isinstance(cls, abc.ABCMeta) or "_abc_impl" in vars(cls), cls
+make[Spline] = lambda: Spline([c, (0.3, 0.1, 0.1), (0.35, 0.1, 0.12)])
+objs = [new() for new in make.values()]
+classes = list(make) + [Path]
+wrong = []
+for order in (classes[::-1], classes):
+    for cls in order:
+        for obj in objs:
+            if isinstance(obj, cls) != (cls in type(obj).__mro__):
+                wrong.append((type(obj).__name__, cls.__name__))
+assert not wrong, wrong
+print("ok")
+"""
+)
+
+
+def _run_compiled(snippet: str, src: Path) -> None:
+    run = subprocess.run(
+        [sys.executable, "-c", snippet],
+        env={"PYTHONPATH": str(src), "PATH": "/usr/bin:/bin"},
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0 and run.stdout.strip() == "ok", (run.returncode, run.stderr)
+
+
+@needs_compiler
+def test_weak_references_to_compiled_objects_are_cleared(compiled_src: Path) -> None:
+    _run_compiled(_WEAKREFS, compiled_src)
+
+
+@needs_compiler
+def test_isinstance_against_compiled_path_classes_does_not_depend_on_the_order(
+    compiled_src: Path,
+) -> None:
+    _run_compiled(_ISINSTANCE, compiled_src)
+
+
+@needs_compiler
+def test_the_compiled_cycle_logs_equal_the_pure_ones(compiled_src: Path, tmp_path: Path) -> None:
+    copy = compiled_src
     pure_src = tmp_path / "pure"
     shutil.copytree(
         ROOT / "src",

@@ -28,7 +28,7 @@ path type refuses a longer (or non-finite) length when it is built, with a
 from __future__ import annotations
 
 import math
-from abc import ABC, abstractmethod
+from abc import abstractmethod
 from collections.abc import Iterable
 from typing import Final, NoReturn
 
@@ -58,8 +58,15 @@ class PathError(Cobot3dError, ValueError):
     A :class:`~cobot3d.errors.Cobot3dError` and a :class:`ValueError`."""
 
 
-class Path(ABC):
-    """An arc-length parametrised curve in {B} (metres)."""
+class Path:
+    """An arc-length parametrised curve in {B} (metres).
+
+    A plain base class, not an :class:`abc.ABC`: the compiled build's path classes
+    (mypyc, docs/speed.md) are made without ``ABCMeta.__new__`` and would all share this
+    class's isinstance cache — ``isinstance(circle, Helix)`` (False) then made
+    ``isinstance(circle, Path)`` False too. ``evaluate`` stays marked abstract for the
+    type checker; called on a subclass that does not define it, it raises
+    NotImplementedError."""
 
     #: total arc length (m); for a closed path, its period
     length: float
@@ -73,6 +80,7 @@ class Path(ABC):
         On an open path ``s`` must lie in [0, length] (within :data:`S_TOL`, which is taken
         as the end): :class:`~cobot3d.errors.InputError` otherwise; a closed path takes any
         finite ``s``. :meth:`wrap` first to clamp a parameter that may step past an end."""
+        raise NotImplementedError(f"{type(self).__name__}.evaluate: a Path must define it")
 
     def wrap(self, s: float) -> float:
         """``s`` reduced to [0, length) on a closed path, clamped to [0, length] on an open
