@@ -1,5 +1,6 @@
 import hashlib
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -41,9 +42,38 @@ def pytest_configure(config: pytest.Config) -> None:
         config.option.hypothesis_seed = str(_code_seed())
 
 
-def pytest_report_header(config: pytest.Config) -> str:
+def _build_in_force() -> tuple[int, str]:
+    """How many of the compiled build's modules the imported cobot3d uses, and where."""
+    from cobot3d import _build
+
+    compiled, _ = _build.status()
+    return len(compiled), str(_build.SRC)
+
+
+def pytest_report_header(config: pytest.Config) -> list[str]:
     seed = config.getoption("hypothesis_seed", None)
-    return f"hypothesis seed: {seed} (from the code; replay with --hypothesis-seed={seed})"
+    n, src = _build_in_force()
+    build = f"compiled ({n} modules) in {src}" if n else f"pure Python in {src}"
+    return [
+        f"hypothesis seed: {seed} (from the code; replay with --hypothesis-seed={seed})",
+        f"cobot3d under test: {build}",
+    ]
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_sessionstart(session: pytest.Session) -> None:
+    # `make test-compiled` sets COBOT3D_TEST_BUILD=compiled: the suite must then really
+    # run against the whole compiled build, not silently against pure Python
+    if os.environ.get("COBOT3D_TEST_BUILD") == "compiled":
+        from cobot3d import _build
+
+        n, src = _build_in_force()
+        if n != len(_build.MODULES):
+            pytest.exit(
+                f"COBOT3D_TEST_BUILD=compiled, but {n} of {len(_build.MODULES)} modules "
+                f"are compiled in {src}",
+                returncode=4,
+            )
 
 
 REFERENCE = Path(__file__).resolve().parents[1] / "tests" / "data" / "reference-vectors.json"

@@ -8,7 +8,14 @@ from collections.abc import Callable
 import numpy as np
 from hypothesis import strategies as st
 
+from cobot3d import _build
+
 L1, L2, RHO = 0.4, 0.25, 1.0
+
+#: The suite runs against the compiled build (``make test-compiled``, docs/speed.md). There
+#: mypyc checks an argument's annotated type before the function body: a float for an
+#: ``int`` field is its TypeError, not cobot3d's ValueError naming the field.
+COMPILED = bool(_build.status()[0])
 
 
 def central_jacobian(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, h: float) -> np.ndarray:
@@ -102,3 +109,50 @@ def solve_theta(r: np.ndarray, theta0: np.ndarray) -> np.ndarray:
 def d5(values: np.ndarray, h: float) -> np.ndarray:
     """5-point central derivative at the centre of 5 samples spaced h (axis 0)."""
     return (values[0] - 8 * values[1] + 8 * values[3] - values[4]) / (12 * h)
+
+
+def _source_docstrings(module: str) -> dict[str, str]:
+    """The docstrings of a module's source ("" for the module's, "f", "C", "C.m")."""
+    import ast
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.find_spec(module)
+    assert spec is not None and spec.origin is not None, module
+    origin = Path(spec.origin)
+    source = origin if origin.suffix == ".py" else origin.with_name(module.rsplit(".")[-1] + ".py")
+    tree = ast.parse(source.read_text(encoding="utf-8"))
+    out = {"": ast.get_docstring(tree) or ""}
+    for node in tree.body:
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+            out[node.name] = ast.get_docstring(node) or ""
+        if isinstance(node, ast.ClassDef):
+            for sub in node.body:
+                if isinstance(sub, ast.FunctionDef | ast.AsyncFunctionDef):
+                    out[f"{node.name}.{sub.name}"] = ast.get_docstring(sub) or ""
+    return out
+
+
+def docstring(obj: object) -> str:
+    """``obj.__doc__`` — or, for a module, class or function of the compiled build (mypyc
+    drops module docstrings and a native class's), the docstring in its source."""
+    import inspect
+
+    doc = getattr(obj, "__doc__", None) or ""
+    if doc or not COMPILED:
+        return doc
+    if inspect.ismodule(obj):
+        return _source_docstrings(obj.__name__)[""]
+    module, qual = getattr(obj, "__module__", None), getattr(obj, "__qualname__", None)
+    if module is None or qual is None:
+        return ""
+    return _source_docstrings(module).get(qual, "")
+
+
+def member_docstring(cls: type, name: str) -> str:
+    """The docstring of ``cls``'s own member ``name`` (a method or property), from the
+    source for a compiled class (see :func:`docstring`)."""
+    doc = getattr(vars(cls)[name], "__doc__", None) or ""
+    if doc or not COMPILED:
+        return doc
+    return _source_docstrings(cls.__module__).get(f"{cls.__qualname__}.{name}", "")

@@ -8,6 +8,8 @@ import sys
 
 import pytest
 
+from helpers import docstring
+
 ROOMS = {  # module -> packages it must not pull in
     "cobot3d": ["numpy", "matplotlib", "pydantic", "typer", "cobot3d.robot", "mujoco"],
     "cobot3d.params": ["numpy", "cobot3d.kinematics", "pydantic"],
@@ -130,11 +132,11 @@ PUBLIC = [
 @pytest.mark.parametrize("module", PUBLIC)
 def test_every_public_name_exists_and_is_documented(module):
     mod = importlib.import_module(module)
-    assert mod.__doc__, f"{module} has no docstring"
+    assert docstring(mod), f"{module} has no docstring"
     for name in mod.__all__:
         obj = getattr(mod, name)
         if inspect.isfunction(obj) or inspect.isclass(obj):
-            assert obj.__doc__, f"{module}.{name} has no docstring"
+            assert docstring(obj), f"{module}.{name} has no docstring"
         if inspect.isclass(obj):
             for meth_name, meth in vars(obj).items():
                 if inspect.isfunction(meth) and not meth_name.startswith("_"):

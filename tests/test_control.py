@@ -307,7 +307,7 @@ def test_controller_uses_measured_state():
     T_c = np.array([0.0, 1.0, 0.0]) + np.array([-10.0, 0, 0]) * 0.05 * 0.001
     expected = ROBOT.steering_for_tangent(theta, T_c / np.linalg.norm(T_c), previous=phi)
     np.testing.assert_allclose(cmd.steering, expected, atol=1e-12)
-    with pytest.raises(ValueError, match=r"dt = 0: the control period must be > 0"):
+    with pytest.raises(ValueError, match=r"dt = 0(\.0)?: the control period must be > 0"):
         TangentController(ROBOT, path, TANGENT, 0)
 
 

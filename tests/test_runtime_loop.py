@@ -27,6 +27,7 @@ from cobot3d.runtime import (
     measure_loop,
 )
 from cobot3d.runtime import rt as rt_module
+from helpers import docstring, member_docstring
 
 P = 1e-3
 
@@ -338,17 +339,19 @@ MODULES = [
 @pytest.mark.parametrize("module", MODULES)
 def test_every_public_runtime_name_is_documented(module):
     mod = importlib.import_module(module)
-    assert mod.__doc__
+    assert docstring(mod)
     for name in mod.__all__:
         obj = getattr(mod, name)
         if inspect.isfunction(obj) or inspect.isclass(obj):
-            assert obj.__doc__, f"{module}.{name} has no docstring"
+            assert docstring(obj), f"{module}.{name} has no docstring"
         if inspect.isclass(obj):
             for meth_name, meth in vars(obj).items():
                 if not meth_name.startswith("_") and (
                     inspect.isfunction(meth) or isinstance(meth, property)
                 ):
-                    assert meth.__doc__, f"{module}.{name}.{meth_name} has no docstring"
+                    assert member_docstring(obj, meth_name), (
+                        f"{module}.{name}.{meth_name} has no docstring"
+                    )
 
 
 def test_runtime_imports_no_numpy_and_no_later_room():

@@ -53,7 +53,7 @@ def test_encoder_resolution_and_safe_commands():
         2.0,
         3.0,
     )
-    with pytest.raises(ValueError, match=r"rate_max = 0: must be finite and > 0"):
+    with pytest.raises(ValueError, match=r"rate_max = 0(\.0)?: must be finite and > 0"):
         SteeringMotors(rate_max=0)
 
 

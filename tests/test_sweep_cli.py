@@ -73,7 +73,11 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path):
 
 
 def test_sigterm_keeps_the_finished_chunks_exits_143_and_the_rerun_completes(tmp_path):
-    (tmp_path / "tiny.toml").write_text(SPEC, encoding="utf-8")
+    # runs long enough (12 s simulated, ≳ 0.2 s each even compiled) that the SIGTERM sent
+    # as the first chunk appears lands before the eighth run is done
+    spec = SPEC.replace("run.duration_s = 1.5", "run.duration_s = 12.0")
+    assert spec != SPEC
+    (tmp_path / "tiny.toml").write_text(spec, encoding="utf-8")
     p = subprocess.Popen(
         [sys.executable, "-m", "cobot3d", "sweep", "tiny.toml", "--out", "o", "--workers", "0"],
         cwd=tmp_path,

@@ -56,6 +56,10 @@ _PI: Final = math.pi
 _INV_PI: Final = 1.0 / math.pi
 
 ChainConstants = tuple[float, ...]
+#: The constants as the generic (backend ``m``) functions take them: floats, or one array
+#: per constant across a batch of robots (sweep.batch) — typed loosely so that the compiled
+#: build (mypyc) does not unbox them as floats.
+_AnyConstants = tuple[Any, ...]
 
 
 def constants(params: RobotParams) -> ChainConstants:
@@ -69,7 +73,7 @@ def constants(params: RobotParams) -> ChainConstants:
 
 
 def _first_order(
-    m: Any, k: ChainConstants, t1: Any, t2: Any, t3: Any, Tx: Any, Ty: Any, Tz: Any
+    m: Any, k: _AnyConstants, t1: Any, t2: Any, t3: Any, Tx: Any, Ty: Any, Tz: Any
 ) -> tuple[Any, ...]:
     """θ′ = J_J T (4.7) and Ω = J_B θ′ (4.19), with the trig terms the second order reuses.
 
@@ -97,7 +101,7 @@ def _first_order(
 
 def _joint_and_sphere(
     m: Any,
-    k: ChainConstants,
+    k: _AnyConstants,
     t1: Any,
     t2: Any,
     t3: Any,
@@ -134,7 +138,7 @@ def _joint_and_sphere(
 
 def steering_core(
     m: Any,
-    k: ChainConstants,
+    k: _AnyConstants,
     t1: Any,
     t2: Any,
     t3: Any,
@@ -250,7 +254,7 @@ def ik_jacobian_scalar(
 
 def rates_core(
     m: Any,
-    k: ChainConstants,
+    k: _AnyConstants,
     t1: Any,
     t2: Any,
     t3: Any,
@@ -287,7 +291,7 @@ def rates_core(
 
 def chain_core(
     m: Any,
-    k: ChainConstants,
+    k: _AnyConstants,
     t1: Any,
     t2: Any,
     t3: Any,

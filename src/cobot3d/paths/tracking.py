@@ -58,7 +58,7 @@ closest point — what the metrics report whatever s_p the controller had.
 from __future__ import annotations
 
 import math
-from typing import Final, NamedTuple
+from typing import Any, Final, NamedTuple, TypeGuard
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -234,7 +234,7 @@ def _grid(path: Path) -> tuple[F64, F64, float]:
     return s, P, path.length / n
 
 
-def _is_number(value: object, integer: bool = False) -> bool:
+def _is_number(value: object, integer: bool = False) -> TypeGuard[float]:
     """A real number (an integer if ``integer``), numpy's included; not a bool."""
     kinds = (int, np.integer) if integer else (int, float, np.integer, np.floating)
     return isinstance(value, kinds) and not isinstance(value, bool)
@@ -280,12 +280,16 @@ class PathTracker:
         "reacquire_distance",
     )
 
+    # ``path`` and ``check_period`` are typed ``object``: the compiled build (mypyc) checks
+    # an argument's annotated type before the body runs, and would refuse a numpy integer
+    # for an ``int`` (or a wrong type) with its own TypeError instead of the InputError
+    # below that names the argument
     def __init__(
         self,
-        path: Path,
+        path: object,
         method: str = "safeguarded",
         reacquire_distance: float = 0.02,
-        check_period: int = 50,
+        check_period: object = 50,
         hysteresis_m: float = 0.002,
         hysteresis_rel: float = 0.1,
     ) -> None:
@@ -328,7 +332,8 @@ class PathTracker:
         self.path = path
         self.method = method
         self.reacquire_distance = float(reacquire_distance)
-        self.check_period = int(check_period)
+        period: Any = check_period  # an integer (checked above); Any: no compiled type check
+        self.check_period = int(period)
         self.hysteresis_m = float(hysteresis_m)
         self.hysteresis_rel = float(hysteresis_rel)
         self._thesis = method == "thesis"
