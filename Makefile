@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed-dev
 BENCH_STAMP := $(VENV)/.installed-bench
 OUT    ?= out
 
-.PHONY: demo test bench lint clean fast pure
+.PHONY: demo test test-compiled bench lint clean fast pure
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,17 @@ demo: $(STAMP)
 ## test: set up, then run the test suite
 test: $(STAMP)
 	$(PY) -m pytest
+
+## test-compiled: the test suite against the compiled build (`make fast`'s modules, built
+## into a copy under build/compiled; the working tree stays as it is). Needs a C compiler.
+COMPILED := build/compiled
+test-compiled: $(STAMP)
+	rm -rf $(COMPILED)
+	mkdir -p $(COMPILED)
+	cp -r src pyproject.toml $(COMPILED)/
+	find $(COMPILED) \( -name __pycache__ -o -name '*.so' -o -name _compiled.json \) -prune -exec rm -rf {} +
+	$(PY) -m cobot3d._build --target $(COMPILED)/src
+	COBOT3D_TEST_BUILD=compiled PYTHONPATH=$(CURDIR)/$(COMPILED)/src $(PY) -m pytest -p no:cacheprovider --deselect tests/test_compiled.py
 
 ## bench: benchmarks, side by side with the reference implementations (Pinocchio)
 bench: $(BENCH_STAMP)
@@ -50,4 +61,4 @@ pure: $(STAMP)
 clean:
 	find src -name '*.so' -delete
 	rm -f src/cobot3d/_compiled.json
-	rm -rf $(VENV) $(OUT) .pytest_cache .mypy_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) $(OUT) $(COMPILED) .pytest_cache .mypy_cache .ruff_cache .hypothesis
