@@ -35,7 +35,7 @@ test-compiled: $(STAMP)
 	cp -r src pyproject.toml $(COMPILED)/
 	find $(COMPILED) \( -name __pycache__ -o -name '*.so' -o -name _compiled.json \) -prune -exec rm -rf {} +
 	$(PY) -m cobot3d._build --target $(COMPILED)/src
-	COBOT3D_TEST_BUILD=compiled PYTHONPATH=$(CURDIR)/$(COMPILED)/src $(PY) -m pytest -p no:cacheprovider --deselect tests/test_compiled.py
+	COBOT3D_TEST_BUILD=compiled PYTHONPATH="$(CURDIR)/$(COMPILED)/src" $(PY) -m pytest -p no:cacheprovider
 
 ## bench: benchmarks, side by side with the reference implementations (Pinocchio)
 bench: $(BENCH_STAMP)

@@ -16,6 +16,9 @@ L1, L2, RHO = 0.4, 0.25, 1.0
 #: mypyc checks an argument's annotated type before the function body: a float for an
 #: ``int`` field is its TypeError, not cobot3d's ValueError naming the field.
 COMPILED = bool(_build.status()[0])
+#: How an error message repeats an int 0 given for a float parameter: as given in pure
+#: Python; as the float mypyc converted it to in the compiled build.
+ZERO = r"0\.0" if COMPILED else "0"
 
 
 def central_jacobian(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, h: float) -> np.ndarray:

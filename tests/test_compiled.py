@@ -28,6 +28,7 @@ from cobot3d._backend import MATH
 from cobot3d.kinematics.chain import ik_jacobian_scalar
 from cobot3d.kinematics.joint import ik_derivatives_core
 from cobot3d.scenario import builtin_scenarios
+from helpers import COMPILED
 
 ROOT = Path(__file__).resolve().parents[1]
 # every shipped scenario: the thesis runs, the people, both plants, every path and mode
@@ -90,8 +91,10 @@ def _dump(pythonpath: Path, names: tuple[str, ...], out: Path) -> dict[str, obje
 
 needs_compiler = pytest.mark.skipif(
     (shutil.which("cc") is None and shutil.which("gcc") is None)
-    or importlib.util.find_spec("mypyc") is None,
-    reason="no C compiler or mypyc not installed",
+    or importlib.util.find_spec("mypyc") is None
+    or COMPILED,
+    reason="no C compiler or mypyc not installed, or the suite already runs compiled "
+    "(make test-compiled; the pure run builds a copy and compares)",
 )
 
 
@@ -111,7 +114,7 @@ def compiled_src(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 # Weak references to compiled objects, then the objects dropped: mypyc before 2.5 left
 # the references dangling in the deallocator of a compiled class with a Python base
-# (paths.shapes' classes derive from paths.base.Path, an ABC): the next garbage
+# (paths.shapes' classes derive from paths.base.Path, then an ABC): the next garbage
 # collection walked a freed weakref and the interpreter died with SIGSEGV — hypothesis,
 # which keeps weak references to drawn objects, crashed the suite (mypyc#1102).
 _WEAKREFS = """
@@ -244,3 +247,14 @@ def test_the_compiled_cycle_logs_equal_the_pure_ones(compiled_src: Path, tmp_pat
                 assert a.shape == b.shape, (name, col)
                 # bit for bit (NaN where NaN)
                 assert np.array_equal(a.view(np.uint8), b.view(np.uint8)), (name, col)
+
+
+def test_the_build_refuses_a_mypyc_older_than_2_5(monkeypatch: pytest.MonkeyPatch) -> None:
+    """mypyc 2.4 built code that segfaults (weak references, docs/speed.md): refused
+    before anything is compiled, naming the version found."""
+    assert _build._version_tuple("2.5.0") == (2, 5) >= _build.MIN_MYPY
+    assert _build._version_tuple("2.10.1+dev.abc") == (2, 10)
+    assert _build._version_tuple("?") == (0, 0)
+    monkeypatch.setattr(_build, "_mypy_version", lambda: "2.4.1")
+    with pytest.raises(RuntimeError, match=r"mypy 2\.4\.1: the compiled build needs .* >= 2\.5"):
+        _build.build(_build.SRC)

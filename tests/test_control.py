@@ -45,6 +45,7 @@ from cobot3d.control import (
 )
 from cobot3d.record import consistency_series
 from cobot3d.sim import Simulation, SpeedProfile, SteeringMotors, simulate
+from helpers import ZERO
 from test_paths import PATHS
 
 ROBOT = Robot.prototype()
@@ -307,7 +308,7 @@ def test_controller_uses_measured_state():
     T_c = np.array([0.0, 1.0, 0.0]) + np.array([-10.0, 0, 0]) * 0.05 * 0.001
     expected = ROBOT.steering_for_tangent(theta, T_c / np.linalg.norm(T_c), previous=phi)
     np.testing.assert_allclose(cmd.steering, expected, atol=1e-12)
-    with pytest.raises(ValueError, match=r"dt = 0(\.0)?: the control period must be > 0"):
+    with pytest.raises(ValueError, match=rf"dt = {ZERO}: the control period must be > 0"):
         TangentController(ROBOT, path, TANGENT, 0)
 
 

@@ -14,8 +14,8 @@ from cobot3d.sim import simulate
 from cobot3d.sim.runner import build_law, build_robot_io
 from cobot3d.steering import consistency, sigma_min
 from cobot3d.step import ControlCycle, columns
-from cobot3d.types import EventKind, Mode, SafeState, SteeringCommand, Timing, WatchdogState
-from helpers import COMPILED
+from cobot3d.types import EventKind, Mode, SafeState, SteeringCommand, Timing
+from helpers import COMPILED, ZERO
 
 SC = load_scenario("thesis-6.3", {"run.duration_s": 1.0})
 
@@ -35,7 +35,7 @@ def test_timing_needs_an_integer_number_of_substeps():
     else:
         with pytest.raises(ValueError, match=r"physics_substeps = 2.5: must be an integer"):
             Timing(1e-3, 2.5)  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match=r"control_period = 0(\.0)?: must be in \(0, 0.1\] s"):
+    with pytest.raises(ValueError, match=rf"control_period = {ZERO}: must be in \(0, 0.1\] s"):
         Timing(0)
 
 
@@ -107,7 +107,7 @@ def test_substeps_converge_to_the_single_step_run():
 class _TripOnce:
     """A watchdog stand-in that trips at period 100."""
 
-    state = WatchdogState.ARMED
+    state = 0  # a plain int, as a duck-typed watchdog may have (WatchdogState is an IntEnum)
     reason = None
 
     def __init__(self):
@@ -116,7 +116,7 @@ class _TripOnce:
     def check(self, sample, applied, steering, streak):
         self.k += 1
         if self.k == 100:
-            self.state, self.reason = WatchdogState.TRIPPED, "test trip"
+            self.state, self.reason = 1, "test trip"
             return "test trip"
         return None
 

@@ -357,3 +357,20 @@ def test_path_messages_show_plain_numbers_not_numpy_reprs():
         Circle(C, 0.05, np.zeros(3))
     with pytest.raises(PathError, match=r"^centre = \[0\.25, 'a', 0\.4\]: must be 3 finite"):
         Circle((0.25, "a", 0.4), 0.05)  # type: ignore[arg-type]
+
+
+def test_a_path_subclass_without_evaluate_is_refused():
+    """Path is a plain class (the compiled build's isinstance cache, paths/base.py), but
+    keeps an ABC's check, at definition: a subclass without ``evaluate`` is a TypeError;
+    a subclass with it (and every shipped path) is a Path."""
+    with pytest.raises(TypeError, match=r"_NoEvaluate: a Path subclass must define evaluate"):
+
+        class _NoEvaluate(Path):
+            def __init__(self) -> None:
+                self.length, self.closed = 1.0, False
+
+    with pytest.raises(NotImplementedError, match=r"Path\.evaluate: a Path must define it"):
+        Path().evaluate(0.0)  # type: ignore[abstract]
+    huge = _Huge(2.0)
+    assert isinstance(huge, Path) and huge.length == 2.0
+    assert isinstance(Helix(C, 0.05, 0.01, 2), Path) and isinstance(Line(C, (0.3, 0.1, 0.4)), Path)

@@ -24,6 +24,7 @@ from cobot3d.sim.plant import KinematicCobot
 from cobot3d.sim.plants import DynamicPlant, KinematicPlant
 from cobot3d.steering.motion import allowed_motion, motion_constants
 from cobot3d.types import Contact, HumanInput, SteeringCommand
+from helpers import ZERO
 
 ROBOT = Robot.prototype()
 P = ROBOT.params
@@ -327,7 +328,7 @@ def test_plant_keywords_reach_the_arm():
     assert k.arm.reach.axis_margin == 0.02 and k.arm.joint_rate_max == 2.0
     d = DynamicPlant(P, motors, elbow_margin_deg=1.0, counterbalance=True, joint_rate_max=4.0)
     assert d.arm.counterbalance and d.arm.joint_rate_max == 4.0
-    with pytest.raises(ValueError, match=r"joint_rate_max = 0(\.0)?: must be > 0 rad/s"):
+    with pytest.raises(ValueError, match=rf"joint_rate_max = {ZERO}: must be > 0 rad/s"):
         KinematicPlant(P, motors, joint_rate_max=0)
     with pytest.raises(TypeError):
         KinematicPlant(P, motors, 0.01, 0.0, 2.0)  # the new keywords are keyword-only
@@ -403,7 +404,7 @@ def test_reach_clip_cuts_the_step_on_the_stop():
 
 def test_reach_validates_its_margins():
     with pytest.raises(
-        ValueError, match=r"elbow_margin_deg = 50(\.0)?: must be finite and in \[0, 45\)"
+        ValueError, match=rf"elbow_margin_deg = 50{ZERO[1:]}: must be finite and in \[0, 45\)"
     ):
         Reach(P, elbow_margin_deg=50)
     with pytest.raises(ValueError, match=r"axis_margin_m = -0.1: must be finite"):

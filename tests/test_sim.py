@@ -8,6 +8,7 @@ import pytest
 from cobot3d import Robot
 from cobot3d.sim import KinematicCobot, MotorState, SpeedProfile, SteeringMotors
 from cobot3d.sim.operator import PushWander
+from helpers import ZERO
 
 ROBOT = Robot.prototype()
 
@@ -53,7 +54,7 @@ def test_encoder_resolution_and_safe_commands():
         2.0,
         3.0,
     )
-    with pytest.raises(ValueError, match=r"rate_max = 0(\.0)?: must be finite and > 0"):
+    with pytest.raises(ValueError, match=rf"rate_max = {ZERO}: must be finite and > 0"):
         SteeringMotors(rate_max=0)
 
 

@@ -17,7 +17,9 @@ extension modules (``.gitignore``), so ``make test`` tests pure Python unless th
 built. ``--target DIR`` builds into a copy of the sources instead (the test that
 compares the compiled cycle's logs with the pure one's, tests/test_compiled.py).
 
-Needs mypy (with mypyc; the ``dev`` extra pins it), setuptools and a C compiler.
+Needs mypy ≥ :data:`MIN_MYPY` (with mypyc; the ``dev`` extra pins it: mypyc 2.4 left
+weak references to freed compiled objects dangling, a segfault — docs/speed.md),
+setuptools and a C compiler.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ import sysconfig
 import tempfile
 from pathlib import Path
 
-__all__ = ["MODULES", "build", "clean", "compiled_modules", "status"]
+__all__ = ["MIN_MYPY", "MODULES", "build", "clean", "compiled_modules", "status"]
 
 #: The modules one control period runs through (``ControlCycle`` → estimator → law →
 #: simulated robot → plant → person), compiled together (calls between them are native).
@@ -62,6 +64,8 @@ MODULES: tuple[str, ...] = (
     "cobot3d/runtime/clock.py",
     "cobot3d/runtime/loop.py",
 )
+#: the oldest mypy/mypyc the build accepts (2.4 crashed on weak references, docs/speed.md)
+MIN_MYPY: tuple[int, int] = (2, 5)
 GROUP = "cobot3d_fast"  # the shared library: <src>/cobot3d_fast__mypyc.<ext>
 MANIFEST = "cobot3d/_compiled.json"  # what was compiled from which source (sha256)
 SRC = Path(__file__).resolve().parents[1]  # the directory that holds the package
@@ -102,6 +106,13 @@ def build(src: Path = SRC, *, verbose: bool = False) -> list[Path]:
     missing = [m for m in MODULES if not (src / m).exists()]
     if missing:
         raise FileNotFoundError(f"not found under {src}: {', '.join(missing)}")
+    version = _mypy_version()
+    if _version_tuple(version) < MIN_MYPY:
+        raise RuntimeError(
+            f"mypy {version}: the compiled build needs mypy/mypyc >= "
+            f"{'.'.join(map(str, MIN_MYPY))} (older mypyc crashes on weak references to "
+            "compiled objects; `pip install -e '.[dev]'` installs the pinned one)"
+        )
     clean(src)
     root = src.parent
     config = root / "pyproject.toml"
@@ -133,6 +144,15 @@ def build(src: Path = SRC, *, verbose: bool = False) -> list[Path]:
     }
     (src / MANIFEST).write_text(json.dumps(manifest, indent=1) + "\n")
     return compiled_modules(src)
+
+
+def _version_tuple(version: str) -> tuple[int, int]:
+    """(major, minor) of a version string; (0, 0) if it does not start with them."""
+    parts = version.split(".")
+    try:
+        return int(parts[0]), int(parts[1].split("+")[0])
+    except (IndexError, ValueError):
+        return (0, 0)
 
 
 def _mypy_version() -> str:

@@ -269,7 +269,7 @@ class ControlCycle:
                 return self._link_lost(t, exc)
         truth = self.truth() if self.truth is not None else None
         self._es, est = self.estimator.step(self._es, sample, dt)
-        wd = _ARMED
+        wd: int = _ARMED  # int: a duck-typed watchdog's plain int state passes compiled
         if self.watchdog is not None:
             why = self.watchdog.check(sample, self.last_applied, est.steering, self.overrun_streak)
             if why is not None and self.safe == _NOT_SAFE:

@@ -65,8 +65,15 @@ class Path:
     (mypyc, docs/speed.md) are made without ``ABCMeta.__new__`` and would all share this
     class's isinstance cache — ``isinstance(circle, Helix)`` (False) then made
     ``isinstance(circle, Path)`` False too. ``evaluate`` stays marked abstract for the
-    type checker; called on a subclass that does not define it, it raises
-    NotImplementedError."""
+    type checker, and a subclass that does not define it is refused when it is defined
+    (TypeError)."""
+
+    def __init_subclass__(cls, **kwargs: object) -> None:
+        # an ABC's check without ABCMeta (and at definition, not at instantiation): a
+        # subclass must define evaluate. (A __new__ here breaks the compiled build.)
+        super().__init_subclass__()
+        if cls.evaluate is Path.evaluate:
+            raise TypeError(f"{cls.__qualname__}: a Path subclass must define evaluate")
 
     #: total arc length (m); for a closed path, its period
     length: float

@@ -280,13 +280,12 @@ class PathTracker:
         "reacquire_distance",
     )
 
-    # ``path`` and ``check_period`` are typed ``object``: the compiled build (mypyc) checks
-    # an argument's annotated type before the body runs, and would refuse a numpy integer
-    # for an ``int`` (or a wrong type) with its own TypeError instead of the InputError
-    # below that names the argument
+    # ``check_period`` is typed ``object``: the compiled build (mypyc) checks an ``int``
+    # argument's type before the body runs, and would refuse a numpy integer (or a float)
+    # with its own TypeError instead of the InputError below that names the argument
     def __init__(
         self,
-        path: object,
+        path: Path,
         method: str = "safeguarded",
         reacquire_distance: float = 0.02,
         check_period: object = 50,
