@@ -501,3 +501,44 @@ def test_bad_positions_and_hints_name_themselves(params):
         true_distance(HAIRPIN, [[0.25, 0.0, 0.4]], s_hint=[math.nan])
     with pytest.raises(InputError, match=r"^n = 0"):
         singular_distances(HAIRPIN, params, n=0)
+
+
+@given(data=st.data())
+@settings(max_examples=60)
+def test_skipping_a_global_check_by_the_distance_bound_changes_nothing(data):
+    """The global check is skipped when the last check's lower bound on the path's
+    distance, less how far the handle has moved since (the distance is 1-Lipschitz),
+    rules out a closer candidate. Along a random drifting walk of the handle (far and
+    near, fast and slow, across the path's arcs) the tracker gives, bit for bit, the
+    states and evaluations of a tracker whose bound is forgotten before every update (so
+    it always searches)."""
+    path = data.draw(_paths())
+    start = np.asarray(data.draw(_handles(path)), dtype=np.float64)
+    s0 = data.draw(st.floats(0.0, 1.0)) * path.length
+    steps = data.draw(st.integers(50, 400))
+    step_m = data.draw(st.sampled_from([0.0, 1e-5, 1e-4, 5e-4, 1e-3, 3e-3]))
+    seed = data.draw(st.integers(0, 2**31 - 1))
+    drift = data.draw(_unit_vectors()) * step_m  # a push across the path's arcs, and noise
+    noise = np.random.default_rng(seed).normal(0.0, 0.3 * step_m, (steps, 3))
+    walk = start + np.cumsum(drift + noise, axis=0)
+    skipping, searching = PathTracker(path), PathTracker(path)
+    a, b = skipping.start(s0), searching.start(s0)
+    for x, y, z in walk.tolist():
+        searching._gd = -math.inf
+        a, ev_a = skipping.update(a, x, y, z)
+        b, ev_b = searching.update(b, x, y, z)
+        assert (tuple(a), ev_a) == (tuple(b), ev_b)
+
+
+def test_a_handle_far_from_the_path_skips_the_repeated_global_checks():
+    """50 mm outside a circle, moving 10 µm a cycle: the first check searches; the later
+    ones (every FAR_CHECK_PERIOD cycles) are ruled out by its bound and skipped — the
+    bound's position stays the first check's."""
+    path = Circle(CENTRE, 0.1)
+    tracker = PathTracker(path)
+    st_ = tracker.start(0.0)
+    x0, y0, z0 = CENTRE[0] + 0.15, CENTRE[1], CENTRE[2]
+    for k in range(10 * FAR_CHECK_PERIOD):
+        st_, _ = tracker.update(st_, x0, y0 + 1e-5 * k, z0)
+    assert st_.error > tracker.reacquire_distance  # far: a check every FAR_CHECK_PERIOD
+    assert (tracker._gx, tracker._gy) == (x0, y0)  # only the first one searched

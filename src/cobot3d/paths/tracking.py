@@ -99,6 +99,8 @@ MAX_HALVINGS: Final = 12
 FAR_CHECK_PERIOD: Final = 4
 #: the coarse global search samples the path at most this far apart (m of arc length)
 GRID_SPACING_M: Final = 0.002
+#: rounding allowance (m) of the bound that skips a global check (PathTracker._global)
+_BOUND_SLACK_M: Final = 1e-9
 #: a step must decrease the distance strictly, except one shorter than _TINY_STEP (m),
 #: which may increase the squared distance by rounding: a relative _ACCEPT_REL plus
 #: _ACCEPT_ABS m² (a handle exactly on the path)
@@ -269,6 +271,10 @@ class PathTracker:
         "_P2",
         "_S",
         "_far",
+        "_gd",
+        "_gx",
+        "_gy",
+        "_gz",
         "_h_half",
         "_rd2",
         "_thesis",
@@ -338,6 +344,10 @@ class PathTracker:
         self._thesis = method == "thesis"
         self._rd2 = self.reacquire_distance**2
         self._far = min(FAR_CHECK_PERIOD, self.check_period)
+        # the last global check's position and its lower bound on the path's distance
+        # from there (see _global); -inf: none yet
+        self._gx = self._gy = self._gz = 0.0
+        self._gd = -math.inf
         if self._thesis:
             self._S = self._P = self._P2 = np.empty(0)
             self._h_half = 0.0
@@ -387,12 +397,22 @@ class PathTracker:
     def _global(self, e2: float, x: float, y: float, z: float) -> tuple[float, Eval, float] | None:
         """The global check: (s, Eval, e²) of a candidate closer than the current point
         (squared error ``e2``) by more than the hysteresis, or None."""
-        d2 = self._P2 - 2.0 * (self._P @ np.array((x, y, z))) + (x * x + y * y + z * z)
-        j = int(np.argmin(d2))
         e = math.sqrt(e2)
         margin = max(self.hysteresis_m, self.hysteresis_rel * e)
+        # Every point of the path was at least _gd from the last check's position, so it
+        # is at least _gd − |R − R_last| from here (the distance is 1-Lipschitz): if even
+        # that is not closer than the current point by more than the margin, this check
+        # cannot find a candidate — return what it would return, without the search
+        # (while the handle is far from the path this skips most checks).
+        dx, dy, dz = x - self._gx, y - self._gy, z - self._gz
+        if e - (self._gd - math.sqrt(dx * dx + dy * dy + dz * dz)) <= margin - _BOUND_SLACK_M:
+            return None
+        d2 = self._P2 - 2.0 * (self._P @ np.array((x, y, z))) + (x * x + y * y + z * z)
+        j = int(np.argmin(d2))
         # no point of the path is closer than the best sample minus half the spacing
-        if e - (math.sqrt(max(float(d2[j]), 0.0)) - self._h_half) <= margin:
+        lower = math.sqrt(max(float(d2[j]), 0.0)) - self._h_half
+        self._gx, self._gy, self._gz, self._gd = x, y, z, lower
+        if e - lower <= margin:
             return None
         s_g, ev_g, e2_g = _refine(self.path, float(self._S[j]), x, y, z)
         if e - math.sqrt(e2_g) > margin:
