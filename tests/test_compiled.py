@@ -112,12 +112,9 @@ def compiled_src(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return copy
 
 
-# Weak references to compiled objects, then the objects dropped: mypyc before 2.5 left
-# the references dangling in the deallocator of a compiled class with a Python base
-# (paths.shapes' classes derive from paths.base.Path, then an ABC): the next garbage
-# collection walked a freed weakref and the interpreter died with SIGSEGV — hypothesis,
-# which keeps weak references to drawn objects, crashed the suite (mypyc#1102).
-_WEAKREFS = """
+# Both snippets below start here: one object maker per compiled class whose objects can
+# be weakly referenced (every such class must have one).
+_MAKERS = """
 import gc, inspect, importlib, weakref
 from cobot3d import _build
 from cobot3d.paths.curves import Polyline
@@ -143,6 +140,16 @@ for m in _build.MODULES:
             and not getattr(cls, "_is_protocol", False)
         ):
             assert cls in make, f"{cls.__qualname__}: weakly referenceable, not tested"
+"""
+
+# Weak references to compiled objects, then the objects dropped: mypyc before 2.5 left
+# the references dangling in the deallocator of a compiled class with a Python base
+# (paths.shapes' classes derive from paths.base.Path, then an ABC): the next garbage
+# collection walked a freed weakref and the interpreter died with SIGSEGV — hypothesis,
+# which keeps weak references to drawn objects, crashed the suite (mypyc#1102).
+_WEAKREFS = (
+    _MAKERS
+    + """
 fired = []
 for cls, new in make.items():
     cache = weakref.WeakValueDictionary()
@@ -159,6 +166,7 @@ for cls, new in make.items():
 assert len(fired) == 200 * len(make), len(fired)
 print("ok")
 """
+)
 
 
 # isinstance against the compiled path classes, the cross-class questions first: mypyc
@@ -167,7 +175,7 @@ print("ok")
 # False as well, and every generated case of the robustness harness failed. paths.base.Path
 # is therefore a plain class; no compiled class may be an ABC without its own cache.
 _ISINSTANCE = (
-    _WEAKREFS.split("fired = []")[0]
+    _MAKERS
     + """
 import abc
 from cobot3d.paths.base import Path
