@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from cobot3d.errors import InputTypeError
 from cobot3d.estimation import EncoderEstimator
 from cobot3d.hw.base import lock_setting
 from cobot3d.runlog import MemoryRecorder
@@ -15,7 +16,7 @@ from cobot3d.sim.runner import build_law, build_robot_io
 from cobot3d.steering import consistency, sigma_min
 from cobot3d.step import ControlCycle, columns
 from cobot3d.types import EventKind, Mode, SafeState, SteeringCommand, Timing
-from helpers import COMPILED, ZERO
+from helpers import ZERO
 
 SC = load_scenario("thesis-6.3", {"run.duration_s": 1.0})
 
@@ -29,12 +30,11 @@ def _io(sc=SC):
 
 def test_timing_needs_an_integer_number_of_substeps():
     assert Timing(1e-3, 4).physics_step == pytest.approx(2.5e-4)
-    if COMPILED:  # mypyc checks the field's type first (tests/helpers.py)
-        with pytest.raises(TypeError, match=r"int object expected; got float"):
-            Timing(1e-3, 2.5)  # type: ignore[arg-type]
-    else:
-        with pytest.raises(ValueError, match=r"physics_substeps = 2.5: must be an integer"):
-            Timing(1e-3, 2.5)  # type: ignore[arg-type]
+    # the same error in both builds (cobot3d._args): a TypeError and a ValueError
+    with pytest.raises(InputTypeError, match=r"physics_substeps = 2.5: expected an integer"):
+        Timing(1e-3, 2.5)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"physics_substeps = 0: must be an integer in"):
+        Timing(1e-3, 0)
     with pytest.raises(ValueError, match=rf"control_period = {ZERO}: must be in \(0, 0.1\] s"):
         Timing(0)
 

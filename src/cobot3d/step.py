@@ -21,6 +21,7 @@ import time
 from collections.abc import Callable
 from typing import Any, Final
 
+from cobot3d._args import Boolean, OptReal, as_bool, as_opt_real
 from cobot3d.errors import Cobot3dError, LinkFault
 from cobot3d.safety import lock_setting
 from cobot3d.types import (
@@ -68,16 +69,16 @@ class ControlCycle:
         s_p0: float,
         tangent0: Vec3,
         truth: Callable[[], Truth] | None = None,
-        path_end: float | None = None,
+        path_end: OptReal = None,
         watchdog: Any = None,
-        stop_on_trip: bool = True,
+        stop_on_trip: Boolean = True,
         lock_time_s: float = 0.5,
     ) -> None:
         self.law, self.estimator, self.io, self.recorder = law, estimator, io, recorder
         self.truth = truth
-        self.path_end = path_end
+        self.path_end = as_opt_real("path_end", path_end)
         self.watchdog = watchdog
-        self.stop_on_trip = stop_on_trip
+        self.stop_on_trip = as_bool("stop_on_trip", stop_on_trip)
         self.safe = SafeState.NONE
         #: why the cycle asked to stop: None (still running), "path_end", or the watchdog's
         #: reason (a link fault or a tripped check)

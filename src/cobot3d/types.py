@@ -20,6 +20,8 @@ from dataclasses import dataclass
 from enum import IntEnum, IntFlag
 from typing import Any, Final, NamedTuple, Protocol
 
+from cobot3d._args import Integer, as_int
+
 __all__ = [
     "LOG_COLUMNS",
     "START_LEFT_M",
@@ -197,13 +199,15 @@ class Timing:
     """The control period and the plant's integer physics substeps (h = period / n)."""
 
     control_period: float = 1e-3
-    physics_substeps: int = 1
+    physics_substeps: Integer = 1  # a Python int once constructed
 
     def __post_init__(self) -> None:
-        p, n = self.control_period, self.physics_substeps
+        p = self.control_period
         if not (isinstance(p, float | int) and math.isfinite(p) and 0 < p <= 0.1):
             raise ValueError(f"control_period = {p!r}: must be in (0, 0.1] s")
-        if not (isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= 1000):
+        n = as_int("physics_substeps", self.physics_substeps)
+        object.__setattr__(self, "physics_substeps", n)
+        if not 1 <= n <= 1000:
             raise ValueError(
                 f"physics_substeps = {n!r}: must be an integer in [1, 1000] "
                 "(the plant step is control_period / physics_substeps)"

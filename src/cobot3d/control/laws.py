@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from functools import partial
 from typing import Final, NamedTuple
 
+from cobot3d._args import Boolean, as_bool
 from cobot3d._backend import MATH
 from cobot3d.kinematics.chain import ChainConstants, constants, rates_core, steering_scalar
 from cobot3d.kinematics.joint import ik_derivatives_core
@@ -492,7 +493,7 @@ class GeneralController(_PathFollower):
         path: Path,
         gains: Gains,
         dt: float,
-        projection: bool = True,
+        projection: Boolean = True,
         integrator: str = "ab2",
         guidance: Guidance | None = None,
         reach: Reach | None = None,
@@ -500,7 +501,7 @@ class GeneralController(_PathFollower):
         super().__init__(robot, path, gains, dt, guidance, reach)
         if integrator not in ("euler", "ab2"):
             raise ValueError(f"integrator = {integrator!r}: must be 'euler' or 'ab2'")
-        self.projection = projection
+        self.projection = as_bool("projection", projection)
         self.integrator = integrator
 
     def initial_state(self, meas: Measured, s_p: float) -> GeneralState:

@@ -53,6 +53,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Final, NamedTuple, Protocol
 
+from cobot3d._args import Boolean, OptReal, as_bool, as_opt_real
 from cobot3d.control.laws import (
     Command,
     GeneralController,
@@ -137,7 +138,9 @@ class _Caster:
 
     __slots__ = ("inv_length", "inv_mass")
 
-    def __init__(self, caster_length: float | None, apparent_mass: float | None) -> None:
+    def __init__(self, caster_length: OptReal, apparent_mass: OptReal) -> None:
+        caster_length = as_opt_real("caster_length", caster_length)
+        apparent_mass = as_opt_real("apparent_mass", apparent_mass)
         if (caster_length is None) == (apparent_mass is None):
             raise ValueError("give one of caster_length (m) and apparent_mass (kg)")
         for name, v in (("caster_length", caster_length), ("apparent_mass", apparent_mass)):
@@ -198,8 +201,8 @@ class FreeMode(Steering):
         self,
         robot: Robot,
         dt: float,
-        caster_length: float | None = 0.05,
-        apparent_mass: float | None = None,
+        caster_length: OptReal = 0.05,
+        apparent_mass: OptReal = None,
         limit_margin_deg: float = 5.0,
         reach: Reach | None = None,
     ) -> None:
@@ -229,8 +232,8 @@ class _Guided(Steering):
         G_R: float,
         reference_speed: float,
         max_approach_deg: float,
-        caster_length: float | None,
-        apparent_mass: float | None,
+        caster_length: OptReal,
+        apparent_mass: OptReal,
         limit_margin_deg: float,
         reach: Reach | None,
     ) -> None:
@@ -293,8 +296,8 @@ class SurfaceMode(_Guided):
         G_R: float,
         reference_speed: float = 0.1,
         max_approach_deg: float = 60.0,
-        caster_length: float | None = 0.05,
-        apparent_mass: float | None = None,
+        caster_length: OptReal = 0.05,
+        apparent_mass: OptReal = None,
         limit_margin_deg: float = 5.0,
         reach: Reach | None = None,
     ) -> None:
@@ -368,8 +371,8 @@ class WallMode(_Guided):
         margin: float = 0.01,
         reference_speed: float = 0.1,
         max_approach_deg: float = 60.0,
-        caster_length: float | None = 0.05,
-        apparent_mass: float | None = None,
+        caster_length: OptReal = 0.05,
+        apparent_mass: OptReal = None,
         limit_margin_deg: float = 5.0,
         reach: Reach | None = None,
     ) -> None:
@@ -617,7 +620,7 @@ class PathMode:
         return self.law.step(state, est, dt)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class ModeEntry:
     """One mode of a schedule and when it starts (the first entry starts the run).
 
@@ -631,13 +634,26 @@ class ModeEntry:
     previous path mode reached its open path's end)."""
 
     mode: Any
-    name: str = ""
-    at_s: float | None = None
-    on_guide: float | None = None
-    force_above: float | None = None
-    path_end: bool = False
+    name: str
+    at_s: float | None
+    on_guide: float | None
+    force_above: float | None
+    path_end: bool
 
-    def __post_init__(self) -> None:
+    # written out (not the dataclass's): the fields stay natively typed for the compiled
+    # build's per-period reads, while numpy's scalars are accepted (cobot3d._args)
+    def __init__(
+        self,
+        mode: Any,
+        name: str = "",
+        at_s: OptReal = None,
+        on_guide: OptReal = None,
+        force_above: OptReal = None,
+        path_end: Boolean = False,
+    ) -> None:
+        object.__setattr__(self, "mode", mode)
+        object.__setattr__(self, "name", name)
+        _normalise_triggers(self, at_s, on_guide, force_above, path_end)
         for key in ("at_s", "on_guide", "force_above"):
             v = getattr(self, key)
             if v is not None and not (math.isfinite(v) and v >= 0):
@@ -649,6 +665,20 @@ class ModeEntry:
         return sum(x is not None for x in (self.at_s, self.on_guide, self.force_above)) + bool(
             self.path_end
         )
+
+
+def _normalise_triggers(
+    entry: ModeEntry | ModeSpec,
+    at_s: object,
+    on_guide: object,
+    force_above: object,
+    path_end: object,
+) -> None:
+    """Set a schedule entry's triggers as Python floats (or None) and a Python bool
+    (cobot3d._args: numpy's scalars accepted in both builds)."""
+    for key, value in (("at_s", at_s), ("on_guide", on_guide), ("force_above", force_above)):
+        object.__setattr__(entry, key, as_opt_real(key, value))
+    object.__setattr__(entry, "path_end", as_bool("path_end", path_end))
 
 
 def _mode_label(value: int) -> str:
@@ -685,16 +715,20 @@ class ModeSwitcher:
     entries: tuple[ModeEntry, ...]
     rate_max: float
     dt: float
-    path_length: float | None = None
+    path_length: OptReal = None  # a Python float (or None) once constructed
     _request: int | None = field(default=None, init=False, repr=False)
     #: the path mode's handle has been more than START_LEFT_M along the open path (its
     #: start counts as its end only after that, as the cycle's own check: step.py)
     _left_start: bool = field(default=False, init=False, repr=False)
+    #: path_length as a Python float (natively typed for the per-period check)
+    _end: float | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         # set here as well: the compiled build's dataclass leaves an init=False field unset
         self._request = None
         self._left_start = False
+        self._end = as_opt_real("path_length", self.path_length)
+        self.path_length = self._end
         if not self.entries:
             raise ValueError("modes: at least one mode is needed")
         for i, e in enumerate(self.entries[1:], start=1):
@@ -781,7 +815,7 @@ class ModeSwitcher:
             fx, fy, fz = est.force
             return fx * fx + fy * fy + fz * fz > e.force_above * e.force_above
         if e.path_end:
-            end = self.path_length
+            end = self._end
             if end is None or s.mode != Mode.PATH:
                 return False
             if s.s_p > START_LEFT_M:
@@ -876,17 +910,21 @@ class ModeSpec:
 
     mode: str
     name: str = ""
-    at_s: float | None = None
-    on_guide: float | None = None
-    force_above: float | None = None
-    path_end: bool = False
-    caster_length: float | None = None
-    apparent_mass: float | None = None
+    # Python floats (or None) and a Python bool once constructed
+    at_s: OptReal = None
+    on_guide: OptReal = None
+    force_above: OptReal = None
+    path_end: Boolean = False
+    caster_length: OptReal = None
+    apparent_mass: OptReal = None
     surface: Surface | None = None
     region: Region | None = None
     wall_margin: float = 0.01
 
     def __post_init__(self) -> None:
+        _normalise_triggers(self, self.at_s, self.on_guide, self.force_above, self.path_end)
+        for key in ("caster_length", "apparent_mass"):
+            object.__setattr__(self, key, as_opt_real(key, getattr(self, key)))
         if self.mode not in ("path", "free", "surface", "wall", "lock"):
             raise ValueError(
                 f"mode = {self.mode!r}: must be one of 'path', 'free', 'surface', 'wall', 'lock'"

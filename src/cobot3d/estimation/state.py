@@ -27,10 +27,12 @@ truth through (θ, R, T, U), to compare the cycle with the pre-refactor simulato
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from math import cos, sin  # module-level: a compiled build calls them natively
 from typing import Final, NamedTuple
 
+from cobot3d._args import Integer, OptReal, as_int, as_opt_real
+from cobot3d.errors import InputError
 from cobot3d.estimation.encoders import TWO_PI, force_B_from_L2_trig
 from cobot3d.params import RobotParams
 from cobot3d.steering.motion import allowed_motion_from_trig, motion_constants
@@ -49,6 +51,16 @@ class EstimatorState(NamedTuple):
     tangent: Vec3  # last valid unit tangent
     t: float = math.nan  # the previous sample's timestamp (s)
     force: Vec3 | None = None  # the low-passed handle force in {B} (N; None: not yet)
+
+
+def _offsets(offsets: Sequence[Integer]) -> tuple[int, int, int]:
+    """The joint encoders' zero offsets (counts) as three Python ints."""
+    if isinstance(offsets, str | bytes) or len(offsets) != 3:
+        raise InputError(
+            f"offsets = {offsets!r:.80}: must be three integers (counts)", "offsets", offsets
+        )
+    a, b, c = (as_int(f"offsets[{i}]", v) for i, v in enumerate(offsets))
+    return (a, b, c)
 
 
 def _quanta(counts_per_rev: tuple[int, int, int]) -> Vec3:
@@ -86,9 +98,9 @@ class EncoderEstimator:
     def __init__(
         self,
         params: RobotParams,
-        offsets: tuple[int, int, int] | None = None,
+        offsets: Sequence[Integer] | None = None,
         tau_v: float = 0.005,
-        rest_speed: float | None = None,
+        rest_speed: OptReal = None,
         period: float = 1e-3,
         force_cutoff_hz: float = 0.0,
     ) -> None:
@@ -104,7 +116,7 @@ class EncoderEstimator:
         self.params = params
         self.L1, self.L2 = params.L1, params.L2
         self._jc, self._jd = se.joint_counts_per_rev, se.joint_direction
-        self._jo = se.joint_offset_counts if offsets is None else offsets
+        self._jo = se.joint_offset_counts if offsets is None else _offsets(offsets)
         self._sc, self._sd, self._so = (
             se.steering_counts_per_rev,
             se.steering_direction,
@@ -117,11 +129,12 @@ class EncoderEstimator:
         self._k = motion_constants(params)
         self.tau_v = tau_v
         self._dt_a = (period, 1.0 - math.exp(-period / tau_v))  # the filter gain at dt
-        if rest_speed is None:
-            rest_speed = max(0.002, 4.0 * self.speed_noise(period))
-        if not (math.isfinite(rest_speed) and rest_speed >= 0):
-            raise ValueError(f"rest_speed = {rest_speed!r}: must be >= 0 m/s")
-        self.rest_speed = rest_speed
+        rest = as_opt_real("rest_speed", rest_speed)
+        if rest is None:
+            rest = max(0.002, 4.0 * self.speed_noise(period))
+        if not (math.isfinite(rest) and rest >= 0):
+            raise ValueError(f"rest_speed = {rest!r}: must be >= 0 m/s")
+        self.rest_speed = rest
 
     def speed_noise(self, period: float = 1e-3) -> float:
         """Standard deviation (m/s) of V̂ per component from joint quantisation alone."""

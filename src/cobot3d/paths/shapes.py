@@ -7,6 +7,7 @@ import itertools
 import math
 from collections.abc import Sequence
 
+from cobot3d._args import Boolean, as_bool
 from cobot3d._mypyc import mypyc_attr
 from cobot3d.paths.base import (
     MAX_LENGTH_M,
@@ -215,7 +216,7 @@ class Helix(Path):
 class CompositePath(Path):
     """Pieces joined end to start (G1: tangents continuous), e.g. lines with corner arcs."""
 
-    def __init__(self, pieces: Sequence[Path], closed: bool = False) -> None:
+    def __init__(self, pieces: Sequence[Path], closed: Boolean = False) -> None:
         if not pieces:
             raise PathError("a composite path needs at least one piece")
         for a, b in itertools.pairwise(pieces):
@@ -229,7 +230,7 @@ class CompositePath(Path):
             self._starts.append(self._starts[-1] + p.length)
         self.length = self._starts[-1]
         check_length(self.length, "pieces", f"{len(self.pieces)} pieces", "their lengths' sum")
-        self.closed = closed
+        self.closed = as_bool("closed", closed)
 
     def evaluate(self, s: float) -> Eval:
         """R_p, T_p, kN_p at arc length ``s`` (see :meth:`Path.evaluate`)."""

@@ -36,6 +36,7 @@ from array import array
 from collections.abc import Callable
 from typing import Final, NamedTuple
 
+from cobot3d._args import Boolean, Integer, OptReal, as_bool, as_int, as_opt_real
 from cobot3d.runtime.clock import DEFAULT_SPIN_S, Body, Clock, MonotonicClock
 
 __all__ = [
@@ -183,18 +184,19 @@ class DeadlineLoop:
         clock: Clock,
         period: float = 1e-3,
         *,
-        samples: int = DEFAULT_SAMPLES,
-        gc_control: bool = True,
-        seed: int = 0,
+        samples: Integer = DEFAULT_SAMPLES,
+        gc_control: Boolean = True,
+        seed: Integer = 0,
     ) -> None:
         if not (isinstance(period, float | int) and math.isfinite(period) and period > 0):
             raise ValueError(f"period = {period!r}: must be a finite number of seconds > 0")
-        if not (isinstance(samples, int) and 1 <= samples <= 1 << 24):
-            raise ValueError(f"samples = {samples!r}: must be an integer in [1, 2**24]")
+        n = as_int("samples", samples)
+        if not 1 <= n <= 1 << 24:
+            raise ValueError(f"samples = {n!r}: must be an integer in [1, 2**24]")
         self._clock = clock
         self._period = float(period)
-        self._gc_control = gc_control
-        self._res = _Reservoir(samples, seed)
+        self._gc_control = as_bool("gc_control", gc_control)
+        self._res = _Reservoir(n, as_int("seed", seed, minimum=0))
         self._stats: LoopStats | None = None
         self._reset()
 
@@ -261,8 +263,8 @@ class DeadlineLoop:
     def run(
         self,
         body: Body,
-        cycles: int | None = None,
-        duration: float | None = None,
+        cycles: Integer | None = None,
+        duration: OptReal = None,
         should_stop: Callable[[], bool] | None = None,
     ) -> LoopStats:
         """Run ``body(k, t, dt_meas, lateness)`` once per period; return the statistics.
@@ -274,15 +276,15 @@ class DeadlineLoop:
         body (``KeyboardInterrupt`` included) propagates after :attr:`stats` is set and
         the garbage collector is restored.
         """
-        if cycles is not None and not (isinstance(cycles, int) and cycles >= 0):
-            raise ValueError(f"cycles = {cycles!r}: must be an integer >= 0")
-        if duration is not None and not (math.isfinite(duration) and duration >= 0):
-            raise ValueError(f"duration = {duration!r}: must be finite and >= 0 s")
+        n_cycles = None if cycles is None else as_int("cycles", cycles, minimum=0)
+        seconds = as_opt_real("duration", duration)
+        if seconds is not None and not (math.isfinite(seconds) and seconds >= 0):
+            raise ValueError(f"duration = {seconds!r}: must be finite and >= 0 s")
         self._reset()
         self._stats = None
         period = self._period
-        k_end = -1 if duration is None else math.ceil(duration / period - 1e-9)
-        max_cycles = -1 if cycles is None else cycles
+        k_end = -1 if seconds is None else math.ceil(seconds / period - 1e-9)
+        max_cycles = -1 if n_cycles is None else n_cycles
         clock = self._clock
         now, sleep_until = clock.now, clock.sleep_until
         res_add = self._res.add
@@ -396,10 +398,10 @@ def measure_loop(
     seconds: float,
     period: float = 1e-3,
     body: Body | None = None,
-    busy_core: bool = False,
+    busy_core: Boolean = False,
     *,
     spin_s: float = DEFAULT_SPIN_S,
-    priority: int | None = None,
+    priority: Integer | None = None,
 ) -> dict[str, float]:
     """Benchmark the loop on the real clock for ``seconds``: lateness (µs) and misses.
 
@@ -420,11 +422,13 @@ def measure_loop(
 
     if not (math.isfinite(seconds) and seconds > 0):
         raise ValueError(f"seconds = {seconds!r}: must be > 0")
+    busy = as_bool("busy_core", busy_core)
+    prio = None if priority is None else as_int("priority", priority)
     loop = DeadlineLoop(MonotonicClock(spin_s), period)
     proc: subprocess.Popen[str] | None = None
     report = None
     try:
-        if busy_core:
+        if busy:
             proc = subprocess.Popen(
                 [sys.executable, "-c", _BUSY, repr(float(seconds) + 1.0)],
                 stdin=subprocess.DEVNULL,
@@ -434,8 +438,8 @@ def measure_loop(
             )
             assert proc.stdout is not None
             proc.stdout.readline()  # the busy loop has started
-        if priority is not None:
-            report = apply_realtime(priority=priority)
+        if prio is not None:
+            report = apply_realtime(priority=prio)
         steal0, switches0 = _steal_s(), _involuntary_switches()
         stats = loop.run(body if body is not None else _idle, duration=seconds)
         steal, switches = _steal_s() - steal0, _involuntary_switches() - switches0
@@ -451,7 +455,7 @@ def measure_loop(
         "seconds": float(seconds),
         "period_s": float(period),
         "spin_s": float(spin_s),
-        "busy_core": float(busy_core),
+        "busy_core": float(busy),
         "realtime": float(report is not None and report.ok),
         "cycles": float(stats.cycles),
         "missed": float(stats.missed),

@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 from typing import Final, NamedTuple
 
+from cobot3d._args import Boolean, as_bool
 from cobot3d.params import RobotParams
 
 __all__ = ["MotorState", "SteeringMotors"]
@@ -50,15 +51,17 @@ class MotorState(NamedTuple):
 class SteeringMotors:
     """Three steering servos (SI). See module docstring for the model."""
 
-    ideal: bool = False
+    ideal: Boolean = False  # a Python bool once constructed
     tau: float = 0.02  # velocity lag time constant (s)
     rate_max: float = 20.0  # |φ̇| limit (rad/s)
     accel_max: float = 500.0  # |φ̈| limit (rad/s²)
     kp: float = 60.0  # position-loop gain (1/s)
     resolution: float = 2 * math.pi / 4096  # steering encoder resolution (rad)
-    wrap: bool = True  # position error modulo π (module docstring)
+    wrap: Boolean = True  # position error modulo π (module docstring)
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "ideal", as_bool("ideal", self.ideal))
+        object.__setattr__(self, "wrap", as_bool("wrap", self.wrap))
         for name in ("tau", "resolution"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
@@ -72,11 +75,11 @@ class SteeringMotors:
     def from_params(
         cls,
         params: RobotParams,
-        ideal: bool = False,
+        ideal: Boolean = False,
         tau: float = 0.02,
         kp: float = 60.0,
         *,
-        wrap: bool = True,
+        wrap: Boolean = True,
     ) -> SteeringMotors:
         """Servos with the robot's rate and acceleration limits and steering encoder
         resolution (one source of truth: ``RobotParams``); wheel 1's encoder sets the

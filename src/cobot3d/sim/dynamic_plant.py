@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from typing import Final, NamedTuple
 
+from cobot3d._args import Boolean, as_bool
 from cobot3d.dynamics.lagrange import GRAVITY, Sphere
 from cobot3d.kinematics.chain import ik_jacobian_scalar
 from cobot3d.kinematics.reach import Reach, branch_of
@@ -92,7 +93,7 @@ class DynamicCobot:
         elbow_margin_deg: float = 2.0,
         axis_margin_m: float = 0.01,
         joint_rate_max: float = 3.0,
-        counterbalance: bool = False,
+        counterbalance: Boolean = False,
     ) -> None:
         if params.mass is None:
             raise ValueError(
@@ -121,7 +122,7 @@ class DynamicCobot:
         self.reach = Reach(params, elbow_margin_deg, axis_margin_m)
         self.joint_rate_max = joint_rate_max
         self._cap = joint_rate_max if math.isfinite(joint_rate_max) else 0.0
-        self.counterbalance = bool(counterbalance)
+        self.counterbalance = as_bool("counterbalance", counterbalance)
         self._c = self._constants()
 
     def _constants(self) -> tuple[float, ...]:

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cobot3d._args import Integer, OptReal, as_int, as_opt_real
+
 __all__ = ["ForceOperator", "PushWander", "SpeedProfile"]
 
 
@@ -29,9 +31,10 @@ class SpeedProfile:
     variation: float = 0.0
     period: float = 3.0
     #: from this time (s) U turns from +U to −U (cosine over ``ramp``); None: never
-    reverse_at: float | None = None
+    reverse_at: OptReal = None  # a Python float (or None) once constructed
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "reverse_at", as_opt_real("reverse_at", self.reverse_at))
         checks = {
             "speed": self.speed > 0,
             "start": self.start >= 0,
@@ -45,9 +48,7 @@ class SpeedProfile:
                 rule = {"variation": "in [0, 1)", "speed": "> 0", "period": "> 0"}.get(name, ">= 0")
                 raise ValueError(f"{name} = {v!r}: must be finite and {rule}")
         r = self.reverse_at
-        if r is not None and not (
-            isinstance(r, float | int) and math.isfinite(r) and r >= self.start
-        ):
+        if r is not None and not (math.isfinite(r) and r >= self.start):
             raise ValueError(
                 f"reverse_at = {r!r}: must be finite and >= start = {self.start!r} s "
                 "(the person reverses a push they have begun)"
@@ -84,9 +85,10 @@ class PushWander:
 
     sigma: float = 0.0
     tau: float = 1.0
-    seed: int = 0
+    seed: Integer = 0  # a Python int >= 0 once constructed
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "seed", as_int("seed", self.seed, minimum=0))
         if not (math.isfinite(self.sigma) and self.sigma >= 0):
             raise ValueError(f"sigma = {self.sigma!r}: must be finite and >= 0")
         if not (math.isfinite(self.tau) and self.tau > 0):

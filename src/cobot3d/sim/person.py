@@ -62,6 +62,7 @@ from typing import Any, Final, Literal
 
 import numpy as np
 
+from cobot3d._args import Integer, as_int
 from cobot3d.sim.operator import PushWander, SpeedProfile
 from cobot3d.types import HumanInput, Truth, Vec3
 
@@ -111,9 +112,10 @@ class Person:
     sideways: PushWander = field(default_factory=lambda: PushWander(0.05, 0.5, 0))
     force_max: float = 60.0
     learn_time: float = 0.5
-    seed: int = 0
+    seed: Integer = 0  # a Python int >= 0 once constructed
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "seed", as_int("seed", self.seed, minimum=0))
         if self.intent not in ("guide", "goal", "waypoints"):
             raise ValueError(f"intent = {self.intent!r}: must be 'guide', 'goal' or 'waypoints'")
         if self.intent != "guide" and not self.points:
@@ -247,7 +249,7 @@ class HumanModel:
 
     def reset(self) -> None:
         """Back to the start (same seed, same person)."""
-        self._rng = np.random.default_rng([self.person.seed, self.person.sideways.seed])
+        self._rng = np.random.default_rng([int(self.person.seed), int(self.person.sideways.seed)])
         self._buf: list[float] = []
         self._i = 0
         self._side = ZERO3

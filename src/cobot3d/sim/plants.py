@@ -31,6 +31,7 @@ from __future__ import annotations
 import math
 from typing import Final, NamedTuple, Protocol
 
+from cobot3d._args import Boolean
 from cobot3d._mypyc import mypyc_attr
 from cobot3d.estimation.encoders import R_BL2
 from cobot3d.kinematics.reach import branch_of
@@ -268,7 +269,7 @@ class DynamicPlant(_PlantBase):
         elbow_margin_deg: float = 2.0,
         axis_margin_m: float = 0.01,
         joint_rate_max: float = 3.0,
-        counterbalance: bool = False,
+        counterbalance: Boolean = False,
     ) -> None:
         super().__init__(params, motors)
         self.arm = DynamicCobot(

@@ -23,6 +23,7 @@ from typing import Final
 
 import numpy as np
 
+from cobot3d._args import Integer, Vec3Like, as_int, as_vec3
 from cobot3d.types import Vec3
 
 __all__ = ["ForceSensor", "ForceSensorModel"]
@@ -34,18 +35,18 @@ _CHUNK: Final = 4096
 class ForceSensor:
     """The force sensor's imperfections (module docstring). SI units."""
 
-    bias: Vec3 = (0.0, 0.0, 0.0)
-    drift: Vec3 = (0.0, 0.0, 0.0)
+    bias: Vec3Like = (0.0, 0.0, 0.0)  # a tuple of three floats once constructed
+    drift: Vec3Like = (0.0, 0.0, 0.0)  # a tuple of three floats once constructed
     noise: float = 0.0
     saturation: float = math.inf
     rate_hz: float = 1000.0
-    seed: int = 0
+    seed: Integer = 0  # a Python int >= 0 once constructed
 
     def __post_init__(self) -> None:
-        for name in ("bias", "drift"):
-            v = getattr(self, name)
-            if len(v) != 3 or not all(math.isfinite(x) for x in v):
-                raise ValueError(f"{name} = {v!r}: must be three finite numbers (N, N/s)")
+        object.__setattr__(self, "seed", as_int("seed", self.seed, minimum=0))
+        for name, unit in (("bias", "N"), ("drift", "N/s")):
+            v = as_vec3(name, getattr(self, name), f"three finite numbers ({unit})")
+            object.__setattr__(self, name, v)
         for name, ok, rule in (
             ("noise", math.isfinite(self.noise) and self.noise >= 0, "finite and >= 0 N"),
             ("saturation", self.saturation > 0, "> 0 N"),
