@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed-dev
 BENCH_STAMP := $(VENV)/.installed-bench
 OUT    ?= out
 
-.PHONY: demo test test-compiled bench lint clean fast pure
+.PHONY: demo test test-pure test-compiled bench lint clean fast pure
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -18,27 +18,30 @@ $(BENCH_STAMP): $(STAMP)
 	$(PY) -m pip install --quiet -e '.[dev,plot,mujoco,sweep,numba,view,browser-test,bench]'
 	touch $@
 
-## demo: set up, then reproduce the thesis's runs (writes $(OUT)/report.md)
+## demo: set up (with the compiled build when a C compiler is there), then reproduce the
+## thesis's runs (writes $(OUT)/report.md)
 demo: $(STAMP)
+	$(PY) -m cobot3d._build ensure
 	$(VENV)/bin/cobot3d reproduce --all --out $(OUT)
 
-## test: set up, then run the test suite
+## test: set up (with the compiled build when a C compiler is there), then run the tests
 test: $(STAMP)
+	$(PY) -m cobot3d._build ensure
 	$(PY) -m pytest
 
-## test-compiled: the test suite against the compiled build (`make fast`'s modules, built
-## into a copy under build/compiled; the working tree stays as it is). Needs a C compiler.
-COMPILED := build/compiled
+## test-pure: the test suite against pure Python (COBOT3D_PURE=1: the compiled modules,
+## if built, are not imported)
+test-pure: $(STAMP)
+	COBOT3D_PURE=1 COBOT3D_TEST_BUILD=pure $(PY) -m pytest
+
+## test-compiled: the test suite against the compiled build, which must be there
 test-compiled: $(STAMP)
-	rm -rf $(COMPILED)
-	mkdir -p $(COMPILED)
-	cp -r src pyproject.toml $(COMPILED)/
-	find $(COMPILED) \( -name __pycache__ -o -name '*.so' -o -name _compiled.json \) -prune -exec rm -rf {} +
-	$(PY) -m cobot3d._build --target $(COMPILED)/src
-	COBOT3D_TEST_BUILD=compiled PYTHONPATH="$(CURDIR)/$(COMPILED)/src" $(PY) -m pytest -p no:cacheprovider
+	$(PY) -m cobot3d._build ensure
+	COBOT3D_TEST_BUILD=compiled $(PY) -m pytest
 
 ## bench: benchmarks, side by side with the reference implementations (Pinocchio)
 bench: $(BENCH_STAMP)
+	$(PY) -m cobot3d._build ensure
 	$(PY) benchmarks/run.py
 	$(PY) benchmarks/physics.py
 	$(PY) benchmarks/sweep.py
@@ -50,8 +53,9 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff format --check src tests benchmarks
 	$(VENV)/bin/mypy
 
-## fast: the optional compiled build — the per-period modules compiled with mypyc, in
-## place (docs/speed.md); `make pure` removes it. Needs a C compiler.
+## fast: the compiled build — the per-period modules compiled with mypyc, in place
+## (docs/speed.md; `make demo` and `make test` build it when missing or stale); `make
+## pure` removes it. Needs a C compiler.
 fast: $(STAMP)
 	$(PY) -m cobot3d._build
 
@@ -61,4 +65,4 @@ pure: $(STAMP)
 clean:
 	find src -name '*.so' -delete
 	rm -f src/cobot3d/_compiled.json
-	rm -rf $(VENV) $(OUT) $(COMPILED) .pytest_cache .mypy_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) $(OUT) build .pytest_cache .mypy_cache .ruff_cache .hypothesis

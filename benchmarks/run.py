@@ -296,11 +296,15 @@ print(json.dumps(out))
 """
 
 
-def _time_runs(pythonpath: Path, repeats: int = 3) -> dict[str, Any]:
+def _time_runs(pythonpath: Path, repeats: int = 3, *, pure: bool = False) -> dict[str, Any]:
     """Simulated s per wall s of :data:`SPEED_RUNS` (median of ``repeats``) and of the
-    numpy loop (best of 2), in a fresh process with ``pythonpath`` first."""
+    numpy loop (best of 2), in a fresh process with ``pythonpath`` first (``pure``: with
+    COBOT3D_PURE=1, so pure Python runs even where ``make test`` built in place)."""
     bench = Path(__file__).resolve().parent
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(pythonpath), str(bench)]))
+    env.pop("COBOT3D_PURE", None)
+    if pure:
+        env["COBOT3D_PURE"] = "1"
     run = subprocess.run(
         [
             sys.executable,
@@ -371,13 +375,13 @@ def simulation_benchmarks(console: Console, rounds: int = 3) -> None:
         results: dict[str, list[dict[str, Any]]] = {b: [] for b in builds}
         for _ in range(rounds):
             for build, path in builds.items():
-                results[build].append(_time_runs(path))
+                results[build].append(_time_runs(path, pure=build == "pure"))
     if compiled_src is None:
         console.print(f"[yellow]compiled build skipped: {why}[/yellow]")
     else:
         console.print(f"compiled build (mypyc, into a temporary copy): {build_s:.0f} s")
         assert all(r["compiled"] for r in results["compiled"]), "the copy did not import"
-    assert not any(r["compiled"] for r in results["pure"]), "src/ holds a compiled build"
+    assert not any(r["compiled"] for r in results["pure"]), "COBOT3D_PURE=1 ran compiled"
 
     def rt(build: str, label: str) -> list[float]:
         return [r["rt"][label] for r in results.get(build, [])]

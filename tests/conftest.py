@@ -44,16 +44,23 @@ def pytest_configure(config: pytest.Config) -> None:
 
 def _build_in_force() -> tuple[int, str]:
     """How many of the compiled build's modules the imported cobot3d uses, and where."""
+    import cobot3d
     from cobot3d import _build
 
     compiled, _ = _build.status()
-    return len(compiled), str(_build.SRC)
+    return (len(compiled) if cobot3d.BUILD == "compiled" else 0), str(_build.SRC)
 
 
 def pytest_report_header(config: pytest.Config) -> list[str]:
+    import cobot3d._select
+
     seed = config.getoption("hypothesis_seed", None)
     n, src = _build_in_force()
-    build = f"compiled ({n} modules) in {src}" if n else f"pure Python in {src}"
+    build = (
+        f"compiled ({n} modules) in {src}"
+        if n
+        else f"pure Python in {src} ({cobot3d._select.REASON})"
+    )
     return [
         f"hypothesis seed: {seed} (from the code; replay with --hypothesis-seed={seed})",
         f"cobot3d under test: {build}",
@@ -62,15 +69,17 @@ def pytest_report_header(config: pytest.Config) -> list[str]:
 
 @pytest.hookimpl(trylast=True)
 def pytest_sessionstart(session: pytest.Session) -> None:
-    # `make test-compiled` sets COBOT3D_TEST_BUILD=compiled: the suite must then really
-    # run against the whole compiled build, not silently against pure Python
-    if os.environ.get("COBOT3D_TEST_BUILD") == "compiled":
+    # COBOT3D_TEST_BUILD=compiled (.ci/run, `make test-compiled`) or =pure (`make
+    # test-pure`): the suite must then really run against that build, not silently
+    # against the other
+    want = os.environ.get("COBOT3D_TEST_BUILD")
+    if want in ("compiled", "pure"):
         from cobot3d import _build
 
         n, src = _build_in_force()
-        if n != len(_build.MODULES):
+        if (want == "compiled") != (n == len(_build.MODULES)) or (want == "pure" and n):
             pytest.exit(
-                f"COBOT3D_TEST_BUILD=compiled, but {n} of {len(_build.MODULES)} modules "
+                f"COBOT3D_TEST_BUILD={want}, but {n} of {len(_build.MODULES)} modules "
                 f"are compiled in {src}",
                 returncode=4,
             )

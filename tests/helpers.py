@@ -8,14 +8,15 @@ from collections.abc import Callable
 import numpy as np
 from hypothesis import strategies as st
 
-from cobot3d import _build
+import cobot3d
 
 L1, L2, RHO = 0.4, 0.25, 1.0
 
-#: The suite runs against the compiled build (``make test-compiled``, docs/speed.md). There
+#: The suite runs against the compiled build (``make test`` when it could build it;
+#: ``make test-pure`` runs pure Python; docs/speed.md). There
 #: mypyc checks an argument's annotated type before the function body: a float for an
 #: ``int`` field is its TypeError, not cobot3d's ValueError naming the field.
-COMPILED = bool(_build.status()[0])
+COMPILED = cobot3d.BUILD == "compiled"
 #: How an error message repeats an int 0 given for a float parameter: as given in pure
 #: Python; as the float mypyc converted it to in the compiled build.
 ZERO = r"0\.0" if COMPILED else "0"

@@ -1,8 +1,10 @@
-"""The optional compiled build (``make fast``, ``cobot3d._build``; docs/speed.md).
+"""The compiled build (``make fast``; ``make demo`` / ``make test`` build it;
+``cobot3d._build``, ``cobot3d._select``; docs/speed.md).
 
-* The tests run what is installed: pure Python on a fresh clone. If the user built,
-  the build must match the sources (an extension module does not follow edits of its
-  ``.py``: a stale build would test old code).
+* The tests run what is installed: the compiled build after ``make test`` on a machine
+  with a C compiler, pure Python under ``make test-pure``. A build must match the
+  sources: an extension module does not follow edits of its ``.py``, so a stale build is
+  never imported — pure Python runs, with a warning naming the file.
 * Built into a temporary copy of the sources (never into ``src/``), the compiled
   cycle's logs on every shipped scenario equal the pure ones bit for bit (only the
   measured compute time differs). Skipped without a C compiler or mypyc.
@@ -94,7 +96,7 @@ needs_compiler = pytest.mark.skipif(
     or importlib.util.find_spec("mypyc") is None
     or COMPILED,
     reason="no C compiler or mypyc not installed, or the suite already runs compiled "
-    "(make test-compiled; the pure run builds a copy and compares)",
+    "(make test; make test-pure builds a copy and compares)",
 )
 
 
@@ -266,3 +268,92 @@ def test_the_build_refuses_a_mypyc_older_than_2_5(monkeypatch: pytest.MonkeyPatc
     monkeypatch.setattr(_build, "_mypy_version", lambda: "2.4.1")
     with pytest.raises(RuntimeError, match=r"mypy 2\.4\.1: the compiled build needs .* >= 2\.5"):
         _build.build(_build.SRC)
+
+
+_WHICH = """
+import warnings, json
+with warnings.catch_warnings(record=True) as caught:
+    warnings.simplefilter("always")
+    import cobot3d, cobot3d.step, cobot3d.sim.plant
+print(json.dumps({
+    "build": cobot3d.BUILD,
+    "reason": cobot3d._select.REASON,
+    "files": [cobot3d.step.__file__, cobot3d.sim.plant.__file__],
+    "warnings": [(w.category.__name__, str(w.message)) for w in caught],
+}))
+"""
+
+
+def _which(src: Path, **env: str) -> dict[str, object]:
+    run = subprocess.run(
+        [sys.executable, "-c", _WHICH],
+        env={"PYTHONPATH": str(src), "PATH": "/usr/bin:/bin", **env},
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    result: dict[str, object] = json.loads(run.stdout)
+    return result
+
+
+@needs_compiler
+def test_a_stale_build_is_never_imported(compiled_src: Path, tmp_path: Path) -> None:
+    """The compiled copy runs compiled; COBOT3D_PURE=1 runs its sources; a source edited
+    after the build makes the whole package run pure Python, with a warning naming the
+    file; a source only touched (same content, newer) does not."""
+    suffix = str(sysconfig.get_config_var("EXT_SUFFIX"))
+    ok = _which(compiled_src)
+    assert ok["build"] == "compiled" and ok["warnings"] == []
+    assert all(str(f).endswith(suffix) for f in ok["files"])  # type: ignore[attr-defined]
+    forced = _which(compiled_src, COBOT3D_PURE="1")
+    assert forced["build"] == "pure" and forced["reason"] == "COBOT3D_PURE is set"
+    assert all(str(f).endswith(".py") for f in forced["files"])  # type: ignore[attr-defined]
+    assert forced["warnings"] == []
+
+    copy = tmp_path / "src"
+    shutil.copytree(compiled_src, copy)  # (copy2: the build's mtimes kept)
+    source = copy / "cobot3d" / "sim" / "plant.py"
+    text = source.read_text()
+    source.write_text(text)  # the same content, a newer file
+    assert _which(copy)["build"] == "compiled"
+    source.write_text(text + "\n# edited after the build\n")
+    stale = _which(copy)
+    assert stale["build"] == "pure"
+    assert all(str(f).endswith(".py") for f in stale["files"])  # type: ignore[attr-defined]
+    assert stale["warnings"] == [
+        [
+            "StaleBuildWarning",
+            "cobot3d: cobot3d/sim/plant.py changed after the compiled build: running pure "
+            "Python; `make fast` (python -m cobot3d._build) rebuilds, `make pure` removes "
+            "the compiled build",
+        ]
+    ]
+    assert not _build.up_to_date(copy) and _build.up_to_date(compiled_src)
+
+
+def test_ensure_skips_without_the_tools_and_builds_with_them(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``make demo`` / ``make test`` run ``ensure``: without a C compiler it says so and
+    succeeds (pure Python runs); with the tools and no build it builds; a failing build
+    is an error."""
+    monkeypatch.setattr(_build.shutil, "which", lambda name: None)
+    assert _build.missing_tools() == "no C compiler (cc or gcc) on PATH"
+    assert _build.main(["ensure", "--target", str(tmp_path)]) == 0
+    assert "compiled build skipped: no C compiler" in capsys.readouterr().out
+    monkeypatch.setattr(_build.shutil, "which", lambda name: "/usr/bin/" + name)
+    monkeypatch.setattr(_build, "_mypy_version", lambda: "2.4.1")
+    assert _build.missing_tools() == "mypy 2.4.1 is older than 2.5"
+    monkeypatch.setattr(_build, "_mypy_version", lambda: "2.5.0")
+    if importlib.util.find_spec("mypyc") is not None:
+        assert _build.missing_tools() is None
+        calls: list[Path] = []
+
+        def fail(src: Path, *, verbose: bool = False) -> list[Path]:
+            calls.append(src)
+            raise RuntimeError("the mypyc build failed (exit 1)")
+
+        monkeypatch.setattr(_build, "build", fail)
+        assert _build.main(["ensure", "--target", str(tmp_path)]) == 1
+        assert calls == [tmp_path.resolve()]
+        assert "the mypyc build failed" in capsys.readouterr().err

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
+# first: which build runs (compiled or pure Python), before any per-period module loads
+from cobot3d._select import BUILD
 from cobot3d.errors import (
     Cobot3dError,
     ConfigError,
@@ -30,6 +32,7 @@ if TYPE_CHECKING:
 __version__ = "0.1.0"
 
 __all__ = [
+    "BUILD",
     "ChainKernel",
     "ChainResult",
     "Cobot3dError",

@@ -1,4 +1,4 @@
-"""The optional compiled build: the per-period modules compiled with mypyc, in place.
+"""The compiled build: the per-period modules compiled with mypyc, in place.
 
 ``python -m cobot3d._build`` (or ``make fast``) compiles :data:`MODULES` with mypyc into
 C extension modules next to their sources in ``src/cobot3d/``. Python's import system
@@ -6,16 +6,20 @@ prefers an extension module to a ``.py`` file of the same name, so with an edita
 install the next ``import cobot3d`` uses the compiled period; nothing else changes (same
 modules, same names, same results). ``python -m cobot3d._build clean`` (``make pure``)
 removes them and everything is pure Python again; ``status`` says which is in force and
-whether a compiled module is older than its source (then rebuild or clean: an extension
-module does not follow edits of its ``.py``).
+whether a compiled module is older than its source. A build older than its sources is
+never run: ``import cobot3d`` then runs pure Python and warns (cobot3d._select).
+
+``ensure`` — what ``make demo`` and ``make test`` run — builds when the build is missing
+or stale and the tools are there (mypyc from the ``dev`` extra and a C compiler); without
+them it says so and pure Python runs (exit 0); a build that fails with the tools there
+is an error (exit 1).
 
 Why in place, and not a build hook (``hatch-mypyc``) of the wheel: an editable install's
 wheel holds only a path to ``src/``, so extension modules built into it are never
-imported; and a hook would make every ``pip install`` compile (minutes, a C compiler
-needed), where the compiled build is meant to be optional. A fresh clone has no
-extension modules (``.gitignore``), so ``make test`` tests pure Python unless the user
-built. ``--target DIR`` builds into a copy of the sources instead (the test that
-compares the compiled cycle's logs with the pure one's, tests/test_compiled.py).
+imported; and a hook would make every ``pip install`` need a C compiler. A fresh clone
+has no extension modules (``.gitignore``). ``--target DIR`` builds into a copy of the
+sources instead (the test that compares the compiled cycle's logs with the pure one's,
+tests/test_compiled.py).
 
 Needs mypy ≥ :data:`MIN_MYPY` (with mypyc; the ``dev`` extra pins it: mypyc 2.4 left
 weak references to freed compiled objects dangling, a segfault — docs/speed.md),
@@ -35,40 +39,22 @@ import sysconfig
 import tempfile
 from pathlib import Path
 
-__all__ = ["MIN_MYPY", "MODULES", "build", "clean", "compiled_modules", "status"]
+from cobot3d._select import MANIFEST, MODULES, SRC
 
-#: The modules one control period runs through (``ControlCycle`` → estimator → law →
-#: simulated robot → plant → person), compiled together (calls between them are native).
-MODULES: tuple[str, ...] = (
-    "cobot3d/types.py",
-    "cobot3d/safety.py",
-    "cobot3d/step.py",
-    "cobot3d/estimation/encoders.py",
-    "cobot3d/estimation/state.py",
-    "cobot3d/steering/motion.py",
-    "cobot3d/kinematics/chain.py",
-    "cobot3d/kinematics/reach.py",
-    "cobot3d/control/laws.py",
-    "cobot3d/control/modes.py",
-    "cobot3d/paths/shapes.py",
-    "cobot3d/paths/tracking.py",
-    "cobot3d/sim/actuators.py",
-    "cobot3d/sim/plant.py",
-    "cobot3d/sim/plants.py",
-    "cobot3d/sim/dynamic_plant.py",
-    "cobot3d/sim/human.py",
-    "cobot3d/sim/operator.py",
-    "cobot3d/sim/person.py",
-    "cobot3d/sim/sensors.py",
-    "cobot3d/hw/sim.py",
-    "cobot3d/runtime/clock.py",
-    "cobot3d/runtime/loop.py",
-)
+__all__ = [
+    "MIN_MYPY",
+    "MODULES",
+    "build",
+    "clean",
+    "compiled_modules",
+    "missing_tools",
+    "status",
+    "up_to_date",
+]
+
 #: the oldest mypy/mypyc the build accepts (2.4 crashed on weak references, docs/speed.md)
 MIN_MYPY: tuple[int, int] = (2, 5)
 GROUP = "cobot3d_fast"  # the shared library: <src>/cobot3d_fast__mypyc.<ext>
-MANIFEST = "cobot3d/_compiled.json"  # what was compiled from which source (sha256)
-SRC = Path(__file__).resolve().parents[1]  # the directory that holds the package
 
 _SETUP = """\
 import sys
@@ -184,10 +170,41 @@ def status(src: Path = SRC) -> tuple[list[str], list[str]]:
     return compiled, stale
 
 
+def missing_tools() -> str | None:
+    """Why the compiled build cannot be made here (no C compiler, no mypyc, an older
+    mypy than :data:`MIN_MYPY`), or None."""
+    if shutil.which("cc") is None and shutil.which("gcc") is None:
+        return "no C compiler (cc or gcc) on PATH"
+    import importlib.util
+
+    if importlib.util.find_spec("mypyc") is None:
+        return "mypyc is not installed (the dev extra: pip install -e '.[dev]')"
+    version = _mypy_version()
+    if _version_tuple(version) < MIN_MYPY:
+        return f"mypy {version} is older than {'.'.join(map(str, MIN_MYPY))}"
+    return None
+
+
+def up_to_date(src: Path = SRC) -> bool:
+    """Every module compiled, from today's sources, for this Python and mypy."""
+    compiled, stale = status(src)
+    if len(compiled) != len(MODULES) or stale:
+        return False
+    try:
+        manifest = json.loads((src / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return False
+    return bool(
+        manifest.get("python") == sys.version.split()[0] and manifest.get("mypy") == _mypy_version()
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``python -m cobot3d._build [build|clean|status] [--target SRC]``."""
+    """``python -m cobot3d._build [build|ensure|clean|status] [--target SRC]``."""
     ap = argparse.ArgumentParser(prog="python -m cobot3d._build", description=__doc__)
-    ap.add_argument("action", nargs="?", default="build", choices=("build", "clean", "status"))
+    ap.add_argument(
+        "action", nargs="?", default="build", choices=("build", "ensure", "clean", "status")
+    )
     ap.add_argument("--target", type=Path, default=SRC, help="the directory holding cobot3d/")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
@@ -206,6 +223,15 @@ def main(argv: list[str] | None = None) -> int:
             print("STALE (source changed since the build; rebuild or clean):", *stale)
             return 1
         return 0
+    if args.action == "ensure":
+        if up_to_date(src):
+            print(f"compiled build up to date in {src}")
+            return 0
+        why = missing_tools()
+        if why is not None:
+            print(f"compiled build skipped: {why}; pure Python runs (docs/speed.md)")
+            return 0
+        print(f"compiling the per-period modules with mypyc (about a minute) into {src}")
     try:
         built = build(src, verbose=args.verbose)
     except (RuntimeError, FileNotFoundError) as exc:
