@@ -286,20 +286,28 @@ from cobot3d.sim import simulate
 from sim_numpy import simulate_numpy
 runs, numpy_ref, repeats = json.loads(sys.argv[1])
 out = {"compiled": not cobot3d.step.__file__.endswith(".py"), "rt": {}, "numpy": {}}
-for label, name, overrides in runs:
-    sim = load_scenario(name, overrides).simulation
-    walls = [simulate(sim).wall_time for _ in range(repeats)]
-    out["rt"][label] = sim.duration / statistics.median(walls)
-    if label in numpy_ref:
-        out["numpy"][label] = 2.0 / min(simulate_numpy(sim, 2.0)[1] for _ in range(2))
+sims = {label: load_scenario(name, overrides).simulation for label, name, overrides in runs}
+walls = {label: [] for label in sims}
+loops = {label: [] for label in sims if label in numpy_ref}
+# interleaved (every run once per round), so no run is favoured by its place in the order
+for _ in range(repeats):
+    for label, sim in sims.items():
+        walls[label].append(simulate(sim).wall_time)
+        if label in loops:
+            loops[label].append(simulate_numpy(sim, 2.0)[1])
+for label, sim in sims.items():
+    out["rt"][label] = sim.duration / statistics.median(walls[label])
+    if label in loops:
+        out["numpy"][label] = 2.0 / min(loops[label])
 print(json.dumps(out))
 """
 
 
 def _time_runs(pythonpath: Path, repeats: int = 3, *, pure: bool = False) -> dict[str, Any]:
     """Simulated s per wall s of :data:`SPEED_RUNS` (median of ``repeats``) and of the
-    numpy loop (best of 2), in a fresh process with ``pythonpath`` first (``pure``: with
-    COBOT3D_PURE=1, so pure Python runs even where ``make test`` built in place)."""
+    numpy loop (best of ``repeats``), the runs interleaved, in a fresh process with
+    ``pythonpath`` first (``pure``: with COBOT3D_PURE=1, so pure Python runs even where
+    ``make test`` built in place)."""
     bench = Path(__file__).resolve().parent
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(pythonpath), str(bench)]))
     env.pop("COBOT3D_PURE", None)

@@ -6,9 +6,9 @@ place when a C compiler is there (``python -m cobot3d._build``); Python's import
 then prefers each extension module to its ``.py``. An extension module does not follow
 edits of its source, so a build older than its sources would run code that is no longer
 in the tree. This module prevents that: when any compiled module's source differs from
-what it was compiled from (its sha256 in the build's manifest, checked only for a source
-newer than its extension module), the whole package runs pure Python, with a
-:class:`StaleBuildWarning` naming the file and the command that rebuilds.
+what it was compiled from (its sha256 against the build's manifest), the whole package
+runs pure Python, with a :class:`StaleBuildWarning` naming the file and the command that
+rebuilds.
 ``COBOT3D_PURE=1`` in the environment runs pure Python whatever is built (how
 ``make test-pure`` tests both builds from one tree).
 
@@ -90,28 +90,21 @@ def _extension(src: Path, module: str) -> Path:
 
 
 def _stale(src: Path, modules: Sequence[str]) -> str | None:
-    """The first compiled module whose source is not what it was compiled from, or
-    None (also None when nothing is compiled)."""
-    manifest: dict[str, str] | None = None
-    for m in modules:
-        ext = _extension(src, m)
-        try:
-            built = ext.stat().st_mtime_ns
-        except OSError:
-            continue  # not compiled
-        source = src / m
-        if source.stat().st_mtime_ns <= built:
-            continue
-        if manifest is None:  # a newer source: compare contents (a checkout touches files)
-            import json
+    """The first compiled module whose source is not what it was compiled from (its
+    sha256 against the build's manifest; about a millisecond for all of them), or None
+    (also None when nothing is compiled)."""
+    compiled = [m for m in modules if _extension(src, m).exists()]
+    if not compiled:
+        return None
+    import hashlib
+    import json
 
-            try:
-                manifest = dict(json.loads((src / MANIFEST).read_text())["sources"])
-            except (OSError, ValueError, KeyError, TypeError):
-                return m
-        import hashlib
-
-        if manifest.get(m) != hashlib.sha256(source.read_bytes()).hexdigest():
+    try:
+        manifest = dict(json.loads((src / MANIFEST).read_text())["sources"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return compiled[0]
+    for m in compiled:
+        if manifest.get(m) != hashlib.sha256((src / m).read_bytes()).hexdigest():
             return m
     return None
 
