@@ -202,3 +202,65 @@ def test_the_joint_rate_cap_and_its_events_match_the_scalar_cycle():
         scalar = flatten(run_metrics(result.log, sc.simulation.path, sc.thesis))
         _check_run(i, sc, out, pos, guide, scalar, result.wall_time)
         assert scalar["events.JOINT_LIMIT"] == out.joint_limit_events[i]
+
+
+def test_the_steering_twin_equals_the_chains_core_bit_for_bit():
+    # the batch's steering (the chain's steering_core from the trig and arm terms the batch
+    # has already computed) gives the chain's numbers exactly, wheels that do not move too
+    from cobot3d._backend import NUMPY
+    from cobot3d.kinematics.chain import constants, steering_core
+    from cobot3d.robot import Robot
+    from cobot3d.sweep.batch import _arm, _steering, _steering_rows, _trig
+
+    params = Robot.prototype().params
+    rng = np.random.default_rng(2)
+    n = 400
+    th = rng.uniform(-1.0, 1.0, (3, n))
+    T = rng.normal(size=(3, n))
+    T /= np.linalg.norm(T, axis=0)
+    T[:, :20] = 0.0  # no motion: every wheel keeps its previous angle
+    prev = rng.uniform(-7.0, 7.0, (3, n))
+    one = constants(params)
+    per_run = tuple(np.full(n, v) if i % 2 else v for i, v in enumerate(one))  # both forms
+    for k in (one, per_run):
+        want = np.stack(steering_core(NUMPY, k, *th, *T, *prev, 1.0))
+        trig = _trig(*th)
+        got = _steering(_steering_rows(k), trig, _arm(k[0], k[1], trig), *T, prev)
+        assert got.shape == (3, n)
+        assert np.array_equal(got, want)
+        assert np.array_equal(got[:, :20], prev[:, :20])
+
+
+def test_sin_cos_computed_again_only_where_the_angle_changed_equal_computing_them_all():
+    from cobot3d.sweep.batch import _SinCos
+
+    rng = np.random.default_rng(4)
+    sc = _SinCos()
+    x = rng.uniform(-4.0, 4.0, (3, 50))
+    first = True
+    # changes in none, few or many runs; a zero's sign and a nan are changes too
+    for count in (0, 3, 10, 30, 42, 0, 2, 1):
+        x = x.copy()
+        runs = rng.choice(np.arange(8, 50), size=count, replace=False)
+        if count in (1, 2):
+            runs[-1] = 7
+        x[rng.integers(0, 3, count), runs] += rng.normal(size=count)
+        if count == 2:
+            x[0, runs[0]], x[1, 7] = np.nan, 0.0
+        if count == 1:
+            x[1, 7] = -0.0  # was 0.0
+        before = x.copy()
+        s, c = sc(x)
+        assert np.array_equal(x, before, equal_nan=True)
+        for got, want in ((s, np.sin(x)), (c, np.cos(x))):
+            assert np.array_equal(got, want, equal_nan=True)
+            assert np.array_equal(np.signbit(got), np.signbit(want))  # sin(−0) = −0
+        same = np.full(50, not first)  # the first call: nothing to compare with
+        same[runs] = False
+        assert np.array_equal(sc.same, same)
+        first = False
+    x = x + 0.5  # every angle: all computed again
+    s, c = sc(x)
+    assert np.array_equal(s, np.sin(x), equal_nan=True) and not sc.same.any()
+    s, c = sc(x.copy())  # none: the same arrays
+    assert np.array_equal(c, np.cos(x), equal_nan=True) and sc.same.all()

@@ -3,9 +3,10 @@
 Each control period is one set of numpy operations across all runs of a batch — the
 same cycle as :class:`cobot3d.step.ControlCycle` against
 :class:`cobot3d.hw.sim.SimRobotIO` (read → estimate → law → write → row), the same
-formulas in the same order on arrays of shape (runs,) instead of floats: the chain's
-``steering_core`` on the :data:`~cobot3d._backend.NUMPY` backend, the numpy twins below
-of :func:`cobot3d.steering.motion.allowed_motion`, the servos
+formulas in the same order on arrays of shape (runs,) instead of floats: the numpy twins
+below of the chain's ``steering_core`` (on the sines and cosines the period has already
+computed; each computed once, and again only in the runs whose angle changed) and of
+:func:`cobot3d.steering.motion.allowed_motion`, the servos
 (:class:`~cobot3d.sim.actuators.SteeringMotors`), the kinematic arm
 (:meth:`cobot3d.sim.plant.KinematicCobot.advance`: creep, slip, the joint-rate cap), the
 encoders and the estimator (:class:`~cobot3d.estimation.state.EncoderEstimator`), the
@@ -43,9 +44,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from cobot3d._backend import NUMPY
+from cobot3d.kinematics.chain import WHEEL_TOL
 from cobot3d.kinematics.chain import constants as chain_constants
-from cobot3d.kinematics.chain import steering_core
 from cobot3d.steering.motion import motion_constants
 
 __all__ = [
@@ -62,9 +62,11 @@ __all__ = [
 F64 = NDArray[np.float64]
 _HALF_PI = 0.5 * math.pi
 _PI = math.pi
+_INV_PI = 1.0 / math.pi  # cobot3d.kinematics.chain._INV_PI
 _CHUNK = 4096  # the person's chunk of normals (cobot3d.sim.human._CHUNK)
 _RATE = 8  # Contact.RATE
 BLOCK = 256  # periods per block of recorded rows
+_SLICE = 8192  # samples per slice of a block's statistics (temporaries that stay in the cache)
 
 
 def why_not_batched(sim: Any) -> str | None:
@@ -110,15 +112,30 @@ def allowed_motion_np(
     """:func:`cobot3d.steering.motion.allowed_motion` on arrays, the same operations in the
     same order: (q1, q2, q3, vx, vy, vz, nv, det, sigma, singular). ``trig``: sin, cos of
     θ1, θ2 and θ2 + θ3 (``_trig``), ``ptrig``: cos, sin of φ1, φ2, φ3, if already computed."""
-    (L1, L2, rho, a1, a2, a3, b1, b2, b3, e1, e2, e3, f1, f2, f3, g1, g2, g3, h1, h2, h3) = k
-    cos, sin, sqrt, where = np.cos, np.sin, np.sqrt, np.where
+    if trig is None:
+        trig = _trig(t1, t2, t3)
     if ptrig is None:
-        ptrig = (cos(p1), sin(p1), cos(p2), sin(p2), cos(p3), sin(p3))
-    c, s = ptrig[0], ptrig[1]
+        ptrig = (np.cos(p1), np.sin(p1), np.cos(p2), np.sin(p2), np.cos(p3), np.sin(p3))
+    pc, ps = (ptrig[0], ptrig[2], ptrig[4]), (ptrig[1], ptrig[3], ptrig[5])
+    return _allowed(k, trig, _arm(k[0], k[1], trig), pc, ps)
+
+
+def _allowed(
+    k: tuple[Any, ...],
+    trig: tuple[F64, ...],
+    arm: tuple[F64, F64, F64, F64],
+    pc: Any,
+    ps: Any,
+) -> tuple[F64, ...]:
+    """:func:`allowed_motion_np` from ``_trig``'s and ``_arm``'s terms and cos φ_i, sin φ_i
+    (``pc[i]``, ``ps[i]``)."""
+    (_, _, rho, a1, a2, a3, b1, b2, b3, e1, e2, e3, f1, f2, f3, g1, g2, g3, h1, h2, h3) = k
+    where, sqrt = np.where, np.sqrt
+    c, s = pc[0], ps[0]
     u1, u2, u3 = c * a1 + s * b1, c * a2 + s * b2, c * a3 + s * b3
-    c, s = ptrig[2], ptrig[3]
+    c, s = pc[1], ps[1]
     v1, v2, v3 = c * e1 + s * f1, c * e2 + s * f2, c * e3 + s * f3
-    c, s = ptrig[4], ptrig[5]
+    c, s = pc[2], ps[2]
     r1, r2, r3 = c * g1 + s * h1, c * g2 + s * h2, c * g3 + s * h3
     x12, y12, z12 = u2 * v3 - u3 * v2, u3 * v1 - u1 * v3, u1 * v2 - u2 * v1
     x23, y23, z23 = v2 * r3 - v3 * r2, v3 * r1 - v1 * r3, v1 * r2 - v2 * r1
@@ -136,16 +153,15 @@ def allowed_motion_np(
     w1, w2, w3 = w1 / n, w2 / n, w3 / n
     det = u1 * x23 + u2 * y23 + u3 * z23
     sigma = np.abs(det) / n
-    s1, c1, s2, c2, s23, c23 = _trig(t1, t2, t3) if trig is None else trig
+    s1, c1, s2, c2 = trig[:4]
+    x, w, Ls, Lc = arm  # L2 c23 − L1 s2, L2 s23 + L1 c2, L2 s23, L2 c23
     bad = np.abs(c2) < 1e-6
     c2s = where(bad, 1.0, c2)
     q2 = -(c1 * w2 - s1 * w3)
     q3 = -(s1 * w2 + c1 * w3) / (rho * c2s)
     q1 = -w1 + rho * s2 * q3
-    x = L2 * c23 - L1 * s2
-    w = L2 * s23 + L1 * c2
-    vx = -w * q2 - L2 * s23 * q3
-    vw = x * q2 + L2 * c23 * q3
+    vx = -w * q2 - Ls * q3
+    vw = x * q2 + Lc * q3
     vl = w * q1
     vy = s1 * vw + c1 * vl
     vz = c1 * vw - s1 * vl
@@ -160,11 +176,110 @@ def _trig(t1: F64, t2: F64, t3: F64) -> tuple[F64, ...]:
     return np.sin(t1), np.cos(t1), np.sin(t2), np.cos(t2), np.sin(t23), np.cos(t23)
 
 
-def _fk(L1: Any, L2: Any, trig: tuple[F64, ...]) -> tuple[F64, F64, F64]:
-    """FK (4.5) from ``_trig``'s values, as ``_PlantBase.position`` computes it."""
-    s1, c1, s2, c2, s23, c23 = trig
-    w = L2 * s23 + L1 * c2
-    return (L2 * c23 - L1 * s2, s1 * w, c1 * w)
+def _arm(L1: Any, L2: Any, trig: tuple[F64, ...]) -> tuple[F64, F64, F64, F64]:
+    """The arm-frame terms of FK (4.5) that FK, ``allowed_motion`` and the chain share, from
+    ``_trig``'s values: x = L2 c23 − L1 s2, w = L2 s23 + L1 c2, L2 s23, L2 c23."""
+    _, _, s2, c2, s23, c23 = trig
+    Ls, Lc = L2 * s23, L2 * c23
+    return Lc - L1 * s2, Ls + L1 * c2, Ls, Lc
+
+
+def _fk(trig: tuple[F64, ...], arm: tuple[F64, F64, F64, F64]) -> tuple[F64, F64, F64]:
+    """FK (4.5) from ``_trig``'s and ``_arm``'s values, as ``_PlantBase.position``
+    computes it."""
+    s1, c1 = trig[0], trig[1]
+    w = arm[1]
+    return (arm[0], s1 * w, c1 * w)
+
+
+def _steering_rows(k: tuple[Any, ...]) -> tuple[Any, F64, F64]:
+    """``steering_core``'s constants as :func:`_steering` takes them: (ρ, X, Y), X and Y
+    the wheels' x_i, y_i as (3 wheels, 3 components, 1 or runs) arrays."""
+    out = []
+    for off in (0, 3):
+        vals = [[k[4 + 9 * i + off + j] for j in range(3)] for i in range(3)]
+        n = max(np.size(v) for r in vals for v in r)
+        arr = np.empty((3, 3, n))
+        for i, r in enumerate(vals):
+            for j, v in enumerate(r):
+                arr[i, j] = v
+        out.append(arr)
+    return k[2], out[0], out[1]
+
+
+def _steering(
+    rows: tuple[Any, F64, F64],
+    trig: tuple[F64, ...],
+    arm: tuple[F64, F64, F64, F64],
+    Tx: F64,
+    Ty: F64,
+    Tz: F64,
+    prev: F64,
+) -> F64:
+    """:func:`cobot3d.kinematics.chain.steering_core` on the numpy backend with a previous
+    command (``has_previous`` = 1.0), from ``_trig``'s and ``_arm``'s terms (the chain
+    computes the same sines and cosines again) and the three wheels as one (3, runs)
+    array: the same operations on the same numbers (``tests/test_sweep_batch.py``)."""
+    rho, X, Y = rows
+    s1, c1, s2, c2, _, _ = trig
+    x, w, Ls, Lc = arm
+    # _first_order: Ω = J_B J_J T
+    inv_w = 1.0 / w
+    inv_D = 1.0 / (x * Ls - w * Lc)
+    Tw = s1 * Ty + c1 * Tz
+    q1 = (c1 * Ty - s1 * Tz) * inv_w
+    q2 = (Lc * Tx + Ls * Tw) * inv_D
+    q3 = -(x * Tx + w * Tw) * inv_D
+    rs2, rs1c2, rc1c2 = rho * s2, rho * s1 * c2, rho * c1 * c2
+    W1 = -q1 + rs2 * q3
+    W2 = -c1 * q2 - rs1c2 * q3
+    W3 = s1 * q2 - rc1c2 * q3
+    cut = (W1 * W1 + W2 * W2 + W3 * W3) * (WHEEL_TOL * WHEEL_TOL)
+    tx = -(Y[:, 0] * W1 + Y[:, 1] * W2 + Y[:, 2] * W3)
+    ty = X[:, 0] * W1 + X[:, 1] * W2 + X[:, 2] * W3
+    raw = np.arctan2(ty, tx)
+    moving = (tx * tx + ty * ty) > cut
+    step = _PI * np.floor((raw - prev) * _INV_PI + 0.5)  # × has_previous = 1.0: exact
+    out: F64 = moving * (raw - step) + (1 - moving) * prev
+    return out
+
+
+class _SinCos:
+    """sin and cos of angles that change in some runs only from one period to the next:
+    computed again only where an angle's bits changed (numpy's sin and cos are the C
+    library's, element by element: the numbers of computing them all). ``same`` (per run,
+    the last axis): none of the run's angles changed since the last call."""
+
+    def __init__(self) -> None:
+        self.bits: NDArray[np.int64] | None = None
+        self.s: F64 = np.empty(0)
+        self.c: F64 = np.empty(0)
+        self.same: NDArray[np.bool_] | None = None
+
+    def __call__(self, x: F64) -> tuple[F64, F64]:
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        bits = x.view(np.int64)
+        if self.bits is None:
+            s, c = np.sin(x), np.cos(x)
+            self.same = np.zeros(x.shape[-1], dtype=bool)
+        else:
+            changed = bits != self.bits
+            n = np.count_nonzero(changed)
+            if n == 0:
+                s, c = self.s, self.c
+            elif 4 * n > 3 * changed.size:
+                s, c = np.sin(x), np.cos(x)
+            else:
+                i = np.flatnonzero(changed)
+                xi = x.ravel()[i]
+                s, c = self.s.copy(), self.c.copy()
+                s.ravel()[i] = np.sin(xi)
+                c.ravel()[i] = np.cos(xi)
+            lanes = changed if changed.ndim == 1 else np.logical_or.reduce(changed, axis=0)
+            self.same = ~lanes
+        self.bits = bits.copy()
+        self.s, self.c = s, c
+        return s, c
 
 
 @dataclass
@@ -270,6 +385,11 @@ def _col(setups: list[RunSetup], key: str, i: int | None = None) -> F64:
     return np.asarray(vals, dtype=np.float64)
 
 
+def _shared(a: F64) -> F64:
+    """``a`` (runs,) as one element (1,) when all runs agree (broadcast, the same numbers)."""
+    return a[:1] if a.size and bool(np.all(a == a[0])) else a
+
+
 def _consts(setups: list[RunSetup], key: str) -> tuple[Any, ...]:
     """A constants tuple, each element a scalar when all runs agree, else an array."""
     n = len(setups[0].values[key])
@@ -292,31 +412,55 @@ class _SteeringStats:
         self.d2 = np.zeros(runs)
         self.consistent = np.zeros(runs)
         self.smax = np.full(runs, -np.inf)
+        self.runs = np.arange(runs)
+        self.bound: F64 | None = None  # the block's bounds, when computed here
 
-    def add(self, c: F64, s: F64, bound: F64 | None = None) -> None:
+    def add(
+        self, c: F64, s: F64, bound: F64 | None = None, same: NDArray[np.bool_] | None = None
+    ) -> None:
         """cos φ, sin φ (3 wheels, block, runs); tan φ = sin φ / cos φ (within an ulp or
         two of ``numpy.tan``, what the scalar metrics use). ``bound`` (block, runs): an
         upper bound of σ_min(N) per sample (|det N| / max |d_i × d_j|; computed here when
-        None): σ_min is then computed only where the bound exceeds the running maximum."""
-        delta = c[0] * c[1] * c[2] + s[0] * s[1] * s[2]
-        with np.errstate(all="ignore"):
-            tn = s / c
-            iac = tn[0] * tn[1] * tn[2]
-        self.iac_ok += np.sum(np.abs(iac + 1) <= 0.05, axis=0)
-        ad = np.abs(delta)
-        self.dmax = np.maximum(self.dmax, np.max(ad, axis=0))
-        self.d2 += np.sum(delta * delta, axis=0)
-        self.consistent += np.sum(ad <= 1e-3, axis=0)
-        self.n += c.shape[1]
+        None): σ_min is then computed only where the bound exceeds the running maximum.
+        ``same`` (block, runs): the sample equals the one before it in its run (so does
+        its σ_min, already in the maximum: it is not computed again).
+
+        The block goes by slices of a few rows (temporaries that stay in the cache); the
+        sums are those over the whole block in order, as one ``numpy.sum`` makes them."""
+        n, runs = c.shape[1], c.shape[2]
         if bound is None:
-            bound = _sigma_bound(c, s, self.cvt)
+            if self.bound is None or self.bound.shape[0] < n:
+                self.bound = np.empty((n, runs))
+            bound = self.bound[:n]
+            fill = True
+        else:
+            fill = False
+        rows = max(1, _SLICE // runs)
+        d2 = np.zeros(runs)
+        for a in range(0, n, rows):
+            b = min(n, a + rows)
+            cc, ss = c[:, a:b], s[:, a:b]
+            delta = cc[0] * cc[1] * cc[2] + ss[0] * ss[1] * ss[2]
+            tn = ss / cc
+            iac = tn[0] * tn[1] * tn[2]
+            self.iac_ok += np.sum(np.abs(iac + 1) <= 0.05, axis=0)
+            ad = np.abs(delta)
+            self.dmax = np.maximum(self.dmax, np.max(ad, axis=0))
+            for row in delta * delta:  # the block's sum, row after row
+                d2 += row
+            self.consistent += np.sum(ad <= 1e-3, axis=0)
+            if fill:
+                bound[a:b] = _sigma_bound(cc, ss, self.cvt)
+        self.d2 += d2
+        self.n += n
         # σ_min first where each run's bound is largest (it raises the maximum the other
         # samples' bounds must beat), then where a bound still exceeds the maximum
-        runs = np.arange(c.shape[2])
         top = np.argmax(bound, axis=0)
-        self._add_sigma(c, s, top, runs)
+        self._add_sigma(c, s, top, self.runs)
         cand = bound * (1.0 + 1e-12) + 1e-300 > self.smax[None, :]
-        if cand.any():
+        if same is not None:
+            cand &= ~same
+        if np.count_nonzero(cand):
             self._add_sigma(c, s, *np.nonzero(cand))
 
     def _add_sigma(self, c: F64, s: F64, bi: Any, ri: Any) -> None:
@@ -466,6 +610,7 @@ def run_batch(
     nrm = [_col(setups, "normal", i) for i in range(3)]
     box = [_col(setups, "box", i) for i in range(6)]
     guided = np.asarray([s.values["guided"] for s in setups])
+    guided_any = bool(guided.any())
     clear = [
         np.asarray([s.values["clear"][i] if s.values["clear"] else 0.0 for s in setups])
         for i in range(7)
@@ -492,21 +637,22 @@ def run_batch(
             flagged[new] = True
 
     # the plant's state at the start (SimRobotIO.configure)
-    th1, th2, th3 = (np.asarray([s.theta0[i] for s in setups]) for i in range(3))
+    th = np.asarray([[s.theta0[i] for s in setups] for i in range(3)])  # joints (3, runs)
     # the wheels as (3, runs): one numpy call for the three
     ma = np.asarray([[s.phi0[i] for s in setups] for i in range(3)])  # true wheel angles
     mv = np.zeros((3, B))  # wheel rates
     T = [np.asarray([s.tangent0[i] for s in setups]) for i in range(3)]  # plant orientation
-    c_state = np.zeros(B, dtype=np.int64)  # the plant's contact bits of the current row
-    c_logged = np.zeros(B, dtype=np.int64)  # the cycle's last logged contact bits
+    c_state = zeros_int  # the plant's contact bits of the current row
+    c_logged = zeros_int  # the cycle's last logged contact bits
     jl_events = np.zeros(B, dtype=np.int64)
     # the person
     rngs = [
         np.random.default_rng(s.values["seed"]) if s.values["wander"] != 0 else None for s in setups
     ]
     wand = np.asarray([r is not None for r in rngs])
+    any_wander = bool(wand.any())
     chunk = np.zeros((_CHUNK, 3, B))
-    ou = [np.zeros(B) for _ in range(3)]
+    ou = np.zeros((3, B))
     ou_a, ou_b = V["ou_a"], V["ou_b"]
     # recorded rows (per block) and what is kept of them
     err = np.empty((steps, B))
@@ -514,42 +660,41 @@ def run_batch(
     pos_keep = np.empty((steps, B, 3)) if keep_positions else None
     blk = min(BLOCK, steps)
     rec_pos = np.empty((blk, 3, B))
-    rec_phi = {"cmd": np.empty((3, blk, B))}  # angles (their trig at the flush)
-    rec_cs = {k: (np.empty((3, blk, B)), np.empty((3, blk, B))) for k in ("meas", "true")}
+    sources = ("cmd", "meas", "true")
+    rec_cs = {k: (np.empty((3, blk, B)), np.empty((3, blk, B))) for k in sources}
+    rec_same = {k: np.empty((blk, B), dtype=bool) for k in sources}
     rec_bound = {k: np.empty((blk, B)) for k in ("meas", "true")}
     cvt = [np.asarray(s.sim.robot.params.cvt, dtype=np.float64)[:, :2, :] for s in setups]
     same_cvt = all(np.array_equal(c, cvt[0]) for c in cvt)
     cvt_arr = cvt[0] if same_cvt else np.stack(cvt)
-    stats = {k: _SteeringStats(cvt_arr, B) for k in ("cmd", "meas", "true")}
+    stats = {k: _SteeringStats(cvt_arr, B) for k in sources}
+    # sin, cos of what changes in few runs per period (the encoders' angles, the plant at
+    # rest), each computed again only where its angle changed
+    trig_e, trig_t, trig_p, trig_m, trig_c, trig_s = (_SinCos() for _ in range(6))
 
     jd3, jq3, sd3, sq3, so3 = (np.stack(v) for v in (jd, jq, sd, sq, so))
+    pe1_3, pe2_3, ctr3 = np.array(pe1), np.array(pe2), np.array(ctr)
+    srows = _steering_rows(ck)
 
     def sense() -> tuple[F64, F64]:
         """Encoder counts → angles (observe, then the estimator's angles_from_counts):
         θ and φ, (3, runs) each."""
         floor = np.floor
-        th = np.stack((th1, th2, th3))
-        th = jd3 * floor(jd3 * th / jq3 + 0.5) * jq3
+        eth = jd3 * floor(jd3 * th / jq3 + 0.5) * jq3
         ph = sd3 * ((so3 + floor(sd3 * ma / sq3 + 0.5)) - so3) * sq3
-        return th, ph
+        return eth, ph
+
+    def angles_trig(sc: _SinCos, t: F64) -> tuple[tuple[F64, ...], tuple[F64, F64, F64, F64]]:
+        """``_trig`` and ``_arm`` of the joints ``t`` (3, runs)."""
+        s, c = sc(np.array((t[0], t[1], t[1] + t[2])))
+        trig = (s[0], c[0], s[1], c[1], s[2], c[2])
+        return trig, _arm(L1, L2, trig)
 
     def evaluate(s: F64) -> tuple[F64, ...]:
         r = radius
-        c, sn = np.cos(s / r), np.sin(s / r)
-        ux = c * pe1[0] + sn * pe2[0]
-        uy = c * pe1[1] + sn * pe2[1]
-        uz = c * pe1[2] + sn * pe2[2]
-        return (
-            ctr[0] + r * ux,
-            ctr[1] + r * uy,
-            ctr[2] + r * uz,
-            -sn * pe1[0] + c * pe2[0],
-            -sn * pe1[1] + c * pe2[1],
-            -sn * pe1[2] + c * pe2[2],
-            kcurv * ux,
-            kcurv * uy,
-            kcurv * uz,
-        )
+        sn, c = trig_s(s / r)
+        u = c * pe1_3 + sn * pe2_3  # (3, runs)
+        return (*(ctr3 + r * u), *(-sn * pe1_3 + c * pe2_3), *(kcurv * u))
 
     def wrap_closed(s: F64) -> F64:
         inside = (s >= 0.0) & (s < length)
@@ -558,15 +703,15 @@ def run_batch(
         m = np.where(inside, s, np.mod(s, length))
         return np.where(m < length, m, 0.0)
 
-    mc, ms = np.cos(ma), np.sin(ma)  # the true wheels'
-    mtrig = (mc[0], ms[0], mc[1], ms[1], mc[2], ms[2])
+    ms, mc = trig_m(ma)  # the true wheels'
+    ttrig, tarm = angles_trig(trig_t, th)
     # σ's upper bound |det N| / max |d_i × d_j| of the true wheels (allowed_motion's)
-    msig = allowed_motion_np(mk, th1, th2, th3, ma[0], ma[1], ma[2], None, mtrig)[8]
+    msig = _allowed(mk, ttrig, tarm, mc, ms)[8]
     ev_next: tuple[F64, ...] | None = None
     # cycle.start(): the first sample, the estimator's and the law's state
-    (e_t1, e_t2, e_t3), phi = sense()
-    etrig = _trig(e_t1, e_t2, e_t3)
-    R = _fk(L1, L2, etrig)
+    eth, phi = sense()
+    etrig, earm = angles_trig(trig_e, eth)
+    R = _fk(etrig, earm)
     Rprev = R
     vel = [np.zeros(B) for _ in range(3)]
     etan = [T[0].copy(), T[1].copy(), T[2].copy()]
@@ -584,26 +729,27 @@ def run_batch(
     u_speed, u_start, u_ramp = V["u_speed"], V["u_start"], V["u_ramp"]
     u_var, u_per = V["u_var"], V["u_period"]
     ramp_pos = np.where(u_ramp > 0, u_ramp, 1.0)
-    mk_t = mk
-    where, sqrt = np.where, np.sqrt
+    # the push's phase: one number when all runs share its parameters (one sin, not B)
+    u_start1, ramp_pos1, u_per1 = (_shared(v) for v in (u_start, ramp_pos, u_per))
+    where, sqrt, count = np.where, np.sqrt, np.count_nonzero
     np_err = np.seterr(all="ignore")
     try:
         for k in range(steps):
             t = k * P
             j = k % blk
             if k > 0:  # read(): the sensors at the current state
-                (e_t1, e_t2, e_t3), phi = sense()
-                etrig = _trig(e_t1, e_t2, e_t3)
-                R = _fk(L1, L2, etrig)
+                eth, phi = sense()
+                etrig, earm = angles_trig(trig_e, eth)
+                R = _fk(etrig, earm)
             # truth at tᵢ: position and wheels (rows), contact events
-            ttrig = _trig(th1, th2, th3)
-            tr = _fk(L1, L2, ttrig)
-            rec_pos[j, 0], rec_pos[j, 1], rec_pos[j, 2] = tr
+            rec_pos[j, 0], rec_pos[j, 1], rec_pos[j, 2] = _fk(ttrig, tarm)
             rc, rs = rec_cs["true"]
             rc[:, j], rs[:, j] = mc, ms
+            rec_same["true"][j] = trig_m.same
             rec_bound["true"][j] = msig
-            new, gone = c_state & ~c_logged, c_logged & ~c_state
-            jl_events += (new != 0).astype(np.int64) + (gone != 0)
+            if c_state is not zeros_int or c_logged is not zeros_int:
+                new, gone = c_state & ~c_logged, c_logged & ~c_state
+                jl_events += (new != 0).astype(np.int64) + (gone != 0)
             c_logged = c_state
             # estimator.step
             dts = t - t_prev
@@ -613,18 +759,18 @@ def run_batch(
                 vel[i] = vel[i] + a_e * ((R[i] - Rprev[i]) / dt_e - vel[i])
             t_prev = t
             Rprev = R
-            pc, ps = np.cos(phi), np.sin(phi)
-            ptrig = (pc[0], ps[0], pc[1], ps[1], pc[2], ps[2])
-            m = allowed_motion_np(mk_t, e_t1, e_t2, e_t3, phi[0], phi[1], phi[2], etrig, ptrig)
+            ps, pc = trig_p(phi)
+            m = _allowed(mk, etrig, earm, pc, ps)
             vn = sqrt(vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2])
             moving = (vn > rest) & np.logical_not(m[9])
-            all_moving = bool(moving.all())
-            if all_moving or moving.any():
+            n_moving = count(moving)
+            all_moving = n_moving == B
+            if n_moving:
                 nv = m[6] if all_moving else where(moving, m[6], 1.0)
                 ux, uy, uz = m[3] / nv, m[4] / nv, m[5] / nv
                 along = ux * vel[0] + uy * vel[1] + uz * vel[2]
                 neg = along < 0
-                if neg.any():  # the sign that agrees with the velocity (exact negation)
+                if count(neg):  # the sign that agrees with the velocity (exact negation)
                     sg = where(neg, -1.0, 1.0)
                     ux, uy, uz, along = ux * sg, uy * sg, uz * sg, along * sg
                 if all_moving:
@@ -640,6 +786,7 @@ def run_batch(
                 speed = zeros_B
             rc, rs = rec_cs["meas"]
             rc[:, j], rs[:, j] = pc, ps
+            rec_same["meas"][j] = trig_p.same
             rec_bound["meas"][j] = m[8]
             # law.step: (5.1) with the previous s_p as base point, then (5.14)
             ev = evaluate(s_p) if ev_next is None else ev_next  # R_p(s_p) of the last period
@@ -657,8 +804,9 @@ def run_batch(
             Tcx, Tcy, Tcz = tx + cx * step, ty + cy * step, tz + cz * step
             n = sqrt(Tcx * Tcx + Tcy * Tcy + Tcz * Tcz)
             vx_, vy_, vz_ = Tcx / n, Tcy / n, Tcz / n
-            if guided.any():
+            if guided_any:
                 c = clear
+                e_t1, e_t2, e_t3 = eth
                 ok = (
                     (c[0] <= e_t1)
                     & (e_t1 <= c[1])
@@ -669,28 +817,28 @@ def run_batch(
                     & (y * y + z * z >= c[6])
                 )
                 flag(guided & (~ok | clear_none), "the reachable-set guidance near a stop")
-            p1, p2, p3 = cmd_prev
-            ph = np.stack(
-                steering_core(NUMPY, ck, e_t1, e_t2, e_t3, vx_, vy_, vz_, p1, p2, p3, 1.0)
-            )
+            ph = _steering(srows, etrig, earm, vx_, vy_, vz_, cmd_prev)
             rates = (ph - cmd_prev) * inv
             fin = np.isfinite(ph[0] + ph[1] + ph[2] + rates[0] + rates[1] + rates[2])
-            if not fin.all():
+            if count(fin) != B:
                 flag(~fin, "a non-finite command")
             cmd_prev = ph
-            rec_phi["cmd"][:, j] = ph
+            rc, rs = rec_cs["cmd"]
+            rs[:, j], rc[:, j] = trig_c(ph)
+            rec_same["cmd"][j] = trig_c.same
             # write(): the person's input for this period, then the plant (servos, arm)
             u = where(t <= u_start, 0.0, u_speed)
             ramping = (t > u_start) & (t < u_start + u_ramp)
-            u = where(ramping, u * (0.5 - 0.5 * np.cos(_PI * (t - u_start) / ramp_pos)), u)
+            if count(ramping):
+                u = where(ramping, u * (0.5 - 0.5 * np.cos(_PI * (t - u_start1) / ramp_pos1)), u)
             vary = (t > u_start) & (u_var != 0)
-            u = where(vary, u * (1.0 + u_var * np.sin(2 * _PI * (t - u_start) / u_per)), u)
+            if count(vary):
+                u = where(vary, u * (1.0 + u_var * np.sin(2 * _PI * (t - u_start1) / u_per1)), u)
             cb = k % _CHUNK
-            if wand.any():
+            if any_wander:
                 if cb == 0:
                     _draw(rngs, chunk)
-                nz = chunk[cb]
-                ou = [where(wand, ou_a * ou[i] + ou_b * nz[i], 0.0) for i in range(3)]
+                ou = where(wand, ou_a * ou + ou_b * chunk[cb], 0.0)
             lx, ly, lz = ou
             # servos (a flagged run's lanes may hold garbage: it is rerun by the scalar cycle)
             if all_ideal:
@@ -703,7 +851,7 @@ def run_batch(
                 out = (e < -_HALF_PI) | (e >= _HALF_PI) | np.isnan(e)
                 if not all_wrap:
                     out &= wrap
-                if out.any():
+                if count(out):
                     w_ = e - _PI * np.floor((e + _HALF_PI) / _PI)
                     w_ = where(w_ >= _HALF_PI, w_ - _PI, where(w_ < -_HALF_PI, w_ + _PI, w_))
                     w_ = where(np.isfinite(e), w_, np.nan)
@@ -717,36 +865,34 @@ def run_batch(
                     na, nv_ = where(ideal, ph, na), where(ideal, rates, nv_)
                 ma, mv = na, nv_
             # the arm (KinematicCobot.advance)
-            mc, ms = np.cos(ma), np.sin(ma)  # the wheels' of the next row too
-            mtrig = (mc[0], ms[0], mc[1], ms[1], mc[2], ms[2])
-            am = allowed_motion_np(mk_t, th1, th2, th3, ma[0], ma[1], ma[2], ttrig, mtrig)
+            ms, mc = trig_m(ma)  # the wheels' of the next row too
+            am = _allowed(mk, ttrig, tarm, mc, ms)
             q1, q2, q3, avx, avy, avz, anv, _, asig, asing = am
             msig = asig  # the next row's true wheels
-            if asing.any():
+            if count(asing):
                 flag(asing, "a singular allowed motion")
-            if asing.any():
                 anv = where(asing, 1.0, anv)
             anv = where(avx * T[0] + avy * T[1] + avz * T[2] < 0, -anv, anv)
             tan = [avx / anv, avy / anv, avz / anv]
             ratio = asig / creep
             uu = u / (1.0 + ratio * ratio)
             kk = uu * P / anv
+            th1, th2, th3 = th
             d1, d2, d3 = kk * q1, kk * q2, kk * q3
             n1, n2, n3 = th1 + d1, th2 + d2, th3 + d3
             sl = slipping & (u != 0)
-            if sl.any():
+            if count(sl):
                 aa = lx * tan[0] + ly * tan[1] + lz * tan[2]
                 g = slip * np.abs(u) * P
                 sx = g * (lx - aa * tan[0])
                 sy = g * (ly - aa * tan[1])
                 sz = g * (lz - aa * tan[2])
-                s1, c1, s2, c2, s23, c23 = ttrig
-                xx = L2 * c23 - L1 * s2
-                ww = L2 * s23 + L1 * c2
+                s1, c1, _, _, s23, c23 = ttrig
+                xx, ww = tarm[0], tarm[1]  # L2 c23 − L1 s2, L2 s23 + L1 c2
                 sw = s1 * sy + c1 * sz
                 D = xx * L2 * s23 - ww * L2 * c23
                 f1 = (c1 * sy - s1 * sz) / ww
-                f2 = (L2 * c23 * sx + L2 * s23 * sw) / D
+                f2 = (tarm[3] * sx + tarm[2] * sw) / D  # L2 c23 sx + L2 s23 sw
                 f3 = -(xx * sx + ww * sw) / D
                 n1, n2, n3 = where(sl, n1 + f1, n1), where(sl, n2 + f2, n2), where(sl, n3 + f3, n3)
                 d1, d2, d3 = where(sl, d1 + f1, d1), where(sl, d2 + f2, d2), where(sl, d3 + f3, d3)
@@ -765,13 +911,17 @@ def run_batch(
             r2 = d1 * d1 + d2 * d2 + d3 * d3
             over = capped & (r2 > cap2)
             contact = zeros_int
-            if over.any():
+            if count(over):
                 f = cap / sqrt(r2)
                 n1 = where(over, th1 + f * d1, n1)
                 n2 = where(over, th2 + f * d2, n2)
                 n3 = where(over, th3 + f * d3, n3)
                 uu = where(over, uu * f, uu)
                 contact = where(over, _RATE, 0)
+            # the new state (a singular allowed motion: the arm stays, flagged anyway), and
+            # its trig: the stops' check here, the next period's truth
+            th = np.array((n1, n2, n3))
+            ttrig, tarm = angles_trig(trig_t, th)
             inside = (
                 (box[0] <= n1)
                 & (n1 <= box[1])
@@ -779,20 +929,19 @@ def run_batch(
                 & (n2 <= box[3])
                 & (box[4] <= n3)
                 & (n3 <= box[5])
-                & (L2 * np.sin(n2 + n3) + L1 * np.cos(n2) >= axis)
+                & (tarm[1] >= axis)  # L2 sin(θ2 + θ3) + L1 cos θ2
             )
-            if not inside.all():
+            if count(inside) != B:
                 flag(~inside, "the arm met a stop")
-            # the new state (a singular allowed motion: the arm stays, flagged anyway)
-            th1, th2, th3, T, c_state = n1, n2, n3, tan, contact
+            T, c_state = tan, contact
             if j == blk - 1 or k == steps - 1:
                 _flush(
                     k,
                     j,
                     rec_pos,
-                    rec_phi,
                     rec_cs,
                     rec_bound,
+                    rec_same,
                     stats,
                     err,
                     pos_keep,
@@ -851,9 +1000,9 @@ def _flush(
     k: int,
     j: int,
     rec_pos: F64,
-    rec_phi: dict[str, F64],
     rec_cs: dict[str, tuple[F64, F64]],
     rec_bound: dict[str, F64],
+    rec_same: dict[str, NDArray[np.bool_]],
     stats: dict[str, _SteeringStats],
     err: F64,
     pos_keep: F64 | None,
@@ -862,23 +1011,26 @@ def _flush(
     radius: F64,
 ) -> None:
     """Rows k − j … k: the error to the circle (its global closest point, closed form)
-    and the steering statistics."""
+    and the steering statistics (by slices of a few rows: temporaries that stay in the
+    cache)."""
     a = k - j
     n = j + 1
-    dx = rec_pos[:n, 0] - ctr[0]
-    dy = rec_pos[:n, 1] - ctr[1]
-    dz = rec_pos[:n, 2] - ctr[2]
-    h = dx * nrm[0] + dy * nrm[1] + dz * nrm[2]
-    px, py, pz = dx - h * nrm[0], dy - h * nrm[1], dz - h * nrm[2]
-    rho = np.sqrt(px * px + py * py + pz * pz)
-    err[a : k + 1] = np.sqrt((rho - radius) ** 2 + h * h)
+    rows = max(1, _SLICE // rec_pos.shape[2])
+    for i in range(0, n, rows):
+        b = min(n, i + rows)
+        dx = rec_pos[i:b, 0] - ctr[0]
+        dy = rec_pos[i:b, 1] - ctr[1]
+        dz = rec_pos[i:b, 2] - ctr[2]
+        h = dx * nrm[0] + dy * nrm[1] + dz * nrm[2]
+        px, py, pz = dx - h * nrm[0], dy - h * nrm[1], dz - h * nrm[2]
+        rho = np.sqrt(px * px + py * py + pz * pz)
+        err[a + i : a + b] = np.sqrt((rho - radius) ** 2 + h * h)
     if pos_keep is not None:
         pos_keep[a : k + 1] = np.moveaxis(rec_pos[:n], 1, 2)
-    phi = rec_phi["cmd"][:, :n]
-    stats["cmd"].add(np.cos(phi), np.sin(phi))
-    for key in ("meas", "true"):
+    for key, st in stats.items():
         c, s = rec_cs[key]
-        stats[key].add(c[:, :n], s[:, :n], rec_bound[key][:n])
+        bound = rec_bound[key][:n] if key in rec_bound else None
+        st.add(c[:, :n], s[:, :n], bound, rec_same[key][:n])
 
 
 def _run_compiled(

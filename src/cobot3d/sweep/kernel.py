@@ -9,8 +9,11 @@ the chain's ``steering_core`` (:func:`cobot3d.kinematics.chain.steering_core`, w
 (5.1) and tangent law (5.14), the servos, the kinematic arm, the encoders and the
 estimator — and the per-row statistics of ``batch._flush`` (the error to the circle, δ,
 i_ac, σ_min(N)) inline. The transcendental functions are the C library's (``math``, as
-the scalar cycle's), where the numpy engine uses numpy's own: the three engines agree to
-rounding (``tests/test_sweep_numba.py``).
+the scalar cycle's); the numpy engine uses numpy's own: the three engines agree to rounding
+(``tests/test_sweep_numba.py``, ``tests/test_sweep_batch.py``). The trigonometry of an
+angle that did not change since the last period (an encoder's count, the arm before the
+person pushes) is not computed again; the steering statistics' samples of a block are
+added up after the block's periods of a run (the period's dependency chain stays short).
 
 Compiled with ``numba.njit(cache=True, error_model="numpy")`` when numba is importable
 (the ``numba`` extra; the batch uses it unless told not to, ``batch.kernel_wanted``);
@@ -137,7 +140,13 @@ def available() -> bool:
     return numba is not None
 
 
-@_jit
+@_inline
+def _sincos(x: float) -> tuple[float, float]:
+    """(sin x, cos x): the C library's (``math``, as the scalar cycle's)."""
+    return math.sin(x), math.cos(x)
+
+
+@_inline
 def _allowed(
     mk: Any,
     s1: float,
@@ -205,12 +214,13 @@ def _wheel(tx: float, ty: float, prev: float, cut: float) -> tuple[float, float,
     sign (−1)^k), within an ulp or two of cos, sin of φ."""
     raw = math.atan2(ty, tx)
     moving = 1.0 if (tx * tx + ty * ty) > cut else 0.0
-    k = math.floor((raw - prev) * _INV_PI + 0.5)
+    k = np.floor((raw - prev) * _INV_PI + 0.5)
     step = _PI * k * 1.0
     phi = moving * (raw - step) + (1.0 - moving) * prev
     if moving == 0.0:
-        return phi, math.cos(phi), math.sin(phi)
-    sign = (1.0 - 4.0 * (0.5 * k - math.floor(0.5 * k))) / math.sqrt(tx * tx + ty * ty)
+        sp, cp = _sincos(phi)
+        return phi, cp, sp
+    sign = (1.0 - 4.0 * (0.5 * k - np.floor(0.5 * k))) / math.sqrt(tx * tx + ty * ty)
     return phi, sign * tx, sign * ty
 
 
@@ -268,8 +278,10 @@ def _bound(c1: float, s1: float, c2: float, s2: float, c3: float, s3: float, X: 
 
 
 @_inline
-def _stat(
-    st: Any,
+def _sample(
+    smp: Any,
+    src: int,
+    j: int,
     c1: float,
     s1: float,
     c2: float,
@@ -277,23 +289,38 @@ def _stat(
     c3: float,
     s3: float,
     bound: float,
-    X: Any,
 ) -> None:
-    """One sample into a source's running statistics (``batch._SteeringStats.add``)."""
+    """Sample ``j`` of source ``src`` into ``smp`` (see :func:`advance`): cos φ1, sin φ1,
+    …, sin φ3 and σ's bound."""
+    smp[src, j, 0], smp[src, j, 1], smp[src, j, 2] = c1, s1, c2
+    smp[src, j, 3], smp[src, j, 4], smp[src, j, 5], smp[src, j, 6] = s2, c3, s3, bound
+
+
+@_inline
+def _stat(
+    st: tuple[float, float, float, float, float], smp: Any, src: int, j: int, X: Any
+) -> tuple[float, float, float, float, float]:
+    """Sample ``j`` of source ``src`` in ``smp`` (cos φ1, sin φ1, …, sin φ3, σ's bound)
+    into the source's running statistics ``st`` (its ``N_STAT`` fields, as values;
+    ``batch._SteeringStats.add``): the updated fields."""
+    iac_ok, dmax, d2, consistent, smax = st
+    c1, s1, c2, s2 = smp[src, j, 0], smp[src, j, 1], smp[src, j, 2], smp[src, j, 3]
+    c3, s3, bound = smp[src, j, 4], smp[src, j, 5], smp[src, j, 6]
     delta = c1 * c2 * c3 + s1 * s2 * s3
     iac = (s1 / c1) * (s2 / c2) * (s3 / c3)
     if abs(iac + 1) <= 0.05:
-        st[IAC_OK] += 1.0
+        iac_ok += 1.0
     ad = abs(delta)
-    if ad > st[DMAX] or ad != ad:
-        st[DMAX] = ad
-    st[D2] += delta * delta
+    if ad > dmax or ad != ad:
+        dmax = ad
+    d2 += delta * delta
     if ad <= 1e-3:
-        st[CONSISTENT] += 1.0
-    if bound * (1.0 + 1e-12) + 1e-300 > st[SMAX]:
+        consistent += 1.0
+    if bound * (1.0 + 1e-12) + 1e-300 > smax:
         sig = _sigma_min(c1, s1, c2, s2, c3, s3, X)
-        if sig > st[SMAX]:
-            st[SMAX] = sig
+        if sig > smax:
+            smax = sig
+    return iac_ok, dmax, d2, consistent, smax
 
 
 @_jit
@@ -320,6 +347,9 @@ def advance(
     steps, 3) if ``keep`` — run-major: a run's periods write contiguously."""
     runs = prm.shape[0]
     inv = 1.0 / P
+    # the steering statistics' samples of a run's block (source, period, cos φ1, sin φ1, …,
+    # sin φ3, σ's bound), added up after the run's periods: off the period's chain
+    smp = np.empty((3, max(n, 1), 7))
     for r in range(runs):
         if flags[r] != 0:
             continue
@@ -372,6 +402,10 @@ def advance(
         k_c = ck[r]
         s = state[r]
         st = stats[r]
+        # the three sources' statistics as values (no array view made per sample)
+        st_t = (st[SRC_TRUE, 0], st[SRC_TRUE, 1], st[SRC_TRUE, 2], st[SRC_TRUE, 3], st[SRC_TRUE, 4])
+        st_m = (st[SRC_MEAS, 0], st[SRC_MEAS, 1], st[SRC_MEAS, 2], st[SRC_MEAS, 3], st[SRC_MEAS, 4])
+        st_c = (st[SRC_CMD, 0], st[SRC_CMD, 1], st[SRC_CMD, 2], st[SRC_CMD, 3], st[SRC_CMD, 4])
         ll1, ll2, rho = p[L1], p[L2], k_c[2]
         th1, th2, th3 = s[TH], s[TH + 1], s[TH + 2]
         ma1, ma2, ma3 = s[MA], s[MA + 1], s[MA + 2]
@@ -402,11 +436,11 @@ def advance(
         wand = p[WANDER] != 0
         ou_a, ou_b = p[OU_A], p[OU_B]
         # the true wheels' trigonometry (the next row's, carried as the numpy engine does)
-        cm1, sm1 = math.cos(ma1), math.sin(ma1)
-        cm2, sm2 = math.cos(ma2), math.sin(ma2)
-        cm3, sm3 = math.cos(ma3), math.sin(ma3)
+        sm1, cm1 = _sincos(ma1)
+        sm2, cm2 = _sincos(ma2)
+        sm3, cm3 = _sincos(ma3)
         # R_p(s_p) of the last period (the law's base point)
-        c, sn = math.cos(s_p / radius), math.sin(s_p / radius)
+        sn, c = _sincos(s_p / radius)
         ev_ux = c * p[PE1] + sn * p[PE2]
         ev_uy = c * p[PE1 + 1] + sn * p[PE2 + 1]
         ev_uz = c * p[PE1 + 2] + sn * p[PE2 + 2]
@@ -420,40 +454,54 @@ def advance(
         evtz = -sn * p[PE1 + 2] + c * p[PE2 + 2]
         lph1 = lph2 = lph3 = math.nan  # the last measured wheel angles (none yet)
         pc1 = ps1 = pc2 = ps2 = pc3 = ps3 = 0.0
-        carried = False  # sin(θ2 + θ3), cos θ2 of the state known (the last stop check)
-        c_s23 = c_c2 = 0.0
+        # the trigonometry of the last angles seen (recomputed only when an angle changes:
+        # the same numbers): the encoders' θ1, θ2, θ2 + θ3 and the truth's
+        le1 = le2 = le23 = lt1 = lt2 = lt23 = math.nan
+        es1 = ec1 = es2 = ec2 = es23 = ec23 = 0.0
+        ts1 = tc1 = ts2 = tc2 = ts23 = tc23 = 0.0
         flag = 0
+        nt = nm = nc = 0  # samples of each source
         for k in range(k0, k0 + n):
             t = k * P
             # read(): encoder counts → angles
             jq, jd = p[JQ], p[JD]
-            e_t1 = jd * math.floor(jd * th1 / jq + 0.5) * jq
+            e_t1 = jd * np.floor(jd * th1 / jq + 0.5) * jq
             jq, jd = p[JQ + 1], p[JD + 1]
-            e_t2 = jd * math.floor(jd * th2 / jq + 0.5) * jq
+            e_t2 = jd * np.floor(jd * th2 / jq + 0.5) * jq
             jq, jd = p[JQ + 2], p[JD + 2]
-            e_t3 = jd * math.floor(jd * th3 / jq + 0.5) * jq
+            e_t3 = jd * np.floor(jd * th3 / jq + 0.5) * jq
             sq, sd, so = p[SQ], p[SD], p[SO]
-            ph1 = sd * ((so + math.floor(sd * ma1 / sq + 0.5)) - so) * sq
+            ph1 = sd * ((so + np.floor(sd * ma1 / sq + 0.5)) - so) * sq
             sq, sd, so = p[SQ + 1], p[SD + 1], p[SO + 1]
-            ph2 = sd * ((so + math.floor(sd * ma2 / sq + 0.5)) - so) * sq
+            ph2 = sd * ((so + np.floor(sd * ma2 / sq + 0.5)) - so) * sq
             sq, sd, so = p[SQ + 2], p[SD + 2], p[SO + 2]
-            ph3 = sd * ((so + math.floor(sd * ma3 / sq + 0.5)) - so) * sq
-            es1, ec1, es2, ec2 = math.sin(e_t1), math.cos(e_t1), math.sin(e_t2), math.cos(e_t2)
+            ph3 = sd * ((so + np.floor(sd * ma3 / sq + 0.5)) - so) * sq
+            if e_t1 != le1:
+                es1, ec1 = _sincos(e_t1)
+                le1 = e_t1
+            if e_t2 != le2:
+                es2, ec2 = _sincos(e_t2)
+                le2 = e_t2
             e23 = e_t2 + e_t3
-            es23, ec23 = math.sin(e23), math.cos(e23)
+            if e23 != le23:
+                es23, ec23 = _sincos(e23)
+                le23 = e23
             w = ll2 * es23 + ll1 * ec2
             x, y, z = ll2 * ec23 - ll1 * es2, es1 * w, ec1 * w
             if k == 0:  # cycle.start(): the estimator's and the law's first state
                 rp1, rp2, rp3 = x, y, z
                 cp1, cp2, cp3 = ph1, ph2, ph3
             # the truth at tᵢ: the row (error to the circle, steering statistics), events
+            if th1 != lt1:
+                ts1, tc1 = _sincos(th1)
+                lt1 = th1
+            if th2 != lt2:
+                ts2, tc2 = _sincos(th2)
+                lt2 = th2
             t23 = th2 + th3
-            ts1, tc1, ts2 = math.sin(th1), math.cos(th1), math.sin(th2)
-            tc23 = math.cos(t23)
-            if carried:
-                ts23, tc2 = c_s23, c_c2
-            else:
-                ts23, tc2 = math.sin(t23), math.cos(th2)
+            if t23 != lt23:
+                ts23, tc23 = _sincos(t23)
+                lt23 = t23
             w = ll2 * ts23 + ll1 * tc2
             trx, try_, trz = ll2 * tc23 - ll1 * ts2, ts1 * w, tc1 * w
             dx, dy, dz = trx - p[CTR], try_ - p[CTR + 1], trz - p[CTR + 2]
@@ -467,7 +515,8 @@ def advance(
                 msig = _allowed(k_m, ts1, tc1, ts2, tc2, ts23, tc23, cm1, sm1, cm2, sm2, cm3, sm3)[
                     7
                 ]
-            _stat(st[SRC_TRUE], cm1, sm1, cm2, sm2, cm3, sm3, msig, X)
+            _sample(smp, SRC_TRUE, nt, cm1, sm1, cm2, sm2, cm3, sm3, msig)
+            nt += 1
             new = c_state != 0 and c_logged == 0
             gone = c_logged != 0 and c_state == 0
             jl += (1.0 if new else 0.0) + (1.0 if gone else 0.0)
@@ -483,11 +532,14 @@ def advance(
             rp1, rp2, rp3 = x, y, z
             # the measured wheels' trigonometry, again only when a count changed
             if ph1 != lph1:
-                lph1, pc1, ps1 = ph1, math.cos(ph1), math.sin(ph1)
+                ps1, pc1 = _sincos(ph1)
+                lph1 = ph1
             if ph2 != lph2:
-                lph2, pc2, ps2 = ph2, math.cos(ph2), math.sin(ph2)
+                ps2, pc2 = _sincos(ph2)
+                lph2 = ph2
             if ph3 != lph3:
-                lph3, pc3, ps3 = ph3, math.cos(ph3), math.sin(ph3)
+                ps3, pc3 = _sincos(ph3)
+                lph3 = ph3
             m = _allowed(k_m, es1, ec1, es2, ec2, es23, ec23, pc1, ps1, pc2, ps2, pc3, ps3)
             vn = math.sqrt(vel1 * vel1 + vel2 * vel2 + vel3 * vel3)
             speed = 0.0
@@ -498,14 +550,15 @@ def advance(
                 if along < 0:
                     ux, uy, uz, along = -ux, -uy, -uz, -along
                 et1, et2, et3, speed = ux, uy, uz, along
-            _stat(st[SRC_MEAS], pc1, ps1, pc2, ps2, pc3, ps3, m[7], X)
+            _sample(smp, SRC_MEAS, nm, pc1, ps1, pc2, ps2, pc3, ps3, m[7])
+            nm += 1
             # law.step: (5.1) with the previous s_p as base point, then (5.14)
             s_p = s_p + (x - evx) * evtx + (y - evy) * evty + (z - evz) * evtz
             if not (s_p >= 0.0 and s_p < length):
                 s_p = s_p % length
                 if not s_p < length:
                     s_p = 0.0
-            c, sn = math.cos(s_p / radius), math.sin(s_p / radius)
+            sn, c = _sincos(s_p / radius)
             ev_ux = c * p[PE1] + sn * p[PE2]
             ev_uy = c * p[PE1 + 1] + sn * p[PE2 + 1]
             ev_uz = c * p[PE1 + 2] + sn * p[PE2 + 2]
@@ -575,14 +628,14 @@ def advance(
                 flag = 2
                 break
             cp1, cp2, cp3 = c1, c2, c3
-            bnd = _bound(cs1, sn1, cs2, sn2, cs3, sn3, X)
-            _stat(st[SRC_CMD], cs1, sn1, cs2, sn2, cs3, sn3, bnd, X)
+            _sample(smp, SRC_CMD, nc, cs1, sn1, cs2, sn2, cs3, sn3, math.nan)  # bound: below
+            nc += 1
             # write(): the person's input for this period, then the plant (servos, arm)
             u = 0.0 if t <= u_start else u_speed
             if t > u_start and t < u_start + u_ramp:
-                u = u * (0.5 - 0.5 * math.cos(_PI * (t - u_start) / ramp_pos))
+                u = u * (0.5 - 0.5 * _sincos(_PI * (t - u_start) / ramp_pos)[1])
             if t > u_start and u_var != 0:
-                u = u * (1.0 + u_var * math.sin(2 * _PI * (t - u_start) / u_per))
+                u = u * (1.0 + u_var * _sincos(2 * _PI * (t - u_start) / u_per)[0])
             cb = k % _CHUNK
             if wand:
                 ou1 = ou_a * ou1 + ou_b * chunk[r, cb, 0]
@@ -596,9 +649,9 @@ def advance(
                 ma2, mv2 = _servo(ma2, mv2, c2, r2, res, wrap, kp, vmax, alpha, dv_max, P)
                 ma3, mv3 = _servo(ma3, mv3, c3, r3, res, wrap, kp, vmax, alpha, dv_max, P)
             # the arm (KinematicCobot.advance)
-            cm1, sm1 = math.cos(ma1), math.sin(ma1)
-            cm2, sm2 = math.cos(ma2), math.sin(ma2)
-            cm3, sm3 = math.cos(ma3), math.sin(ma3)
+            sm1, cm1 = _sincos(ma1)
+            sm2, cm2 = _sincos(ma2)
+            sm3, cm3 = _sincos(ma3)
             am = _allowed(k_m, ts1, tc1, ts2, tc2, ts23, tc23, cm1, sm1, cm2, sm2, cm3, sm3)
             aq1, aq2, aq3, avx, avy, avz, anv, asig, asing = am
             msig = asig
@@ -648,13 +701,36 @@ def advance(
                 and p[BOX + 4] <= n3
                 and n3 <= p[BOX + 5]
             )
-            c_s23, c_c2 = math.sin(n2 + n3), math.cos(n2)
-            carried = True
-            if not (inside and ll2 * c_s23 + ll1 * c_c2 >= p[AXIS]):
+            # the stop check on the new state's trigonometry (the next period's truth)
+            if n2 != lt2:
+                ts2, tc2 = _sincos(n2)
+                lt2 = n2
+            n23 = n2 + n3
+            if n23 != lt23:
+                ts23, tc23 = _sincos(n23)
+                lt23 = n23
+            if not (inside and ll2 * ts23 + ll1 * tc2 >= p[AXIS]):
                 flag = 4
                 break
             th1, th2, th3, T1, T2, T3, c_state = n1, n2, n3, tan1, tan2, tan3, contact
         flags[r] = flag
+        for j in range(nt):
+            st_t = _stat(st_t, smp, SRC_TRUE, j, X)
+        for j in range(nm):
+            st_m = _stat(st_m, smp, SRC_MEAS, j, X)
+        for j in range(nc):
+            smp[SRC_CMD, j, 6] = _bound(
+                smp[SRC_CMD, j, 0],
+                smp[SRC_CMD, j, 1],
+                smp[SRC_CMD, j, 2],
+                smp[SRC_CMD, j, 3],
+                smp[SRC_CMD, j, 4],
+                smp[SRC_CMD, j, 5],
+                X,
+            )
+            st_c = _stat(st_c, smp, SRC_CMD, j, X)
+        for i in range(N_STAT):
+            st[SRC_TRUE, i], st[SRC_MEAS, i], st[SRC_CMD, i] = st_t[i], st_m[i], st_c[i]
         s[TH], s[TH + 1], s[TH + 2] = th1, th2, th3
         s[MA], s[MA + 1], s[MA + 2] = ma1, ma2, ma3
         s[MV], s[MV + 1], s[MV + 2] = mv1, mv2, mv3
@@ -690,10 +766,10 @@ def _servo(
 ) -> tuple[float, float]:
     """One wheel's servo period (:class:`~cobot3d.sim.actuators.SteeringMotors`, as the
     numpy engine computes it): the new angle and rate."""
-    meas = math.floor(a / res + 0.5) * res
+    meas = np.floor(a / res + 0.5) * res
     e = ph - meas
     if wrap and (e < -_HALF_PI or e >= _HALF_PI or e != e):
-        w = e - _PI * math.floor((e + _HALF_PI) / _PI)
+        w = e - _PI * np.floor((e + _HALF_PI) / _PI)
         if w >= _HALF_PI:
             w = w - _PI
         elif w < -_HALF_PI:
