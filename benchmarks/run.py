@@ -277,35 +277,31 @@ SPEED_RUNS: tuple[tuple[str, str, dict[str, str]], ...] = (
 #: The runs compared with the numpy-per-step loop (benchmarks/sim_numpy.py).
 NUMPY_REFERENCE = ("thesis-5.4", "thesis-6.3", "thesis-6.3, safeguarded")
 
-# One process's timings: the build is whatever ``cobot3d`` imports first on PYTHONPATH.
+# One measurement in its own process (the build is whatever ``cobot3d`` imports first on
+# PYTHONPATH): the cycle on one scenario (median of ``repeats``, simulated s per wall s),
+# or the numpy loop on it (best of ``repeats``). A fresh process for each, because what
+# ran before in a process slows a run down — after another scenario and the numpy loop,
+# a compiled thesis-6.3 ran at ≈ 95× real time instead of ≈ 115× (2026-12-24).
 _SPEED_CODE = """
 import json, statistics, sys
 import cobot3d.step
 from cobot3d.scenario import load_scenario
-from cobot3d.sim import simulate
-from sim_numpy import simulate_numpy
-runs, numpy_ref, repeats = json.loads(sys.argv[1])
-out = {"compiled": not cobot3d.step.__file__.endswith(".py"), "rt": {}, "numpy": {}}
-sims = {label: load_scenario(name, overrides).simulation for label, name, overrides in runs}
-walls = {label: [] for label in sims}
-loops = {label: [] for label in sims if label in numpy_ref}
-# interleaved (every run once per round), so no run is favoured by its place in the order
-for _ in range(repeats):
-    for label, sim in sims.items():
-        walls[label].append(simulate(sim).wall_time)
-        if label in loops:
-            loops[label].append(simulate_numpy(sim, 2.0)[1])
-for label, sim in sims.items():
-    out["rt"][label] = sim.duration / statistics.median(walls[label])
-    if label in loops:
-        out["numpy"][label] = 2.0 / min(loops[label])
-print(json.dumps(out))
+kind, name, overrides, repeats = json.loads(sys.argv[1])
+sim = load_scenario(name, overrides).simulation
+if kind == "cycle":
+    from cobot3d.sim import simulate
+    walls = [simulate(sim).wall_time for _ in range(repeats)]
+    rate = sim.duration / statistics.median(walls)
+else:
+    from sim_numpy import simulate_numpy
+    rate = 2.0 / min(simulate_numpy(sim, 2.0)[1] for _ in range(repeats))
+print(json.dumps({"compiled": not cobot3d.step.__file__.endswith(".py"), "rate": rate}))
 """
 
 
 def _time_runs(pythonpath: Path, repeats: int = 3, *, pure: bool = False) -> dict[str, Any]:
     """Simulated s per wall s of :data:`SPEED_RUNS` (median of ``repeats``) and of the
-    numpy loop (best of ``repeats``), the runs interleaved, in a fresh process with
+    numpy loop (best of ``repeats``), each run and each loop in a fresh process with
     ``pythonpath`` first (``pure``: with COBOT3D_PURE=1, so pure Python runs even where
     ``make test`` built in place)."""
     bench = Path(__file__).resolve().parent
@@ -313,20 +309,26 @@ def _time_runs(pythonpath: Path, repeats: int = 3, *, pure: bool = False) -> dic
     env.pop("COBOT3D_PURE", None)
     if pure:
         env["COBOT3D_PURE"] = "1"
-    run = subprocess.run(
-        [
-            sys.executable,
-            "-c",
-            _SPEED_CODE,
-            json.dumps([SPEED_RUNS, NUMPY_REFERENCE, repeats]),
-        ],
-        env=env,
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    result: dict[str, Any] = json.loads(run.stdout.strip().splitlines()[-1])
-    return result
+
+    def measure(kind: str, name: str, overrides: dict[str, str]) -> dict[str, Any]:
+        run = subprocess.run(
+            [sys.executable, "-c", _SPEED_CODE, json.dumps([kind, name, overrides, repeats])],
+            env=env,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        got: dict[str, Any] = json.loads(run.stdout.strip().splitlines()[-1])
+        return got
+
+    out: dict[str, Any] = {"compiled": True, "rt": {}, "numpy": {}}
+    for label, name, overrides in SPEED_RUNS:
+        got = measure("cycle", name, overrides)
+        out["compiled"] = out["compiled"] and got["compiled"]
+        out["rt"][label] = got["rate"]
+        if label in NUMPY_REFERENCE:
+            out["numpy"][label] = measure("numpy", name, overrides)["rate"]
+    return out
 
 
 def _compiled_copy(tmp: Path) -> tuple[Path | None, str]:
@@ -362,10 +364,11 @@ def simulation_benchmarks(console: Console, rounds: int = 3) -> None:
     """Simulated seconds per wall second through the shared cycle, pure Python and the
     compiled build (docs/speed.md) side by side, against a numpy-per-step loop.
 
-    Each round runs one process per build, alternated (pure, compiled, pure, …), each
-    timing every run 3 times (its median); the table gives the median over the rounds
-    and their range. Targets: the cycle ≥ 10× the numpy loop (issues 6 and 7), the
-    dynamic plant with the person ≥ 30× real time (issue 9).
+    Each round times every run and every numpy loop in a fresh process, for each build
+    in turn (pure, compiled, pure, …), each run 3 times (its median) and each loop 3
+    times (its best); the table gives the median over the rounds and their range.
+    Targets: the cycle ≥ 10× the numpy loop (issues 6 and 7), the dynamic plant with the
+    person ≥ 30× real time (issue 9).
     """
     import tempfile
 
