@@ -26,13 +26,16 @@ SECONDS = float(os.environ.get("BENCH_RT_SECONDS", "60"))
 
 
 def cycle_speed(console: Console) -> None:
-    """The shared cycle vs the numpy-per-step loop, interleaved run by run."""
-    from cobot3d.scenario import load_scenario
-    from cobot3d.sim import simulate
-    from sim_numpy import simulate_numpy
+    """The shared cycle vs the numpy-per-step loop in the build ``import cobot3d`` runs,
+    each run and each loop in a fresh process (``run._time_runs``: what ran before in a
+    process slows a run down), median of 5."""
+    import cobot3d
+    from run import _time_runs
 
-    table = Table(title="the shared cycle: simulated s per wall s (1 kHz control)")
-    for col in ("run", "cobot3d median", "numpy-per-step loop median", "ratio", "target"):
+    table = Table(
+        title=f"the shared cycle ({cobot3d.BUILD}): simulated s per wall s (1 kHz control)"
+    )
+    for col in ("run", "cobot3d median", "numpy-per-step loop best", "ratio", "target"):
         table.add_column(col, justify="right" if col != "run" else "left")
     # the thesis's forms (what the thesis-* scenarios pin), then the default guidance
     # (safeguarded path parameter, field law, reachable set: docs/guidance.md)
@@ -41,18 +44,22 @@ def cycle_speed(console: Console) -> None:
         "controller.law": "field",
         "controller.direction": "follow",
     }
-    for label, name, over in (
+    runs = (
         ("thesis-5.4", "thesis-5.4", {}),
         ("thesis-6.3", "thesis-6.3", {}),
         ("thesis-6.3, safeguarded", "thesis-6.3", {"controller.path_parameter": "safeguarded"}),
         ("thesis-6.3, default guidance", "thesis-6.3", default),
-    ):
-        sim = load_scenario(name, over).simulation
-        ours, ref = [], []
-        for _ in range(5):
-            ours.append(sim.duration / simulate(sim).wall_time)
-            ref.append(2.0 / simulate_numpy(sim, 2.0)[1])
-        o, r = statistics.median(ours), statistics.median(ref)
+    )
+    src = Path(cobot3d.__file__).resolve().parents[1]
+    got = _time_runs(
+        src,
+        5,
+        pure=cobot3d.BUILD == "pure",
+        runs=runs,
+        numpy_reference=tuple(r[0] for r in runs),
+    )
+    for label, _, _ in runs:
+        o, r = got["rt"][label], got["numpy"][label]
         table.add_row(label, f"{o:.0f}×", f"{r:.1f}×", f"{o / r:.1f}×", "≥ 10× the loop")
     console.print(table)
 

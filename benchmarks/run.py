@@ -299,8 +299,15 @@ print(json.dumps({"compiled": not cobot3d.step.__file__.endswith(".py"), "rate":
 """
 
 
-def _time_runs(pythonpath: Path, repeats: int = 3, *, pure: bool = False) -> dict[str, Any]:
-    """Simulated s per wall s of :data:`SPEED_RUNS` (median of ``repeats``) and of the
+def _time_runs(
+    pythonpath: Path,
+    repeats: int = 3,
+    *,
+    pure: bool = False,
+    runs: tuple[tuple[str, str, dict[str, str]], ...] = SPEED_RUNS,
+    numpy_reference: tuple[str, ...] = NUMPY_REFERENCE,
+) -> dict[str, Any]:
+    """Simulated s per wall s of ``runs`` (median of ``repeats``) and of the
     numpy loop (best of ``repeats``), each run and each loop in a fresh process with
     ``pythonpath`` first (``pure``: with COBOT3D_PURE=1, so pure Python runs even where
     ``make test`` built in place)."""
@@ -322,11 +329,11 @@ def _time_runs(pythonpath: Path, repeats: int = 3, *, pure: bool = False) -> dic
         return got
 
     out: dict[str, Any] = {"compiled": True, "rt": {}, "numpy": {}}
-    for label, name, overrides in SPEED_RUNS:
+    for label, name, overrides in runs:
         got = measure("cycle", name, overrides)
         out["compiled"] = out["compiled"] and got["compiled"]
         out["rt"][label] = got["rate"]
-        if label in NUMPY_REFERENCE:
+        if label in numpy_reference:
             out["numpy"][label] = measure("numpy", name, overrides)["rate"]
     return out
 
