@@ -328,10 +328,12 @@ def _time_runs(
         got: dict[str, Any] = json.loads(run.stdout.strip().splitlines()[-1])
         return got
 
-    out: dict[str, Any] = {"compiled": True, "rt": {}, "numpy": {}}
+    # "compiled": every run was compiled; "any_compiled": one was
+    out: dict[str, Any] = {"compiled": True, "any_compiled": False, "rt": {}, "numpy": {}}
     for label, name, overrides in runs:
         got = measure("cycle", name, overrides)
         out["compiled"] = out["compiled"] and got["compiled"]
+        out["any_compiled"] = out["any_compiled"] or got["compiled"]
         out["rt"][label] = got["rate"]
         if label in numpy_reference:
             out["numpy"][label] = measure("numpy", name, overrides)["rate"]
@@ -399,7 +401,7 @@ def simulation_benchmarks(console: Console, rounds: int = 3) -> None:
     else:
         console.print(f"compiled build (mypyc, into a temporary copy): {build_s:.0f} s")
         assert all(r["compiled"] for r in results["compiled"]), "the copy did not import"
-    assert not any(r["compiled"] for r in results["pure"]), "COBOT3D_PURE=1 ran compiled"
+    assert not any(r["any_compiled"] for r in results["pure"]), "COBOT3D_PURE=1 ran compiled"
 
     def rt(build: str, label: str) -> list[float]:
         return [r["rt"][label] for r in results.get(build, [])]

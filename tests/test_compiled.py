@@ -54,6 +54,10 @@ print(json.dumps(out))
 
 
 def test_an_installed_build_matches_its_sources() -> None:
+    import cobot3d._select
+
+    if cobot3d._select.REASON == "COBOT3D_PURE is set":
+        pytest.skip("COBOT3D_PURE=1: pure Python runs whatever is built")
     _, stale = _build.status()
     assert not stale, (
         f"compiled modules older than their sources: {stale} — run `make fast` to rebuild "
@@ -310,25 +314,39 @@ def test_a_stale_build_is_never_imported(compiled_src: Path, tmp_path: Path) -> 
     assert all(str(f).endswith(".py") for f in forced["files"])  # type: ignore[attr-defined]
     assert forced["warnings"] == []
 
-    copy = tmp_path / "src"
-    shutil.copytree(compiled_src, copy)  # (copy2: the build's mtimes kept)
-    source = copy / "cobot3d" / "sim" / "plant.py"
-    text = source.read_text()
-    source.write_text(text)  # the same content, a newer file
-    assert _which(copy)["build"] == "compiled"
-    source.write_text(text + "\n# edited after the build\n")
-    stale = _which(copy)
-    assert stale["build"] == "pure"
-    assert all(str(f).endswith(".py") for f in stale["files"])  # type: ignore[attr-defined]
-    assert stale["warnings"] == [
-        [
-            "StaleBuildWarning",
-            "cobot3d: cobot3d/sim/plant.py changed after the compiled build: running pure "
-            "Python; `make fast` (python -m cobot3d._build) rebuilds, `make pure` removes "
-            "the compiled build",
-        ]
-    ]
-    assert not _build.up_to_date(copy) and _build.up_to_date(compiled_src)
+    hint = (
+        ": running pure Python; `make fast` (python -m cobot3d._build) rebuilds, `make "
+        "pure` removes the compiled build, COBOT3D_PURE=1 runs pure Python without this "
+        "warning"
+    )
+    # a compiled module edited; a module the compiled ones import edited (mypyc copies
+    # its Final constants: paths/base.py's MAX_LENGTH_M into paths/shapes); an extension
+    # module removed (an incomplete build)
+    for edit, why in (
+        ("cobot3d/sim/plant.py", "cobot3d/sim/plant.py changed after the compiled build"),
+        ("cobot3d/paths/base.py", "cobot3d/paths/base.py changed after the compiled build"),
+        (
+            "cobot3d/types" + suffix,
+            "the compiled build is incomplete (cobot3d/types.py is not compiled)",
+        ),
+    ):
+        copy = tmp_path / edit.replace("/", "_") / "src"
+        shutil.copytree(compiled_src, copy)
+        target = copy / edit
+        if edit.endswith(".py"):
+            text = target.read_text()
+            target.write_text(text)  # the same content, a newer file: still compiled
+            assert _which(copy)["build"] == "compiled"
+            target.write_text(text + "\n# edited after the build\n")
+        else:
+            target.unlink()
+        stale = _which(copy)
+        assert stale["build"] == "pure", edit
+        assert all(str(f).endswith(".py") for f in stale["files"])  # type: ignore[attr-defined]
+        assert stale["warnings"] == [["StaleBuildWarning", f"cobot3d: {why}{hint}"]]
+        assert not _build.up_to_date(copy)
+    assert _build.up_to_date(compiled_src)
+    assert "cobot3d/paths/base.py" in _build.dependencies(compiled_src)
 
 
 def test_ensure_skips_without_the_tools_and_builds_with_them(
@@ -337,11 +355,19 @@ def test_ensure_skips_without_the_tools_and_builds_with_them(
     """``make demo`` / ``make test`` run ``ensure``: without a C compiler it says so and
     succeeds (pure Python runs); with the tools and no build it builds; a failing build
     is an error."""
+    monkeypatch.delenv("COBOT3D_TEST_BUILD", raising=False)
     monkeypatch.setattr(_build.shutil, "which", lambda name: None)
     assert _build.missing_tools() == "no C compiler (cc or gcc) on PATH"
     assert _build.main(["ensure", "--target", str(tmp_path)]) == 0
-    assert "compiled build skipped: no C compiler" in capsys.readouterr().out
+    assert "compiled build skipped: cannot build here (no C compiler" in capsys.readouterr().out
+    assert _build.main(["ensure", "--strict", "--target", str(tmp_path)]) == 1
     monkeypatch.setattr(_build.shutil, "which", lambda name: "/usr/bin/" + name)
+    real = _build.sysconfig.get_paths
+    monkeypatch.setattr(
+        _build.sysconfig, "get_paths", lambda: {**real(), "include": str(tmp_path / "none")}
+    )
+    assert (_build.missing_tools() or "").startswith("no Python headers")
+    monkeypatch.setattr(_build.sysconfig, "get_paths", real)
     monkeypatch.setattr(_build, "_mypy_version", lambda: "2.4.1")
     assert _build.missing_tools() == "mypy 2.4.1 is older than 2.5"
     monkeypatch.setattr(_build, "_mypy_version", lambda: "2.5.0")
@@ -354,6 +380,39 @@ def test_ensure_skips_without_the_tools_and_builds_with_them(
             raise RuntimeError("the mypyc build failed (exit 1)")
 
         monkeypatch.setattr(_build, "build", fail)
+        # reported, and pure Python runs (make demo goes on); an error when strict (CI)
+        assert _build.main(["ensure", "--target", str(tmp_path)]) == 0
+        err = capsys.readouterr().err
+        assert "the mypyc build failed" in err and "pure Python runs" in err
+        assert _build.main(["ensure", "--strict", "--target", str(tmp_path)]) == 1
+        monkeypatch.setenv("COBOT3D_TEST_BUILD", "compiled")
         assert _build.main(["ensure", "--target", str(tmp_path)]) == 1
-        assert calls == [tmp_path.resolve()]
-        assert "the mypyc build failed" in capsys.readouterr().err
+        assert calls == [tmp_path.resolve()] * 3
+
+
+def test_simulations_and_their_parts_copy_and_pickle() -> None:
+    """copy.deepcopy and pickle of every shipped scenario's simulation (its path, motors,
+    person, …) and of a Reach, in the build under test (the compiled path classes and
+    Reach are ``serializable`` for mypyc: without it they failed compiled)."""
+    import copy
+    import pickle
+
+    from cobot3d import Robot
+    from cobot3d.kinematics.reach import Reach
+    from cobot3d.scenario import load_scenario
+
+    for name in SCENARIOS:
+        sim = load_scenario(name).simulation
+        for twin in (copy.deepcopy(sim), pickle.loads(pickle.dumps(sim))):
+            assert twin.path.length == sim.path.length, name
+            assert twin.path.evaluate(0.3 * sim.path.length) == sim.path.evaluate(
+                0.3 * sim.path.length
+            ), name
+    reach = Reach(Robot.prototype().params, 3.0, 0.02)
+    for twin in (copy.deepcopy(reach), pickle.loads(pickle.dumps(reach))):
+        assert (twin.L1, twin.L2, twin.elbow_margin, twin.axis_margin) == (
+            reach.L1,
+            reach.L2,
+            reach.elbow_margin,
+            reach.axis_margin,
+        )

@@ -6,11 +6,14 @@ place when a C compiler is there (``python -m cobot3d._build``); Python's import
 then prefers each extension module to its ``.py``. An extension module does not follow
 edits of its source, so a build older than its sources would run code that is no longer
 in the tree. This module prevents that: when any compiled module's source differs from
-what it was compiled from (its sha256 against the build's manifest), the whole package
-runs pure Python, with a :class:`StaleBuildWarning` naming the file and the command that
-rebuilds.
-``COBOT3D_PURE=1`` in the environment runs pure Python whatever is built (how
-``make test-pure`` tests both builds from one tree).
+what it was compiled from — or any cobot3d module a compiled one imports: mypyc copies
+``Final`` constants across modules — (the sha256 of each against the build's manifest),
+the whole package runs pure Python, with a :class:`StaleBuildWarning` naming the file and
+the command that rebuilds.
+``COBOT3D_PURE=1`` (or ``true``, ``yes``, ``on``) in the environment runs pure Python
+whatever is built (how ``make test-pure`` tests both builds from one tree). An incomplete
+build (an interrupted one, a module's extension removed) runs pure Python as well, with
+the warning.
 
 Pure Python is run by a meta-path finder that loads the ``.py`` of each compiled module
 (all of them: the compiled ones call each other natively, so they go together).
@@ -28,7 +31,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from types import ModuleType
 
-__all__ = ["BUILD", "MODULES", "REASON", "StaleBuildWarning"]
+__all__ = ["BUILD", "GROUP", "MODULES", "REASON", "StaleBuildWarning", "problem"]
 
 #: The modules one control period runs through (``ControlCycle`` → estimator → law →
 #: simulated robot → plant → person), compiled together (calls between them are native).
@@ -89,41 +92,64 @@ def _extension(src: Path, module: str) -> Path:
     return src / (module.removesuffix(".py") + suffix)
 
 
-def _stale(src: Path, modules: Sequence[str]) -> str | None:
-    """The first compiled module whose source is not what it was compiled from (its
-    sha256 against the build's manifest; about a millisecond for all of them), or None
-    (also None when nothing is compiled)."""
-    compiled = [m for m in modules if _extension(src, m).exists()]
-    if not compiled:
+GROUP = "cobot3d_fast"  # the shared library: <src>/cobot3d_fast__mypyc.<ext>
+
+
+def problem(src: Path = SRC) -> str | None:
+    """Why the compiled build under ``src`` must not run, or None (nothing compiled, or a
+    complete build of today's sources): an incomplete build (a module's extension, the
+    shared library or the manifest missing — an interrupted or partly removed build), or
+    a source it depends on that changed since (the sha256 of every file the manifest
+    lists — the compiled modules and every cobot3d module they import, recorded before
+    the build started; about 2 ms)."""
+    exts = [m for m in MODULES if _extension(src, m).exists()]
+    if not exts:
         return None
+    missing = [m for m in MODULES if m not in exts]
+    if missing:
+        return f"the compiled build is incomplete ({missing[0]} is not compiled)"
+    suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
+    if not (src / (GROUP + "__mypyc" + suffix)).exists():
+        return f"the compiled build is incomplete (no {GROUP}__mypyc{suffix})"
     import hashlib
     import json
 
     try:
-        manifest = dict(json.loads((src / MANIFEST).read_text())["sources"])
+        sources = dict(json.loads((src / MANIFEST).read_text())["sources"])
     except (OSError, ValueError, KeyError, TypeError):
-        return compiled[0]
-    for m in compiled:
-        if manifest.get(m) != hashlib.sha256((src / m).read_bytes()).hexdigest():
-            return m
+        return f"the compiled build is incomplete (no readable {MANIFEST})"
+    for m in MODULES:
+        if m not in sources:
+            return f"the compiled build's manifest does not list {m}"
+    for name, digest in sources.items():
+        try:
+            data = (src / name).read_bytes()
+        except OSError:
+            return f"{name}, which the compiled build depends on, is gone"
+        if hashlib.sha256(data).hexdigest() != digest:
+            return f"{name} changed after the compiled build"
     return None
+
+
+def _pure_forced() -> bool:
+    return os.environ.get("COBOT3D_PURE", "").strip().lower() in ("1", "true", "yes", "on")
 
 
 def _select(src: Path = SRC) -> tuple[str, str]:
     """(build, reason); installs the pure-Python finder when pure Python must run."""
-    compiled = any(_extension(src, m).exists() for m in MODULES)
-    if not compiled:
+    if not any(_extension(src, m).exists() for m in MODULES):
         return "pure", "no compiled modules (python -m cobot3d._build compiles them)"
-    if os.environ.get("COBOT3D_PURE", "") not in ("", "0"):
+    if _pure_forced():
         reason = "COBOT3D_PURE is set"
     else:
-        stale = _stale(src, MODULES)
-        if stale is None:
+        why = problem(src)
+        if why is None:
             return "compiled", f"compiled modules in {src}"
-        reason = f"{stale} changed after the compiled build"
+        reason = why
         warnings.warn(
             f"cobot3d: {reason}: running pure Python; `make fast` (python -m "
-            "cobot3d._build) rebuilds, `make pure` removes the compiled build",
+            "cobot3d._build) rebuilds, `make pure` removes the compiled build, "
+            "COBOT3D_PURE=1 runs pure Python without this warning",
             StaleBuildWarning,
             stacklevel=3,
         )
