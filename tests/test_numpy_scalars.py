@@ -5,7 +5,7 @@ The compiled build (mypyc) checks an ``int``/``bool``/``float | None`` argument 
 the body runs and would refuse ``np.int64(3)`` as a seed; pure Python would keep it.
 Both builds now accept numpy's scalars, store Python's, and refuse anything else with an
 InputTypeError naming the argument. The suite runs against both builds (``make test``,
-``make test-compiled``), so each case here is checked in each.
+``make test-pure``), so each case here is checked in each.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from cobot3d._args import as_bool, as_int, as_opt_real, as_vec3
 from cobot3d.control.modes import ModeEntry, ModeSpec, ModeSwitcher
 from cobot3d.errors import InputError, InputTypeError
 from cobot3d.estimation.state import EncoderEstimator
+from cobot3d.kinematics.reach import Reach
 from cobot3d.paths import Line
 from cobot3d.paths.shapes import CompositePath
 from cobot3d.runtime.clock import FakeClock
@@ -81,6 +82,17 @@ CASES: list[Case] = [
      lambda o: o._res._rng.random(), 2, (np.int64(2),), 2.5),
     ("DeadlineLoop.samples", lambda v: DeadlineLoop(FakeClock(), samples=v),
      lambda o: o._res.capacity, 64, (np.int64(64),), 64.0),
+    ("Timing.control_period", lambda v: Timing(control_period=v), lambda o: o.control_period,
+     0.5 ** 10, (np.float32(0.5 ** 10), np.float64(0.5 ** 10)), None),
+    ("Person.points", lambda v: Person(intent="goal", points=v), lambda o: o.points,
+     ((0.5, 0.0, 0.25),), ([np.array([0.5, 0.0, 0.25])], [[0.5, 0, np.float32(0.25)]]),
+     ((0.5, 0.0),)),
+    ("DeadlineLoop.period", lambda v: DeadlineLoop(FakeClock(), v), lambda o: o.period,
+     0.5 ** 10, (np.float32(0.5 ** 10),), None),
+    ("DynamicCobot.joint_rate_max", lambda v: DynamicCobot(PARAMS, joint_rate_max=v),
+     lambda o: o.joint_rate_max, 2.5, (np.float32(2.5), np.int64(2) + 0.5), None),
+    ("Reach.elbow_margin_deg", lambda v: Reach(PARAMS, v), lambda o: o.elbow_margin,
+     2.5, (np.float32(2.5),), None),
 ]  # fmt: skip
 
 
@@ -101,7 +113,7 @@ def test_numpy_scalars_are_accepted_and_stored_as_pythons(case: Case) -> None:
 def test_a_wrong_type_is_an_input_error_naming_the_argument(case: Case) -> None:
     label, build, _, _, _, wrong = case
     name = label.split(".")[-1].split()[-1]
-    with pytest.raises(InputError) as info:
+    with pytest.raises(InputError) as info:  # InputTypeError, or InputError (a range)
         build(wrong)
     assert info.value.argument.startswith(name)
     assert name in str(info.value)
@@ -127,3 +139,9 @@ def test_the_checks() -> None:
     for bad in ((1.0, 2.0), "abc", (1.0, float("nan"), 0.0), (1.0, True, 0.0), 3.0, None):
         with pytest.raises(InputError, match=r"^v = .*must be three finite numbers"):
             as_vec3("v", bad)
+
+
+def test_offsets_that_are_not_three_integers_are_named() -> None:
+    for bad in (5, "123", (1, 2), (1.0, 2, 3)):
+        with pytest.raises(InputTypeError, match=r"^offsets"):
+            EncoderEstimator(PARAMS, offsets=bad)  # type: ignore[arg-type]

@@ -29,6 +29,7 @@ __all__ = [
     "as_int",
     "as_opt_real",
     "as_vec3",
+    "is_real",
 ]
 
 Vec3: TypeAlias = tuple[float, float, float]
@@ -61,6 +62,11 @@ def _is_bool(value: object) -> bool:
 def _is_array(value: object) -> bool:
     np_ = sys.modules.get("numpy")
     return np_ is not None and isinstance(value, np_.ndarray)
+
+
+def is_real(value: object) -> bool:
+    """A real number, Python's or numpy's (``np.float32`` included); not a bool."""
+    return isinstance(value, numbers.Real) and not _is_bool(value)
 
 
 def as_int(name: str, value: object, minimum: int | None = None) -> int:

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from enum import IntEnum, IntFlag
 from typing import Any, Final, NamedTuple, Protocol
 
-from cobot3d._args import Integer, as_int
+from cobot3d._args import Integer, as_int, is_real
 
 __all__ = [
     "LOG_COLUMNS",
@@ -203,8 +203,9 @@ class Timing:
 
     def __post_init__(self) -> None:
         p = self.control_period
-        if not (isinstance(p, float | int) and math.isfinite(p) and 0 < p <= 0.1):
+        if not (is_real(p) and math.isfinite(p) and 0 < p <= 0.1):
             raise ValueError(f"control_period = {p!r}: must be in (0, 0.1] s")
+        object.__setattr__(self, "control_period", float(p))
         n = as_int("physics_substeps", self.physics_substeps)
         object.__setattr__(self, "physics_substeps", n)
         if not 1 <= n <= 1000:

@@ -32,7 +32,7 @@ from math import cos, sin  # module-level: a compiled build calls them natively
 from typing import Final, NamedTuple
 
 from cobot3d._args import Integer, OptReal, as_int, as_opt_real
-from cobot3d.errors import InputError
+from cobot3d.errors import InputTypeError
 from cobot3d.estimation.encoders import TWO_PI, force_B_from_L2_trig
 from cobot3d.params import RobotParams
 from cobot3d.steering.motion import allowed_motion_from_trig, motion_constants
@@ -55,8 +55,8 @@ class EstimatorState(NamedTuple):
 
 def _offsets(offsets: Sequence[Integer]) -> tuple[int, int, int]:
     """The joint encoders' zero offsets (counts) as three Python ints."""
-    if isinstance(offsets, str | bytes) or len(offsets) != 3:
-        raise InputError(
+    if not hasattr(offsets, "__len__") or isinstance(offsets, str | bytes) or len(offsets) != 3:
+        raise InputTypeError(
             f"offsets = {offsets!r:.80}: must be three integers (counts)", "offsets", offsets
         )
     a, b, c = (as_int(f"offsets[{i}]", v) for i, v in enumerate(offsets))

@@ -36,6 +36,8 @@ from __future__ import annotations
 
 import math
 
+from cobot3d._args import is_real
+from cobot3d._mypyc import mypyc_attr
 from cobot3d.params import RobotParams
 from cobot3d.types import Contact
 
@@ -67,6 +69,7 @@ def branch_of(t3: float) -> int:
     return 1 if math.cos(t3) >= 0.0 else -1
 
 
+@mypyc_attr(serializable=True)  # copy and pickle compiled as pure (docs/speed.md)
 class Reach:
     """The reachable set of ``params`` (module docstring), with the elbow stop
     ``elbow_margin_deg`` from ±90° and the axis stop ``axis_margin_m`` from the x axis."""
@@ -77,7 +80,7 @@ class Reach:
         self, params: RobotParams, elbow_margin_deg: float = 2.0, axis_margin_m: float = 0.01
     ) -> None:
         if not (
-            isinstance(elbow_margin_deg, float | int)
+            is_real(elbow_margin_deg)
             and math.isfinite(elbow_margin_deg)
             and 0.0 <= elbow_margin_deg < 45.0
         ):
@@ -86,9 +89,7 @@ class Reach:
             )
         reach = params.L1 + params.L2
         if not (
-            isinstance(axis_margin_m, float | int)
-            and math.isfinite(axis_margin_m)
-            and 0.0 <= axis_margin_m < reach
+            is_real(axis_margin_m) and math.isfinite(axis_margin_m) and 0.0 <= axis_margin_m < reach
         ):
             raise ValueError(
                 f"axis_margin_m = {axis_margin_m!r}: must be finite and in [0, L1 + L2 = "

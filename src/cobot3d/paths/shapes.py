@@ -40,6 +40,7 @@ def _vec(v: Sequence[float], name: str) -> Vec:
     return (float(v[0]), float(v[1]), float(v[2]))
 
 
+@mypyc_attr(serializable=True)  # copy and pickle compiled as pure (docs/speed.md)
 class Line(Path):
     """The segment from ``start`` to ``end`` (m); curvature 0."""
 
@@ -66,6 +67,7 @@ class Line(Path):
         return (x0 + s * tx, y0 + s * ty, z0 + s * tz, tx, ty, tz, 0.0, 0.0, 0.0)
 
 
+@mypyc_attr(serializable=True)  # copy and pickle compiled as pure (docs/speed.md)
 class Arc(Path):
     """Circular arc: centre c, radius r, from c + r e1 turning toward e2 through ``angle``.
 
@@ -124,6 +126,7 @@ class Arc(Path):
         )
 
 
+@mypyc_attr(serializable=True)  # copy and pickle compiled as pure (docs/speed.md)
 class Circle(Arc):
     """Full circle of radius ``radius`` about ``centre`` in the plane ⊥ ``normal``.
 
@@ -147,6 +150,7 @@ class Circle(Arc):
         super().__init__(centre, radius, e1, cross(n, e1))
 
 
+@mypyc_attr(serializable=True)  # copy and pickle compiled as pure (docs/speed.md)
 class Helix(Path):
     """Helix about ``axis`` through ``centre``: radius r, rise ``pitch`` (m) per turn.
 
@@ -212,7 +216,8 @@ class Helix(Path):
         )
 
 
-@mypyc_attr(allow_interpreted_subclasses=True)  # curves.Polyline (docs/speed.md)
+# curves.Polyline subclasses it; copy and pickle compiled as pure (docs/speed.md)
+@mypyc_attr(allow_interpreted_subclasses=True, serializable=True)
 class CompositePath(Path):
     """Pieces joined end to start (G1: tangents continuous), e.g. lines with corner arcs."""
 

@@ -36,7 +36,7 @@ from array import array
 from collections.abc import Callable
 from typing import Final, NamedTuple
 
-from cobot3d._args import Boolean, Integer, OptReal, as_bool, as_int, as_opt_real
+from cobot3d._args import Boolean, Integer, OptReal, as_bool, as_int, as_opt_real, is_real
 from cobot3d.runtime.clock import DEFAULT_SPIN_S, Body, Clock, MonotonicClock
 
 __all__ = [
@@ -188,7 +188,7 @@ class DeadlineLoop:
         gc_control: Boolean = True,
         seed: Integer = 0,
     ) -> None:
-        if not (isinstance(period, float | int) and math.isfinite(period) and period > 0):
+        if not (is_real(period) and math.isfinite(period) and period > 0):
             raise ValueError(f"period = {period!r}: must be a finite number of seconds > 0")
         n = as_int("samples", samples)
         if not 1 <= n <= 1 << 24:

@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 from typing import Final, NamedTuple
 
-from cobot3d._args import Boolean, as_bool
+from cobot3d._args import Boolean, as_bool, is_real
 from cobot3d.dynamics.lagrange import GRAVITY, Sphere
 from cobot3d.kinematics.chain import ik_jacobian_scalar
 from cobot3d.kinematics.reach import Reach, branch_of
@@ -109,7 +109,7 @@ class DynamicCobot:
                 raise ValueError(f"{name} = {value!r}: must be finite and >= 0")
         if not (math.isfinite(creep_sigma) and creep_sigma > 0):
             raise ValueError(f"creep_sigma = {creep_sigma!r}: must be > 0")
-        if not (isinstance(joint_rate_max, float | int) and joint_rate_max > 0):
+        if not (is_real(joint_rate_max) and joint_rate_max > 0):
             raise ValueError(
                 f"joint_rate_max = {joint_rate_max!r}: must be > 0 rad/s (math.inf: no cap)"
             )
@@ -120,7 +120,7 @@ class DynamicCobot:
         self.damping, self.lock_damping = damping, lock_damping
         self.slip_compliance, self.sphere = slip_compliance, sphere
         self.reach = Reach(params, elbow_margin_deg, axis_margin_m)
-        self.joint_rate_max = joint_rate_max
+        self.joint_rate_max = joint_rate_max = float(joint_rate_max)
         self._cap = joint_rate_max if math.isfinite(joint_rate_max) else 0.0
         self.counterbalance = as_bool("counterbalance", counterbalance)
         self._c = self._constants()

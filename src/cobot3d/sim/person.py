@@ -57,12 +57,14 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any, Final, Literal
 
 import numpy as np
 
-from cobot3d._args import Integer, as_int
+from cobot3d._args import Integer, Vec3Like, as_int, as_vec3
+from cobot3d.errors import InputTypeError
 from cobot3d.sim.operator import PushWander, SpeedProfile
 from cobot3d.types import HumanInput, Truth, Vec3
 
@@ -105,7 +107,7 @@ class Person:
     speed: SpeedProfile = field(default_factory=lambda: SpeedProfile(0.1))
     intent: Literal["guide", "goal", "waypoints"] = "guide"
     #: goal (intent "goal") or waypoints (intent "waypoints"), m in {B}
-    points: tuple[Vec3, ...] = ()
+    points: Sequence[Vec3Like] = ()  # a tuple of tuples of three floats once constructed
     impedance: ArmImpedance = field(default_factory=lambda: ArmImpedance(1.0, 15.0, 300.0))
     reaction_delay: float = 0.2
     force_noise: float = 0.5
@@ -116,6 +118,15 @@ class Person:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "seed", as_int("seed", self.seed, minimum=0))
+        given: object = self.points
+        if isinstance(given, str | bytes) or not isinstance(given, Sequence):
+            raise InputTypeError(
+                f"points = {self.points!r:.80}: must be a sequence of points (m)",
+                "points",
+                self.points,
+            )
+        pts = tuple(as_vec3(f"points[{i}]", p) for i, p in enumerate(self.points))
+        object.__setattr__(self, "points", pts)
         if self.intent not in ("guide", "goal", "waypoints"):
             raise ValueError(f"intent = {self.intent!r}: must be 'guide', 'goal' or 'waypoints'")
         if self.intent != "guide" and not self.points:

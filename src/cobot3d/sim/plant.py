@@ -46,6 +46,7 @@ import math
 from math import cos, sin  # module-level: a compiled build calls them natively
 from typing import Final, NamedTuple
 
+from cobot3d._args import is_real
 from cobot3d.kinematics.reach import Reach, branch_of
 from cobot3d.params import RobotParams
 from cobot3d.steering.motion import allowed_motion_from_trig, motion_constants
@@ -114,14 +115,14 @@ class KinematicCobot:
             raise ValueError(f"creep_sigma = {creep_sigma!r}: must be > 0")
         if not (math.isfinite(slip) and 0 <= slip < 1):
             raise ValueError(f"slip = {slip!r}: must be in [0, 1)")
-        if not (isinstance(joint_rate_max, float | int) and joint_rate_max > 0):
+        if not (is_real(joint_rate_max) and joint_rate_max > 0):
             raise ValueError(
                 f"joint_rate_max = {joint_rate_max!r}: must be > 0 rad/s (math.inf: no cap)"
             )
         self.params = params
         self.creep_sigma = creep_sigma
         self.slip = slip
-        self.joint_rate_max = joint_rate_max
+        self.joint_rate_max = float(joint_rate_max)
         self.reach = Reach(params, elbow_margin_deg, axis_margin_m)
         self._k = motion_constants(params)
         self._L1, self._L2 = params.L1, params.L2
