@@ -36,7 +36,7 @@ test-pure: $(STAMP)
 
 ## test-compiled: the test suite against the compiled build, which must be there
 test-compiled: $(STAMP)
-	$(PY) -m cobot3d._build ensure
+	$(PY) -m cobot3d._build ensure --strict
 	COBOT3D_TEST_BUILD=compiled $(PY) -m pytest
 
 ## bench: benchmarks, side by side with the reference implementations (Pinocchio)
