@@ -12,6 +12,7 @@ import json
 import math
 import re
 import tomllib
+from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
 from types import UnionType
@@ -613,13 +614,18 @@ def robot_file_of(scenario_path: Path, robot: Any) -> Path:
 
 
 def robot_mapping(
-    scenario_path: Path, data: dict[str, Any], robot_over: dict[str, Any]
+    scenario_path: Path,
+    data: dict[str, Any],
+    robot_over: dict[str, Any],
+    read: Callable[[Path], dict[str, Any]] | None = None,
 ) -> tuple[Path, dict[str, Any]]:
-    """(the robot file the scenario ``data`` names, its mapping with ``robot_over`` set)."""
+    """(the robot file the scenario ``data`` names, its mapping with ``robot_over`` set).
+    ``read``: the file's reader (a fresh mapping each call; default: parse the file) — a
+    sweep passes a cached one."""
     rpath = robot_file_of(scenario_path, data.get("robot", "prototype"))
     if not rpath.is_file():
         raise ConfigError(f"{scenario_path}: robot = {data.get('robot')!r}: no robot file {rpath}")
-    rdata = read_toml(rpath)[0]
+    rdata = read_toml(rpath)[0] if read is None else read(rpath)
     if robot_over:
         try:
             rdata = apply_overrides(rdata, robot_over)

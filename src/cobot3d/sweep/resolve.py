@@ -101,7 +101,7 @@ def run_key(base: str, overrides: dict[str, Any]) -> str:
     path, data = base_mapping(base)
     scen, robot_over = split_robot_overrides(overrides)
     resolved = apply_overrides(data, scen) if scen else data
-    _, rdata = robot_mapping(path, resolved, robot_over)
+    _, rdata = robot_mapping(path, resolved, robot_over, read=_read)  # parsed once a sweep
     resolved = {k: v for k, v in resolved.items() if k != "robot"}
     blob = json.dumps(
         {"scenario": _canonical(resolved), "robot": _canonical(rdata)},
