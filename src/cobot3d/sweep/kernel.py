@@ -147,6 +147,16 @@ def _sincos(x: float) -> tuple[float, float]:
 
 
 @_inline
+def _sincos_if(x: float, last: float, s: float, c: float) -> tuple[float, float, float]:
+    """(sin x, cos x, x) if ``x`` differs from ``last`` (the angle ``s``, ``c`` are of;
+    NaN always differs), else (``s``, ``c``, ``last``): trigonometry only for an angle
+    that changed."""
+    if x != last:
+        return math.sin(x), math.cos(x), x
+    return s, c, last
+
+
+@_inline
 def _allowed(
     mk: Any,
     s1: float,
@@ -476,32 +486,20 @@ def advance(
             ph2 = sd * ((so + np.floor(sd * ma2 / sq + 0.5)) - so) * sq
             sq, sd, so = p[SQ + 2], p[SD + 2], p[SO + 2]
             ph3 = sd * ((so + np.floor(sd * ma3 / sq + 0.5)) - so) * sq
-            if e_t1 != le1:
-                es1, ec1 = _sincos(e_t1)
-                le1 = e_t1
-            if e_t2 != le2:
-                es2, ec2 = _sincos(e_t2)
-                le2 = e_t2
+            es1, ec1, le1 = _sincos_if(e_t1, le1, es1, ec1)
+            es2, ec2, le2 = _sincos_if(e_t2, le2, es2, ec2)
             e23 = e_t2 + e_t3
-            if e23 != le23:
-                es23, ec23 = _sincos(e23)
-                le23 = e23
+            es23, ec23, le23 = _sincos_if(e23, le23, es23, ec23)
             w = ll2 * es23 + ll1 * ec2
             x, y, z = ll2 * ec23 - ll1 * es2, es1 * w, ec1 * w
             if k == 0:  # cycle.start(): the estimator's and the law's first state
                 rp1, rp2, rp3 = x, y, z
                 cp1, cp2, cp3 = ph1, ph2, ph3
             # the truth at tᵢ: the row (error to the circle, steering statistics), events
-            if th1 != lt1:
-                ts1, tc1 = _sincos(th1)
-                lt1 = th1
-            if th2 != lt2:
-                ts2, tc2 = _sincos(th2)
-                lt2 = th2
+            ts1, tc1, lt1 = _sincos_if(th1, lt1, ts1, tc1)
+            ts2, tc2, lt2 = _sincos_if(th2, lt2, ts2, tc2)
             t23 = th2 + th3
-            if t23 != lt23:
-                ts23, tc23 = _sincos(t23)
-                lt23 = t23
+            ts23, tc23, lt23 = _sincos_if(t23, lt23, ts23, tc23)
             w = ll2 * ts23 + ll1 * tc2
             trx, try_, trz = ll2 * tc23 - ll1 * ts2, ts1 * w, tc1 * w
             dx, dy, dz = trx - p[CTR], try_ - p[CTR + 1], trz - p[CTR + 2]
@@ -531,15 +529,9 @@ def advance(
             t_prev = t
             rp1, rp2, rp3 = x, y, z
             # the measured wheels' trigonometry, again only when a count changed
-            if ph1 != lph1:
-                ps1, pc1 = _sincos(ph1)
-                lph1 = ph1
-            if ph2 != lph2:
-                ps2, pc2 = _sincos(ph2)
-                lph2 = ph2
-            if ph3 != lph3:
-                ps3, pc3 = _sincos(ph3)
-                lph3 = ph3
+            ps1, pc1, lph1 = _sincos_if(ph1, lph1, ps1, pc1)
+            ps2, pc2, lph2 = _sincos_if(ph2, lph2, ps2, pc2)
+            ps3, pc3, lph3 = _sincos_if(ph3, lph3, ps3, pc3)
             m = _allowed(k_m, es1, ec1, es2, ec2, es23, ec23, pc1, ps1, pc2, ps2, pc3, ps3)
             vn = math.sqrt(vel1 * vel1 + vel2 * vel2 + vel3 * vel3)
             speed = 0.0
@@ -702,13 +694,9 @@ def advance(
                 and n3 <= p[BOX + 5]
             )
             # the stop check on the new state's trigonometry (the next period's truth)
-            if n2 != lt2:
-                ts2, tc2 = _sincos(n2)
-                lt2 = n2
+            ts2, tc2, lt2 = _sincos_if(n2, lt2, ts2, tc2)
             n23 = n2 + n3
-            if n23 != lt23:
-                ts23, tc23 = _sincos(n23)
-                lt23 = n23
+            ts23, tc23, lt23 = _sincos_if(n23, lt23, ts23, tc23)
             if not (inside and ll2 * ts23 + ll1 * tc2 >= p[AXIS]):
                 flag = 4
                 break
