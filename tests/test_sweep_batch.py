@@ -94,14 +94,18 @@ def _has_numba() -> bool:
 
 @pytest.mark.skipif(not _has_numba(), reason="numba is not installed (the numba extra)")
 def test_the_numba_kernel_equals_the_scalar_cycle_and_numpy_over_whole_thesis_runs(whole_runs):
-    # the kernel uses the C library's sin, cos, atan2 as the scalar cycle does, numpy its
-    # own (they differ in the last bit): a bound from rounding, not from a measurement —
-    # a few ulps of the handle's position (|R| < 1 m) per period, over every period
+    # a bound from rounding, not from a measurement: the kernel's sine, cosine and atan2
+    # (cobot3d.sweep.trig) are within 2 ulps of the C library's the scalar cycle calls —
+    # a period evaluates 18 sines and cosines (36 values ≤ 1: ≤ 2 ulps ≤ ε each) and 3
+    # atan2 (≤ π: ≤ 2 ulps ≤ 4ε each), and the handle moves by at most 1 m per unit of
+    # them (|R| < 1 m): ≤ 48 ε m a period, over every period (below the 1e-9 m)
     out, worst = check_whole_runs(whole_runs, "numba")
-    assert worst <= out.steps * 4 * np.finfo(float).eps * 1.0
+    bound = out.steps * 48 * np.finfo(float).eps * 1.0
+    assert bound < 1e-9
+    assert worst <= bound
     ref = run_batch(whole_runs[1], keep_positions=True, kernel="numpy")
-    assert np.max(np.abs(out.positions - ref.positions)) <= out.steps * 4 * np.finfo(float).eps
-    assert np.max(np.abs(out.guide_error_m - ref.guide_error_m)) <= out.steps * 4 * 2.2e-16
+    assert np.max(np.abs(out.positions - ref.positions)) <= bound
+    assert np.max(np.abs(out.guide_error_m - ref.guide_error_m)) <= bound
     assert np.array_equal(out.joint_limit_events, ref.joint_limit_events)
     for which, stats in ref.steering.items():  # the steering statistics: to rounding
         for key, want in stats.items():

@@ -1092,25 +1092,34 @@ def _run_compiled(
     rngs = [
         np.random.default_rng(s.values["seed"]) if s.values["wander"] != 0 else None for s in setups
     ]
+    # the kernel's lanes: groups of K.LANES runs, field-major (the last group padded)
+    lanes = K.to_lanes
+    ro = np.concatenate([lanes(prm), lanes(mk), lanes(ck), lanes(cvt)], axis=1)
+    groups = ro.shape[0]
+    width = groups * K.LANES
+    wk = np.zeros((groups, K.N_WK * K.LANES))
+    wk[:, : K.ST0] = lanes(state)
+    wk[:, K.ST0 : K.FL0] = lanes(stats)
+    wk[:, K.RO0 : K.NZ0] = ro
     chunk = np.zeros((B, _CHUNK, 3))
-    flags = np.zeros(B, dtype=np.int64)
-    # run-major for the kernel (each run's periods contiguous); (steps, runs) views out
-    err = np.empty((B, steps))
-    gerr = np.empty((B, steps))
-    pos = np.empty((B, steps, 3)) if keep_positions else np.empty((1, 1, 3))
+    err = np.empty((steps, width))
+    gerr = np.empty((steps, width))
+    shape = (steps, width) if keep_positions else (1, K.LANES)
+    px, py, pz = np.empty(shape), np.empty(shape), np.empty(shape)
     k0 = 0
     while k0 < steps:
-        if k0 % _CHUNK == 0:
+        if k0 % _CHUNK == 0 and any(rng is not None for rng in rngs):
             for i, rng in enumerate(rngs):
                 if rng is not None:
                     rng.standard_normal(out=chunk[i])
         n = min(BLOCK, steps - k0, _CHUNK - k0 % _CHUNK)
-        K.advance(
-            k0, n, P, prm, mk, ck, cvt, state, stats, chunk, flags, err, gerr, pos, keep_positions
-        )
+        K.advance(k0, n, P, wk, chunk, err, gerr, px, py, pz, keep_positions)
         k0 += n
         if should_stop is not None and should_stop():
             raise Stopped
+    state = K.from_lanes(wk[:, : K.ST0], B, (K.N_STATE,))
+    stats = K.from_lanes(wk[:, K.ST0 : K.FL0], B, (3, K.N_STAT))
+    flags = K.from_lanes(wk[:, K.FL0 : K.RO0], B, ())
     names = (
         "iac_near_minus_one_fraction",
         "delta_abs_max",
@@ -1136,15 +1145,15 @@ def _run_compiled(
             )
         )
     return BatchOutcome(
-        error_m=err.T,
-        guide_error_m=gerr.T,
+        error_m=err[:, :B],
+        guide_error_m=gerr[:, :B],
         steering=out_stats,
         joint_limit_events=state[:, K.JL].astype(np.int64),
         flagged=[K.FLAG_REASONS.get(int(f)) for f in flags],
         steps=steps,
         dt=P,
         wall_s=time.perf_counter() - t_wall,
-        positions=pos.transpose(1, 0, 2) if keep_positions else None,
+        positions=np.stack([px[:, :B], py[:, :B], pz[:, :B]], axis=2) if keep_positions else None,
         kernel="numba",
         compile_s=compile_s,
     )

@@ -175,8 +175,9 @@ def chunk_size(n: int, workers: int, engine: str) -> int:
     the progress moves and the workers finish together). The numpy kernel wants large
     batches (its rate doubles from 250 to 3,000 runs, docs/sweeps.md): up to 500 runs,
     two chunks per worker at least; the numba kernel (:func:`~cobot3d.sweep.batch.
-    kernel_wanted`) costs about the same per run from 20 to 1,000: up to 100 runs, eight
-    chunks per worker at least, so the last chunk's wait is short."""
+    kernel_wanted`) costs about the same per run from 16 runs (one group of its lanes) to
+    1,000: up to 96 runs (whole groups), eight chunks per worker at least, so the last
+    chunk's wait is short."""
     w = max(workers, 1)
     if engine == "scalar":
         return max(1, min(20, math.ceil(n / (4 * w))))
@@ -186,8 +187,11 @@ def chunk_size(n: int, workers: int, engine: str) -> int:
         numba = kernel_wanted() == "numba"
     except ValueError:  # a bad COBOT3D_SWEEP_KERNEL: the chunk's run_batch says so
         numba = False
-    if numba:
-        return max(1, min(100, math.ceil(n / (8 * w))))
+    if numba:  # whole groups of the kernel's lanes
+        from cobot3d.sweep.kernel import LANES
+
+        size = max(1, math.ceil(n / (8 * w)))
+        return size if size <= LANES else min(6 * LANES, LANES * math.ceil(size / LANES))
     return max(1, min(500, math.ceil(n / (2 * w))))
 
 

@@ -1,75 +1,75 @@
-"""The batched engine's period as a compiled kernel (numba): loops over runs, scalar math.
+"""The batched engine's period as a compiled kernel (numba): runs side by side in lanes.
 
 :func:`advance` advances every run of a batch by a block of control periods: the same
 cycle as the numpy lockstep code of :mod:`cobot3d.sweep.batch`, the same formulas in the
-same order, written on floats (one run at a time, its state in locals) instead of arrays
-— the numpy twin of :func:`cobot3d.steering.motion.allowed_motion` (:func:`_allowed`),
-the chain's ``steering_core`` (:func:`cobot3d.kinematics.chain.steering_core`, with
-Ω = J_B J_J T of ``_first_order``, (4.7), (4.19), (4.53)), the thesis's path parameter
-(5.1) and tangent law (5.14), the servos, the kinematic arm, the encoders and the
-estimator — and the per-row statistics of ``batch._flush`` (the error to the circle, δ,
-i_ac, σ_min(N)) inline. The transcendental functions are the C library's (``math``, as
-the scalar cycle's); the numpy engine uses numpy's own: the three engines agree to rounding
-(``tests/test_sweep_numba.py``, ``tests/test_sweep_batch.py``). The trigonometry of an
-angle that did not change since the last period (an encoder's count, the arm before the
-person pushes) is not computed again; the steering statistics' samples of a block are
-added up after the block's periods of a run (the period's dependency chain stays short).
+same order, written on floats — the numpy twin of
+:func:`cobot3d.steering.motion.allowed_motion` (:func:`_allowed`), the chain's
+``steering_core`` (:func:`cobot3d.kinematics.chain.steering_core`, with Ω = J_B J_J T of
+``_first_order``, (4.7), (4.19), (4.53)), the thesis's path parameter (5.1) and tangent
+law (5.14), the servos, the kinematic arm, the encoders and the estimator — and the
+per-row statistics of ``batch._flush`` (the error to the circle, δ, i_ac, σ_min(N)).
+
+**Lanes.** The runs go in groups of :data:`LANES`; a group's numbers are flat arrays
+whose field ``f`` of lane ``r`` is at ``f * LANES + r`` (compile-time offsets), and each
+period is one loop over the group's lanes with no call and no early exit, so LLVM
+vectorizes it: one instruction advances several runs (AVX-512: eight). What the scalar
+code decides by a branch is computed for every lane and selected (a run that must be
+rerun by the scalar cycle gets a flag and goes on with numbers nobody reads); sine,
+cosine and atan2 are :mod:`cobot3d.sweep.trig`'s straight-line versions, within 2 ulps
+of the C library's the scalar cycle calls — the engines agree to rounding
+(``tests/test_sweep_batch.py``: positions within a few ulps per period elapsed). Only
+σ_min(N) of the steering statistics (an ``acos``, wanted only when a sample's bound beats
+the running maximum) is computed after the block, lane by lane.
 
 Compiled with ``numba.njit(cache=True, error_model="numpy")`` when numba is importable
 (the ``numba`` extra; the batch uses it unless told not to, ``batch.kernel_wanted``);
 :func:`compiled` compiles it once per process (or loads it from numba's cache) and says
 how long that took. Without numba the functions are plain Python (slow, but the same).
 
-A run's numbers live in rows of three float arrays (column indices below): ``prm``
-(runs, N_PRM) its constants, ``state`` (runs, N_STATE) the plant's, the estimator's, the
-law's and the person's state between blocks, ``stats`` (runs, 3 sources, N_STAT) the
-running steering statistics; ``mk`` (runs, 21) the motion constants, ``ck`` (runs, 31)
-the chain's, ``cvt`` (runs, 18) the wheels' x_i, y_i rows. ``flags`` (runs,) is the
-first reason a run must be rerun by the scalar cycle (``FLAG_*``; 0: none): a flagged
-run is not advanced any further.
+A group's numbers are one flat array, a row of ``wk`` (groups, N_WK·LANES): its state
+(the plant's, the estimator's, the law's, the person's, and the trigonometry carried
+from period to period), its running steering statistics, its flags (the first reason a
+run must be rerun by the scalar cycle, ``FLAG_*``; 0: none), its constants (``ro``: the
+``prm`` columns below, the motion constants ``mk``, the chain's ``ck``, the wheels' x_i,
+y_i rows ``cvt``), the period's normals of the person and the period's outputs (its row
+and steering samples, copied out after the period). One array, offsets known when
+compiled: LLVM vectorizes the period without run-time alias checks (a view or a second
+array would need them, and beyond eight it gives up). ``err``, ``gerr`` and, if kept,
+``px``, ``py``, ``pz`` are (steps, groups·LANES); :func:`to_lanes` and :func:`from_lanes`
+convert (runs, fields) tables.
 """
 
 from __future__ import annotations
 
-import importlib
 import math
 import time
-from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 
 from cobot3d.kinematics.chain import WHEEL_TOL
+from cobot3d.sweep._numba import inline as _inline
+from cobot3d.sweep._numba import jit as _jit
+from cobot3d.sweep._numba import numba
+from cobot3d.sweep.trig import atan2 as _atan2
+from cobot3d.sweep.trig import sincos as _sincos
 
-_F = TypeVar("_F", bound=Callable[..., Any])
+__all__ = [
+    "FLAG_REASONS",
+    "LANES",
+    "N_PRM",
+    "N_STAT",
+    "N_STATE",
+    "advance",
+    "available",
+    "compiled",
+    "from_lanes",
+    "to_lanes",
+]
 
-numba: Any
-try:
-    numba = importlib.import_module("numba")
-except ImportError:  # the functions stay plain Python
-    numba = None
-
-
-def _jit(f: _F) -> _F:
-    """``numba.njit(cache=True, error_model="numpy")`` (division by zero gives inf/nan as
-    in numpy) when numba is importable, else ``f`` itself. Lazy: compiled at the first
-    call (or loaded from numba's cache beside this file)."""
-    if numba is None:
-        return f
-    out: _F = numba.njit(cache=True, error_model="numpy")(f)
-    return out
-
-
-def _inline(f: _F) -> _F:
-    """:func:`_jit`, inlined into its callers by numba (no call, no reference counting of
-    the arrays passed)."""
-    if numba is None:
-        return f
-    out: _F = numba.njit(cache=True, error_model="numpy", inline="always")(f)
-    return out
-
-
-__all__ = ["FLAG_REASONS", "N_PRM", "N_STAT", "N_STATE", "advance", "available", "compiled"]
+#: runs per group: the lanes one period's loop advances together (two AVX-512 vectors)
+LANES = 16
+LN = LANES
 
 _PI = math.pi
 _HALF_PI = 0.5 * math.pi
@@ -119,12 +119,38 @@ N_PRM = 70
 # state columns
 TH, MA, MV, TT, VEL, ETAN, RPREV, CMD, OU = 0, 3, 6, 9, 12, 15, 18, 21, 24  # 3 each
 S_P, C_STATE, C_LOGGED, JL, MSIG, T_PREV = 27, 28, 29, 30, 31, 32
-N_STATE = 33
+# the trigonometry carried from one period to the next (a function of the state above,
+# kept so that it is computed once): sin, cos of the true wheels' φ1..3; of θ2, θ2 + θ3;
+# of s_p / radius
+SM, CM, TS2, TC2, TS23, TC23, SPS, SPC = 33, 36, 39, 40, 41, 42, 43, 44
+N_STATE = 45
 
 # stats: sources × fields
 SRC_CMD, SRC_MEAS, SRC_TRUE = 0, 1, 2
 IAC_OK, DMAX, D2, CONSISTENT, SMAX = range(5)
 N_STAT = 5
+N_SAMPLE = 7  # a sample: cos φ1, sin φ1, …, sin φ3, σ's bound
+
+SUB = 32  # periods between two σ_min passes (the samples' and rows' buffer)
+# a group's read-only numbers ``ro``: prm | mk | ck | cvt (offsets of each)
+M0 = N_PRM * LN
+Q0 = M0 + 21 * LN
+X0 = Q0 + 31 * LN
+N_RO = N_PRM + 21 + 31 + 18
+# its working numbers ``wk`` — everything a period reads and writes, at offsets known
+# when compiled (so LLVM needs no run-time check to vectorize the period): state | stats
+# | flags | ro | the period's normals (3) | its outputs: the row (error, guide error, x,
+# y, z), then the steering samples (source, field)
+ST0 = N_STATE * LN
+FL0 = ST0 + 3 * N_STAT * LN
+RO0 = FL0 + LN
+NZ0 = RO0 + N_RO * LN
+OUT0 = NZ0 + 3 * LN
+N_OUT = 5 + 3 * N_SAMPLE
+N_WK = N_STATE + 3 * N_STAT + 1 + N_RO + 3 + N_OUT
+# the outputs of SUB periods (output q of the j-th at (q·SUB + j)·LANES + r)
+SMP0 = 5 * SUB * LN
+N_BUF = N_OUT * SUB * LN
 
 #: flag codes → the reasons of the numpy engine
 FLAG_REASONS = {
@@ -132,6 +158,7 @@ FLAG_REASONS = {
     2: "a non-finite command",
     3: "a singular allowed motion",
     4: "the arm met a stop",
+    5: "an irregular control period",
 }
 
 
@@ -140,20 +167,31 @@ def available() -> bool:
     return numba is not None
 
 
-@_inline
-def _sincos(x: float) -> tuple[float, float]:
-    """(sin x, cos x): the C library's (``math``, as the scalar cycle's)."""
-    return math.sin(x), math.cos(x)
+def to_lanes(a: np.ndarray) -> np.ndarray:
+    """(runs, fields…) → (groups, fields·LANES): field ``f`` of run ``g·LANES + r`` at
+    ``[g, f·LANES + r]``; the last group padded with copies of the first run."""
+    runs = a.shape[0]
+    flat = a.reshape(runs, -1)
+    groups = max(1, -(-runs // LN))
+    pad = groups * LN - runs
+    if pad:
+        flat = np.concatenate([flat, np.repeat(flat[:1], pad, axis=0)])
+    f = flat.shape[1]
+    return np.ascontiguousarray(flat.reshape(groups, LN, f).transpose(0, 2, 1)).reshape(
+        groups, f * LN
+    )
 
 
-@_inline
-def _sincos_if(x: float, last: float, s: float, c: float) -> tuple[float, float, float]:
-    """(sin x, cos x, x) if ``x`` differs from ``last`` (the angle ``s``, ``c`` are of;
-    NaN always differs), else (``s``, ``c``, ``last``): trigonometry only for an angle
-    that changed."""
-    if x != last:
-        return math.sin(x), math.cos(x), x
-    return s, c, last
+def from_lanes(a: np.ndarray, runs: int, shape: tuple[int, ...]) -> np.ndarray:
+    """:func:`to_lanes` undone: (groups, fields·LANES) → (runs, *shape)."""
+    groups = a.shape[0]
+    f = a.shape[1] // LN
+    return (
+        a.reshape(groups, f, LN)
+        .transpose(0, 2, 1)
+        .reshape(groups * LN, f)[:runs]
+        .reshape(runs, *shape)
+    )
 
 
 @_inline
@@ -217,20 +255,20 @@ def _allowed(
     return q1, q2, q3, vx, vy, vz, nv, sigma, bad or nv < 1e-12
 
 
-@_jit
+@_inline
 def _wheel(tx: float, ty: float, prev: float, cut: float) -> tuple[float, float, float]:
     """One wheel of ``steering_core``: φ = atan2(t_y, t_x) moved by kπ toward ``prev``;
     ``prev`` where the contact does not move. Also cos φ, sin φ: ±(t_x, t_y)/|t| (the
     sign (−1)^k), within an ulp or two of cos, sin of φ."""
-    raw = math.atan2(ty, tx)
+    raw = _atan2(ty, tx)
     moving = 1.0 if (tx * tx + ty * ty) > cut else 0.0
     k = np.floor((raw - prev) * _INV_PI + 0.5)
     step = _PI * k * 1.0
     phi = moving * (raw - step) + (1.0 - moving) * prev
-    if moving == 0.0:
-        sp, cp = _sincos(phi)
-        return phi, cp, sp
+    sp, cp = _sincos(phi)
     sign = (1.0 - 4.0 * (0.5 * k - np.floor(0.5 * k))) / math.sqrt(tx * tx + ty * ty)
+    if moving == 0.0:
+        return phi, cp, sp
     return phi, sign * tx, sign * ty
 
 
@@ -269,7 +307,7 @@ def _sigma_min(c1: float, s1: float, c2: float, s2: float, c3: float, s3: float,
     return 0.0
 
 
-@_jit
+@_inline
 def _bound(c1: float, s1: float, c2: float, s2: float, c3: float, s3: float, X: Any) -> float:
     """σ_min(N)'s upper bound |det N| / max |d_i × d_j| (as ``allowed_motion``'s σ)."""
     u1, u2, u3 = c1 * X[0] + s1 * X[3], c1 * X[1] + s1 * X[4], c1 * X[2] + s1 * X[5]
@@ -288,457 +326,6 @@ def _bound(c1: float, s1: float, c2: float, s2: float, c3: float, s3: float, X: 
 
 
 @_inline
-def _sample(
-    smp: Any,
-    src: int,
-    j: int,
-    c1: float,
-    s1: float,
-    c2: float,
-    s2: float,
-    c3: float,
-    s3: float,
-    bound: float,
-) -> None:
-    """Sample ``j`` of source ``src`` into ``smp`` (see :func:`advance`): cos φ1, sin φ1,
-    …, sin φ3 and σ's bound."""
-    smp[src, j, 0], smp[src, j, 1], smp[src, j, 2] = c1, s1, c2
-    smp[src, j, 3], smp[src, j, 4], smp[src, j, 5], smp[src, j, 6] = s2, c3, s3, bound
-
-
-@_inline
-def _stat(
-    st: tuple[float, float, float, float, float], smp: Any, src: int, j: int, X: Any
-) -> tuple[float, float, float, float, float]:
-    """Sample ``j`` of source ``src`` in ``smp`` (cos φ1, sin φ1, …, sin φ3, σ's bound)
-    into the source's running statistics ``st`` (its ``N_STAT`` fields, as values;
-    ``batch._SteeringStats.add``): the updated fields."""
-    iac_ok, dmax, d2, consistent, smax = st
-    c1, s1, c2, s2 = smp[src, j, 0], smp[src, j, 1], smp[src, j, 2], smp[src, j, 3]
-    c3, s3, bound = smp[src, j, 4], smp[src, j, 5], smp[src, j, 6]
-    delta = c1 * c2 * c3 + s1 * s2 * s3
-    iac = (s1 / c1) * (s2 / c2) * (s3 / c3)
-    if abs(iac + 1) <= 0.05:
-        iac_ok += 1.0
-    ad = abs(delta)
-    if ad > dmax or ad != ad:
-        dmax = ad
-    d2 += delta * delta
-    if ad <= 1e-3:
-        consistent += 1.0
-    if bound * (1.0 + 1e-12) + 1e-300 > smax:
-        sig = _sigma_min(c1, s1, c2, s2, c3, s3, X)
-        if sig > smax:
-            smax = sig
-    return iac_ok, dmax, d2, consistent, smax
-
-
-@_jit
-def advance(
-    k0: int,
-    n: int,
-    P: float,
-    prm: Any,
-    mk: Any,
-    ck: Any,
-    cvt: Any,
-    state: Any,
-    stats: Any,
-    chunk: Any,
-    flags: Any,
-    err: Any,
-    gerr: Any,
-    pos: Any,
-    keep: bool,
-) -> None:
-    """Periods ``k0 … k0 + n − 1`` of every run not yet flagged (the numpy engine's loop
-    body, run by run). ``chunk`` (runs, 4096, 3): the person's normals of the periods'
-    chunk (a block never crosses one); ``err``, ``gerr`` (runs, steps), ``pos`` (runs,
-    steps, 3) if ``keep`` — run-major: a run's periods write contiguously."""
-    runs = prm.shape[0]
-    inv = 1.0 / P
-    # the steering statistics' samples of a run's block (source, period, cos φ1, sin φ1, …,
-    # sin φ3, σ's bound), added up after the run's periods: off the period's chain
-    smp = np.empty((3, max(n, 1), 7))
-    for r in range(runs):
-        if flags[r] != 0:
-            continue
-        p = prm[r]
-        # the constants as tuples (values: no array references in the helpers' calls)
-        m_, x_ = mk[r], cvt[r]
-        k_m = (
-            m_[0],
-            m_[1],
-            m_[2],
-            m_[3],
-            m_[4],
-            m_[5],
-            m_[6],
-            m_[7],
-            m_[8],
-            m_[9],
-            m_[10],
-            m_[11],
-            m_[12],
-            m_[13],
-            m_[14],
-            m_[15],
-            m_[16],
-            m_[17],
-            m_[18],
-            m_[19],
-            m_[20],
-        )
-        X = (
-            x_[0],
-            x_[1],
-            x_[2],
-            x_[3],
-            x_[4],
-            x_[5],
-            x_[6],
-            x_[7],
-            x_[8],
-            x_[9],
-            x_[10],
-            x_[11],
-            x_[12],
-            x_[13],
-            x_[14],
-            x_[15],
-            x_[16],
-            x_[17],
-        )
-        k_c = ck[r]
-        s = state[r]
-        st = stats[r]
-        # the three sources' statistics as values (no array view made per sample)
-        st_t = (st[SRC_TRUE, 0], st[SRC_TRUE, 1], st[SRC_TRUE, 2], st[SRC_TRUE, 3], st[SRC_TRUE, 4])
-        st_m = (st[SRC_MEAS, 0], st[SRC_MEAS, 1], st[SRC_MEAS, 2], st[SRC_MEAS, 3], st[SRC_MEAS, 4])
-        st_c = (st[SRC_CMD, 0], st[SRC_CMD, 1], st[SRC_CMD, 2], st[SRC_CMD, 3], st[SRC_CMD, 4])
-        ll1, ll2, rho = p[L1], p[L2], k_c[2]
-        th1, th2, th3 = s[TH], s[TH + 1], s[TH + 2]
-        ma1, ma2, ma3 = s[MA], s[MA + 1], s[MA + 2]
-        mv1, mv2, mv3 = s[MV], s[MV + 1], s[MV + 2]
-        T1, T2, T3 = s[TT], s[TT + 1], s[TT + 2]
-        vel1, vel2, vel3 = s[VEL], s[VEL + 1], s[VEL + 2]
-        et1, et2, et3 = s[ETAN], s[ETAN + 1], s[ETAN + 2]
-        rp1, rp2, rp3 = s[RPREV], s[RPREV + 1], s[RPREV + 2]
-        cp1, cp2, cp3 = s[CMD], s[CMD + 1], s[CMD + 2]
-        ou1, ou2, ou3 = s[OU], s[OU + 1], s[OU + 2]
-        s_p, c_state, c_logged, jl, msig, t_prev = (
-            s[S_P],
-            s[C_STATE],
-            s[C_LOGGED],
-            s[JL],
-            s[MSIG],
-            s[T_PREV],
-        )
-        radius, length = p[RADIUS], p[LENGTH]
-        kcurv = -1.0 / radius
-        res, alpha, dv_max, vmax, kp = p[RES], p[ALPHA], p[DV_MAX], p[VMAX], p[KP]
-        creep, slip, cap = p[CREEP], p[SLIP], p[CAP]
-        cap2 = cap * cap
-        ideal, wrap = p[IDEAL] != 0, p[WRAP] != 0
-        u_speed, u_start, u_ramp = p[U_SPEED], p[U_START], p[U_RAMP]
-        u_var, u_per = p[U_VAR], p[U_PERIOD]
-        ramp_pos = u_ramp if u_ramp > 0 else 1.0
-        wand = p[WANDER] != 0
-        ou_a, ou_b = p[OU_A], p[OU_B]
-        # the true wheels' trigonometry (the next row's, carried as the numpy engine does)
-        sm1, cm1 = _sincos(ma1)
-        sm2, cm2 = _sincos(ma2)
-        sm3, cm3 = _sincos(ma3)
-        # R_p(s_p) of the last period (the law's base point)
-        sn, c = _sincos(s_p / radius)
-        ev_ux = c * p[PE1] + sn * p[PE2]
-        ev_uy = c * p[PE1 + 1] + sn * p[PE2 + 1]
-        ev_uz = c * p[PE1 + 2] + sn * p[PE2 + 2]
-        evx, evy, evz = (
-            p[CTR] + radius * ev_ux,
-            p[CTR + 1] + radius * ev_uy,
-            p[CTR + 2] + radius * ev_uz,
-        )
-        evtx = -sn * p[PE1] + c * p[PE2]
-        evty = -sn * p[PE1 + 1] + c * p[PE2 + 1]
-        evtz = -sn * p[PE1 + 2] + c * p[PE2 + 2]
-        lph1 = lph2 = lph3 = math.nan  # the last measured wheel angles (none yet)
-        pc1 = ps1 = pc2 = ps2 = pc3 = ps3 = 0.0
-        # the trigonometry of the last angles seen (recomputed only when an angle changes:
-        # the same numbers): the encoders' θ1, θ2, θ2 + θ3 and the truth's
-        le1 = le2 = le23 = lt1 = lt2 = lt23 = math.nan
-        es1 = ec1 = es2 = ec2 = es23 = ec23 = 0.0
-        ts1 = tc1 = ts2 = tc2 = ts23 = tc23 = 0.0
-        flag = 0
-        nt = nm = nc = 0  # samples of each source
-        for k in range(k0, k0 + n):
-            t = k * P
-            # read(): encoder counts → angles
-            jq, jd = p[JQ], p[JD]
-            e_t1 = jd * np.floor(jd * th1 / jq + 0.5) * jq
-            jq, jd = p[JQ + 1], p[JD + 1]
-            e_t2 = jd * np.floor(jd * th2 / jq + 0.5) * jq
-            jq, jd = p[JQ + 2], p[JD + 2]
-            e_t3 = jd * np.floor(jd * th3 / jq + 0.5) * jq
-            sq, sd, so = p[SQ], p[SD], p[SO]
-            ph1 = sd * ((so + np.floor(sd * ma1 / sq + 0.5)) - so) * sq
-            sq, sd, so = p[SQ + 1], p[SD + 1], p[SO + 1]
-            ph2 = sd * ((so + np.floor(sd * ma2 / sq + 0.5)) - so) * sq
-            sq, sd, so = p[SQ + 2], p[SD + 2], p[SO + 2]
-            ph3 = sd * ((so + np.floor(sd * ma3 / sq + 0.5)) - so) * sq
-            es1, ec1, le1 = _sincos_if(e_t1, le1, es1, ec1)
-            es2, ec2, le2 = _sincos_if(e_t2, le2, es2, ec2)
-            e23 = e_t2 + e_t3
-            es23, ec23, le23 = _sincos_if(e23, le23, es23, ec23)
-            w = ll2 * es23 + ll1 * ec2
-            x, y, z = ll2 * ec23 - ll1 * es2, es1 * w, ec1 * w
-            if k == 0:  # cycle.start(): the estimator's and the law's first state
-                rp1, rp2, rp3 = x, y, z
-                cp1, cp2, cp3 = ph1, ph2, ph3
-            # the truth at tᵢ: the row (error to the circle, steering statistics), events
-            ts1, tc1, lt1 = _sincos_if(th1, lt1, ts1, tc1)
-            ts2, tc2, lt2 = _sincos_if(th2, lt2, ts2, tc2)
-            t23 = th2 + th3
-            ts23, tc23, lt23 = _sincos_if(t23, lt23, ts23, tc23)
-            w = ll2 * ts23 + ll1 * tc2
-            trx, try_, trz = ll2 * tc23 - ll1 * ts2, ts1 * w, tc1 * w
-            dx, dy, dz = trx - p[CTR], try_ - p[CTR + 1], trz - p[CTR + 2]
-            h = dx * p[NRM] + dy * p[NRM + 1] + dz * p[NRM + 2]
-            qx, qy, qz = dx - h * p[NRM], dy - h * p[NRM + 1], dz - h * p[NRM + 2]
-            dr = math.sqrt(qx * qx + qy * qy + qz * qz) - radius
-            err[r, k] = math.sqrt(dr * dr + h * h)
-            if keep:
-                pos[r, k, 0], pos[r, k, 1], pos[r, k, 2] = trx, try_, trz
-            if k == 0:  # σ's bound of the true wheels at the start
-                msig = _allowed(k_m, ts1, tc1, ts2, tc2, ts23, tc23, cm1, sm1, cm2, sm2, cm3, sm3)[
-                    7
-                ]
-            _sample(smp, SRC_TRUE, nt, cm1, sm1, cm2, sm2, cm3, sm3, msig)
-            nt += 1
-            new = c_state != 0 and c_logged == 0
-            gone = c_logged != 0 and c_state == 0
-            jl += (1.0 if new else 0.0) + (1.0 if gone else 0.0)
-            c_logged = c_state
-            # estimator.step
-            dts = t - t_prev
-            dt_e = dts if dts > 0 else P
-            a_e = p[EST_A] if abs(dt_e - P) < 1e-12 else 1.0 - math.exp(-dt_e / p[TAU_V])
-            vel1 = vel1 + a_e * ((x - rp1) / dt_e - vel1)
-            vel2 = vel2 + a_e * ((y - rp2) / dt_e - vel2)
-            vel3 = vel3 + a_e * ((z - rp3) / dt_e - vel3)
-            t_prev = t
-            rp1, rp2, rp3 = x, y, z
-            # the measured wheels' trigonometry, again only when a count changed
-            ps1, pc1, lph1 = _sincos_if(ph1, lph1, ps1, pc1)
-            ps2, pc2, lph2 = _sincos_if(ph2, lph2, ps2, pc2)
-            ps3, pc3, lph3 = _sincos_if(ph3, lph3, ps3, pc3)
-            m = _allowed(k_m, es1, ec1, es2, ec2, es23, ec23, pc1, ps1, pc2, ps2, pc3, ps3)
-            vn = math.sqrt(vel1 * vel1 + vel2 * vel2 + vel3 * vel3)
-            speed = 0.0
-            if vn > p[REST] and not m[8]:
-                nv = m[6]
-                ux, uy, uz = m[3] / nv, m[4] / nv, m[5] / nv
-                along = ux * vel1 + uy * vel2 + uz * vel3
-                if along < 0:
-                    ux, uy, uz, along = -ux, -uy, -uz, -along
-                et1, et2, et3, speed = ux, uy, uz, along
-            _sample(smp, SRC_MEAS, nm, pc1, ps1, pc2, ps2, pc3, ps3, m[7])
-            nm += 1
-            # law.step: (5.1) with the previous s_p as base point, then (5.14)
-            s_p = s_p + (x - evx) * evtx + (y - evy) * evty + (z - evz) * evtz
-            if not (s_p >= 0.0 and s_p < length):
-                s_p = s_p % length
-                if not s_p < length:
-                    s_p = 0.0
-            sn, c = _sincos(s_p / radius)
-            ev_ux = c * p[PE1] + sn * p[PE2]
-            ev_uy = c * p[PE1 + 1] + sn * p[PE2 + 1]
-            ev_uz = c * p[PE1 + 2] + sn * p[PE2 + 2]
-            evx = p[CTR] + radius * ev_ux
-            evy = p[CTR + 1] + radius * ev_uy
-            evz = p[CTR + 2] + radius * ev_uz
-            evtx = -sn * p[PE1] + c * p[PE2]
-            evty = -sn * p[PE1 + 1] + c * p[PE2 + 1]
-            evtz = -sn * p[PE1 + 2] + c * p[PE2 + 2]
-            ex, ey, ez = x - evx, y - evy, z - evz
-            gerr[r, k] = math.sqrt(ex * ex + ey * ey + ez * ez)
-            step = speed * P
-            gr, gt = p[GR], p[GT]
-            cx = kcurv * ev_ux - (gr * ex + gt * (et1 - evtx))
-            cy = kcurv * ev_uy - (gr * ey + gt * (et2 - evty))
-            cz = kcurv * ev_uz - (gr * ez + gt * (et3 - evtz))
-            Tcx, Tcy, Tcz = evtx + cx * step, evty + cy * step, evtz + cz * step
-            nn = math.sqrt(Tcx * Tcx + Tcy * Tcy + Tcz * Tcz)
-            Tx, Ty, Tz = Tcx / nn, Tcy / nn, Tcz / nn
-            if p[GUIDED] != 0:
-                ok = (
-                    p[CLEAR] <= e_t1
-                    and e_t1 <= p[CLEAR + 1]
-                    and p[CLEAR + 2] <= e_t2
-                    and e_t2 <= p[CLEAR + 3]
-                    and p[CLEAR + 4] <= e_t3
-                    and e_t3 <= p[CLEAR + 5]
-                    and y * y + z * z >= p[CLEAR + 6]
-                )
-                if not ok or p[CLEAR_NONE] != 0:
-                    flag = 1
-                    break
-            # steering_core: Ω = J_B J_J T (_first_order), φ_i = atan2 (4.53)
-            x_, w_ = ll2 * ec23 - ll1 * es2, ll2 * es23 + ll1 * ec2
-            Ls, Lc = ll2 * es23, ll2 * ec23
-            inv_w = 1.0 / w_
-            inv_D = 1.0 / (x_ * Ls - w_ * Lc)
-            Tw = es1 * Ty + ec1 * Tz
-            q1 = (ec1 * Ty - es1 * Tz) * inv_w
-            q2 = (Lc * Tx + Ls * Tw) * inv_D
-            q3 = -(x_ * Tx + w_ * Tw) * inv_D
-            rs2, rs1c2, rc1c2 = rho * es2, rho * es1 * ec2, rho * ec1 * ec2
-            W1 = -q1 + rs2 * q3
-            W2 = -ec1 * q2 - rs1c2 * q3
-            W3 = es1 * q2 - rc1c2 * q3
-            cut = (W1 * W1 + W2 * W2 + W3 * W3) * _TOL2
-            c1, cs1, sn1 = _wheel(
-                -(k_c[7] * W1 + k_c[8] * W2 + k_c[9] * W3),
-                k_c[4] * W1 + k_c[5] * W2 + k_c[6] * W3,
-                cp1,
-                cut,
-            )
-            c2, cs2, sn2 = _wheel(
-                -(k_c[16] * W1 + k_c[17] * W2 + k_c[18] * W3),
-                k_c[13] * W1 + k_c[14] * W2 + k_c[15] * W3,
-                cp2,
-                cut,
-            )
-            c3, cs3, sn3 = _wheel(
-                -(k_c[25] * W1 + k_c[26] * W2 + k_c[27] * W3),
-                k_c[22] * W1 + k_c[23] * W2 + k_c[24] * W3,
-                cp3,
-                cut,
-            )
-            r1, r2, r3 = (c1 - cp1) * inv, (c2 - cp2) * inv, (c3 - cp3) * inv
-            if not math.isfinite(c1 + c2 + c3 + r1 + r2 + r3):
-                flag = 2
-                break
-            cp1, cp2, cp3 = c1, c2, c3
-            _sample(smp, SRC_CMD, nc, cs1, sn1, cs2, sn2, cs3, sn3, math.nan)  # bound: below
-            nc += 1
-            # write(): the person's input for this period, then the plant (servos, arm)
-            u = 0.0 if t <= u_start else u_speed
-            if t > u_start and t < u_start + u_ramp:
-                u = u * (0.5 - 0.5 * _sincos(_PI * (t - u_start) / ramp_pos)[1])
-            if t > u_start and u_var != 0:
-                u = u * (1.0 + u_var * _sincos(2 * _PI * (t - u_start) / u_per)[0])
-            cb = k % _CHUNK
-            if wand:
-                ou1 = ou_a * ou1 + ou_b * chunk[r, cb, 0]
-                ou2 = ou_a * ou2 + ou_b * chunk[r, cb, 1]
-                ou3 = ou_a * ou3 + ou_b * chunk[r, cb, 2]
-            # servos
-            if ideal:
-                ma1, ma2, ma3, mv1, mv2, mv3 = c1, c2, c3, r1, r2, r3
-            else:
-                ma1, mv1 = _servo(ma1, mv1, c1, r1, res, wrap, kp, vmax, alpha, dv_max, P)
-                ma2, mv2 = _servo(ma2, mv2, c2, r2, res, wrap, kp, vmax, alpha, dv_max, P)
-                ma3, mv3 = _servo(ma3, mv3, c3, r3, res, wrap, kp, vmax, alpha, dv_max, P)
-            # the arm (KinematicCobot.advance)
-            sm1, cm1 = _sincos(ma1)
-            sm2, cm2 = _sincos(ma2)
-            sm3, cm3 = _sincos(ma3)
-            am = _allowed(k_m, ts1, tc1, ts2, tc2, ts23, tc23, cm1, sm1, cm2, sm2, cm3, sm3)
-            aq1, aq2, aq3, avx, avy, avz, anv, asig, asing = am
-            msig = asig
-            if asing:
-                flag = 3
-                break
-            if avx * T1 + avy * T2 + avz * T3 < 0:
-                anv = -anv
-            tan1, tan2, tan3 = avx / anv, avy / anv, avz / anv
-            ratio = asig / creep
-            uu = u / (1.0 + ratio * ratio)
-            kk = uu * P / anv
-            d1, d2, d3 = kk * aq1, kk * aq2, kk * aq3
-            n1, n2, n3 = th1 + d1, th2 + d2, th3 + d3
-            if slip != 0 and u != 0:
-                aa = ou1 * tan1 + ou2 * tan2 + ou3 * tan3
-                g = slip * abs(u) * P
-                sx = g * (ou1 - aa * tan1)
-                sy = g * (ou2 - aa * tan2)
-                sz = g * (ou3 - aa * tan3)
-                xx = ll2 * tc23 - ll1 * ts2
-                ww = ll2 * ts23 + ll1 * tc2
-                sw = ts1 * sy + tc1 * sz
-                D = xx * ll2 * ts23 - ww * ll2 * tc23
-                f1 = (tc1 * sy - ts1 * sz) / ww
-                f2 = (ll2 * tc23 * sx + ll2 * ts23 * sw) / D
-                f3 = -(xx * sx + ww * sw) / D
-                n1, n2, n3 = n1 + f1, n2 + f2, n3 + f3
-                d1, d2, d3 = d1 + f1, d2 + f2, d3 + f3
-                wx = uu * tan1 + sx / P
-                wy = uu * tan2 + sy / P
-                wz = uu * tan3 + sz / P
-                nw = math.sqrt(wx * wx + wy * wy + wz * wz)
-                sgn = -1.0 if uu < 0.0 else 1.0
-                tan1, tan2, tan3 = sgn * wx / nw, sgn * wy / nw, sgn * wz / nw
-            r2_ = d1 * d1 + d2 * d2 + d3 * d3
-            contact = 0.0
-            if cap != 0 and r2_ > cap2:
-                f = cap / math.sqrt(r2_)
-                n1, n2, n3 = th1 + f * d1, th2 + f * d2, th3 + f * d3
-                contact = _RATE
-            inside = (
-                p[BOX] <= n1
-                and n1 <= p[BOX + 1]
-                and p[BOX + 2] <= n2
-                and n2 <= p[BOX + 3]
-                and p[BOX + 4] <= n3
-                and n3 <= p[BOX + 5]
-            )
-            # the stop check on the new state's trigonometry (the next period's truth)
-            ts2, tc2, lt2 = _sincos_if(n2, lt2, ts2, tc2)
-            n23 = n2 + n3
-            ts23, tc23, lt23 = _sincos_if(n23, lt23, ts23, tc23)
-            if not (inside and ll2 * ts23 + ll1 * tc2 >= p[AXIS]):
-                flag = 4
-                break
-            th1, th2, th3, T1, T2, T3, c_state = n1, n2, n3, tan1, tan2, tan3, contact
-        flags[r] = flag
-        for j in range(nt):
-            st_t = _stat(st_t, smp, SRC_TRUE, j, X)
-        for j in range(nm):
-            st_m = _stat(st_m, smp, SRC_MEAS, j, X)
-        for j in range(nc):
-            smp[SRC_CMD, j, 6] = _bound(
-                smp[SRC_CMD, j, 0],
-                smp[SRC_CMD, j, 1],
-                smp[SRC_CMD, j, 2],
-                smp[SRC_CMD, j, 3],
-                smp[SRC_CMD, j, 4],
-                smp[SRC_CMD, j, 5],
-                X,
-            )
-            st_c = _stat(st_c, smp, SRC_CMD, j, X)
-        for i in range(N_STAT):
-            st[SRC_TRUE, i], st[SRC_MEAS, i], st[SRC_CMD, i] = st_t[i], st_m[i], st_c[i]
-        s[TH], s[TH + 1], s[TH + 2] = th1, th2, th3
-        s[MA], s[MA + 1], s[MA + 2] = ma1, ma2, ma3
-        s[MV], s[MV + 1], s[MV + 2] = mv1, mv2, mv3
-        s[TT], s[TT + 1], s[TT + 2] = T1, T2, T3
-        s[VEL], s[VEL + 1], s[VEL + 2] = vel1, vel2, vel3
-        s[ETAN], s[ETAN + 1], s[ETAN + 2] = et1, et2, et3
-        s[RPREV], s[RPREV + 1], s[RPREV + 2] = rp1, rp2, rp3
-        s[CMD], s[CMD + 1], s[CMD + 2] = cp1, cp2, cp3
-        s[OU], s[OU + 1], s[OU + 2] = ou1, ou2, ou3
-        s[S_P], s[C_STATE], s[C_LOGGED], s[JL], s[MSIG], s[T_PREV] = (
-            s_p,
-            c_state,
-            c_logged,
-            jl,
-            msig,
-            t_prev,
-        )
-
-
-@_jit
 def _servo(
     a: float,
     v: float,
@@ -756,18 +343,576 @@ def _servo(
     numpy engine computes it): the new angle and rate."""
     meas = np.floor(a / res + 0.5) * res
     e = ph - meas
-    if wrap and (e < -_HALF_PI or e >= _HALF_PI or e != e):
-        w = e - _PI * np.floor((e + _HALF_PI) / _PI)
-        if w >= _HALF_PI:
-            w = w - _PI
-        elif w < -_HALF_PI:
-            w = w + _PI
-        e = w if math.isfinite(e) else math.nan
+    w = e - _PI * np.floor((e + _HALF_PI) / _PI)
+    w = w - _PI if w >= _HALF_PI else (w + _PI if w < -_HALF_PI else w)
+    w = w if math.isfinite(e) else math.nan
+    e = w if (wrap and (e < -_HALF_PI or e >= _HALF_PI or e != e)) else e
     vc = rate + kp * e
     vc = min(max(vc, -vmax), vmax)
     d = alpha * (vc - v)
     d = min(max(d, -dv_max), dv_max)
     return a + (v + 0.5 * d) * P, v + d
+
+
+@_inline
+def _mk(m: Any, b0: int, r: int) -> tuple[float, ...]:
+    """Lane ``r``'s 21 motion constants (``_allowed``'s ``mk``) as values (``ro`` at
+    ``m[b0:]``)."""
+    return (
+        m[b0 + M0 + 0 * LN + r],
+        m[b0 + M0 + 1 * LN + r],
+        m[b0 + M0 + 2 * LN + r],
+        m[b0 + M0 + 3 * LN + r],
+        m[b0 + M0 + 4 * LN + r],
+        m[b0 + M0 + 5 * LN + r],
+        m[b0 + M0 + 6 * LN + r],
+        m[b0 + M0 + 7 * LN + r],
+        m[b0 + M0 + 8 * LN + r],
+        m[b0 + M0 + 9 * LN + r],
+        m[b0 + M0 + 10 * LN + r],
+        m[b0 + M0 + 11 * LN + r],
+        m[b0 + M0 + 12 * LN + r],
+        m[b0 + M0 + 13 * LN + r],
+        m[b0 + M0 + 14 * LN + r],
+        m[b0 + M0 + 15 * LN + r],
+        m[b0 + M0 + 16 * LN + r],
+        m[b0 + M0 + 17 * LN + r],
+        m[b0 + M0 + 18 * LN + r],
+        m[b0 + M0 + 19 * LN + r],
+        m[b0 + M0 + 20 * LN + r],
+    )
+
+
+@_inline
+def _cvt(x: Any, b0: int, r: int) -> tuple[float, ...]:
+    """Lane ``r``'s wheel rows x1, y1, x2, y2, x3, y3 (``_bound``'s ``X``) as values
+    (``ro`` at ``x[b0:]``)."""
+    return (
+        x[b0 + X0 + 0 * LN + r],
+        x[b0 + X0 + 1 * LN + r],
+        x[b0 + X0 + 2 * LN + r],
+        x[b0 + X0 + 3 * LN + r],
+        x[b0 + X0 + 4 * LN + r],
+        x[b0 + X0 + 5 * LN + r],
+        x[b0 + X0 + 6 * LN + r],
+        x[b0 + X0 + 7 * LN + r],
+        x[b0 + X0 + 8 * LN + r],
+        x[b0 + X0 + 9 * LN + r],
+        x[b0 + X0 + 10 * LN + r],
+        x[b0 + X0 + 11 * LN + r],
+        x[b0 + X0 + 12 * LN + r],
+        x[b0 + X0 + 13 * LN + r],
+        x[b0 + X0 + 14 * LN + r],
+        x[b0 + X0 + 15 * LN + r],
+        x[b0 + X0 + 16 * LN + r],
+        x[b0 + X0 + 17 * LN + r],
+    )
+
+
+@_inline
+def _encoders(
+    p: Any, b0: int, r: int, th1: float, th2: float, th3: float, ma1: float, ma2: float, ma3: float
+) -> tuple[float, float, float, float, float, float]:
+    """read(): the joint and steering encoders' counts → angles (θ's, φ's); ``ro`` at
+    ``p[b0:]``."""
+    jq, jd = p[b0 + JQ * LN + r], p[b0 + JD * LN + r]
+    e_t1 = jd * np.floor(jd * th1 / jq + 0.5) * jq
+    jq, jd = p[b0 + (JQ + 1) * LN + r], p[b0 + (JD + 1) * LN + r]
+    e_t2 = jd * np.floor(jd * th2 / jq + 0.5) * jq
+    jq, jd = p[b0 + (JQ + 2) * LN + r], p[b0 + (JD + 2) * LN + r]
+    e_t3 = jd * np.floor(jd * th3 / jq + 0.5) * jq
+    sq, sd, so = p[b0 + SQ * LN + r], p[b0 + SD * LN + r], p[b0 + SO * LN + r]
+    ph1 = sd * ((so + np.floor(sd * ma1 / sq + 0.5)) - so) * sq
+    sq, sd, so = p[b0 + (SQ + 1) * LN + r], p[b0 + (SD + 1) * LN + r], p[b0 + (SO + 1) * LN + r]
+    ph2 = sd * ((so + np.floor(sd * ma2 / sq + 0.5)) - so) * sq
+    sq, sd, so = p[b0 + (SQ + 2) * LN + r], p[b0 + (SD + 2) * LN + r], p[b0 + (SO + 2) * LN + r]
+    ph3 = sd * ((so + np.floor(sd * ma3 / sq + 0.5)) - so) * sq
+    return e_t1, e_t2, e_t3, ph1, ph2, ph3
+
+
+@_inline
+def _stat(
+    t: Any, src: int, r: int, c1: float, s1: float, c2: float, s2: float, c3: float, s3: float
+) -> None:
+    """A sample of source ``src`` (cos φ1, sin φ1, …, sin φ3) into lane ``r``'s running
+    statistics in ``t`` (``batch._SteeringStats.add``) — all but σ_min (:func:`_smax`)."""
+    b = ST0 + src * N_STAT * LN + r
+    delta = c1 * c2 * c3 + s1 * s2 * s3
+    iac = (s1 / c1) * (s2 / c2) * (s3 / c3)
+    t[b + IAC_OK * LN] += 1.0 if abs(iac + 1) <= 0.05 else 0.0
+    ad = abs(delta)
+    dmax = t[b + DMAX * LN]
+    t[b + DMAX * LN] = ad if (ad > dmax or ad != ad) else dmax
+    t[b + D2 * LN] += delta * delta
+    t[b + CONSISTENT * LN] += 1.0 if ad <= 1e-3 else 0.0
+
+
+@_inline
+def _keep(
+    o: Any,
+    b0: int,
+    src: int,
+    r: int,
+    c1: float,
+    s1: float,
+    c2: float,
+    s2: float,
+    c3: float,
+    s3: float,
+    bound: float,
+) -> None:
+    """Sample ``j`` of source ``src`` into ``smp`` for σ_min after the block (cos φ1, …,
+    sin φ3, σ's bound)."""
+    b = b0 + (5 + src * N_SAMPLE) * LN + r
+    o[b] = c1
+    o[b + LN] = s1
+    o[b + 2 * LN] = c2
+    o[b + 3 * LN] = s2
+    o[b + 4 * LN] = c3
+    o[b + 5 * LN] = s3
+    o[b + 6 * LN] = bound
+
+
+@_inline
+def _start(s: Any) -> None:
+    """cycle.start() for every lane of a group: the estimator's and the law's first state
+    (the encoders' position and wheel angles at t = 0), σ's bound of the true wheels, and
+    the carried trigonometry."""
+    for r in range(LN):
+        th1, th2, th3 = s[TH * LN + r], s[(TH + 1) * LN + r], s[(TH + 2) * LN + r]
+        ma1, ma2, ma3 = s[MA * LN + r], s[(MA + 1) * LN + r], s[(MA + 2) * LN + r]
+        e_t1, e_t2, e_t3, ph1, ph2, ph3 = _encoders(s, RO0, r, th1, th2, th3, ma1, ma2, ma3)
+        ll1, ll2 = s[RO0 + L1 * LN + r], s[RO0 + L2 * LN + r]
+        es1, ec1 = _sincos(e_t1)
+        es2, ec2 = _sincos(e_t2)
+        es23, ec23 = _sincos(e_t2 + e_t3)
+        w = ll2 * es23 + ll1 * ec2
+        s[RPREV * LN + r] = ll2 * ec23 - ll1 * es2
+        s[(RPREV + 1) * LN + r] = es1 * w
+        s[(RPREV + 2) * LN + r] = ec1 * w
+        s[CMD * LN + r], s[(CMD + 1) * LN + r], s[(CMD + 2) * LN + r] = ph1, ph2, ph3
+        sm1, cm1 = _sincos(ma1)
+        sm2, cm2 = _sincos(ma2)
+        sm3, cm3 = _sincos(ma3)
+        ts1, tc1 = _sincos(th1)
+        ts2, tc2 = _sincos(th2)
+        ts23, tc23 = _sincos(th2 + th3)
+        s[MSIG * LN + r] = _allowed(
+            _mk(s, RO0, r), ts1, tc1, ts2, tc2, ts23, tc23, cm1, sm1, cm2, sm2, cm3, sm3
+        )[7]
+        s[SM * LN + r], s[(SM + 1) * LN + r], s[(SM + 2) * LN + r] = sm1, sm2, sm3
+        s[CM * LN + r], s[(CM + 1) * LN + r], s[(CM + 2) * LN + r] = cm1, cm2, cm3
+        s[TS2 * LN + r], s[TC2 * LN + r], s[TS23 * LN + r], s[TC23 * LN + r] = ts2, tc2, ts23, tc23
+        sps, spc = _sincos(s[S_P * LN + r] / s[RO0 + RADIUS * LN + r])
+        s[SPS * LN + r], s[SPC * LN + r] = sps, spc
+
+
+@_inline
+def _period(k: int, P: float, s: Any) -> None:
+    """Period ``k`` of a group's lanes: one loop, no call, no early exit (vectorized).
+    ``s``: the group's ``wk`` (one array, offsets known when compiled: no view, which
+    LLVM would have to check at run time)."""
+    inv = 1.0 / P
+    tk = k * P
+    for r in range(LN):
+        # the state
+        th1, th2, th3 = s[TH * LN + r], s[(TH + 1) * LN + r], s[(TH + 2) * LN + r]
+        ma1, ma2, ma3 = s[MA * LN + r], s[(MA + 1) * LN + r], s[(MA + 2) * LN + r]
+        mv1, mv2, mv3 = s[MV * LN + r], s[(MV + 1) * LN + r], s[(MV + 2) * LN + r]
+        T1, T2, T3 = s[TT * LN + r], s[(TT + 1) * LN + r], s[(TT + 2) * LN + r]
+        vel1, vel2, vel3 = s[VEL * LN + r], s[(VEL + 1) * LN + r], s[(VEL + 2) * LN + r]
+        et1, et2, et3 = s[ETAN * LN + r], s[(ETAN + 1) * LN + r], s[(ETAN + 2) * LN + r]
+        rp1, rp2, rp3 = s[RPREV * LN + r], s[(RPREV + 1) * LN + r], s[(RPREV + 2) * LN + r]
+        cp1, cp2, cp3 = s[CMD * LN + r], s[(CMD + 1) * LN + r], s[(CMD + 2) * LN + r]
+        ou1, ou2, ou3 = s[OU * LN + r], s[(OU + 1) * LN + r], s[(OU + 2) * LN + r]
+        s_p, c_state, c_logged = s[S_P * LN + r], s[C_STATE * LN + r], s[C_LOGGED * LN + r]
+        jl, msig, t_prev = s[JL * LN + r], s[MSIG * LN + r], s[T_PREV * LN + r]
+        sm1, sm2, sm3 = s[SM * LN + r], s[(SM + 1) * LN + r], s[(SM + 2) * LN + r]
+        cm1, cm2, cm3 = s[CM * LN + r], s[(CM + 1) * LN + r], s[(CM + 2) * LN + r]
+        ts2, tc2, ts23, tc23 = s[TS2 * LN + r], s[TC2 * LN + r], s[TS23 * LN + r], s[TC23 * LN + r]
+        sn, c = s[SPS * LN + r], s[SPC * LN + r]
+        # the constants
+        ll1, ll2, rho = s[RO0 + L1 * LN + r], s[RO0 + L2 * LN + r], s[RO0 + Q0 + 2 * LN + r]
+        radius, length = s[RO0 + RADIUS * LN + r], s[RO0 + LENGTH * LN + r]
+        kcurv = -1.0 / radius
+        ctx, cty, ctz = (
+            s[RO0 + CTR * LN + r],
+            s[RO0 + (CTR + 1) * LN + r],
+            s[RO0 + (CTR + 2) * LN + r],
+        )
+        e1x, e1y, e1z = (
+            s[RO0 + PE1 * LN + r],
+            s[RO0 + (PE1 + 1) * LN + r],
+            s[RO0 + (PE1 + 2) * LN + r],
+        )
+        e2x, e2y, e2z = (
+            s[RO0 + PE2 * LN + r],
+            s[RO0 + (PE2 + 1) * LN + r],
+            s[RO0 + (PE2 + 2) * LN + r],
+        )
+        nx, ny, nz = s[RO0 + NRM * LN + r], s[RO0 + (NRM + 1) * LN + r], s[RO0 + (NRM + 2) * LN + r]
+        k_m = _mk(s, RO0, r)
+        flag = 0.0
+        # R_p(s_p) of the last period (the law's base point)
+        ev_ux = c * e1x + sn * e2x
+        ev_uy = c * e1y + sn * e2y
+        ev_uz = c * e1z + sn * e2z
+        evx, evy, evz = ctx + radius * ev_ux, cty + radius * ev_uy, ctz + radius * ev_uz
+        evtx = -sn * e1x + c * e2x
+        evty = -sn * e1y + c * e2y
+        evtz = -sn * e1z + c * e2z
+        # read(): encoder counts → angles; the encoders' position
+        e_t1, e_t2, e_t3, ph1, ph2, ph3 = _encoders(s, RO0, r, th1, th2, th3, ma1, ma2, ma3)
+        es1, ec1 = _sincos(e_t1)
+        es2, ec2 = _sincos(e_t2)
+        es23, ec23 = _sincos(e_t2 + e_t3)
+        w = ll2 * es23 + ll1 * ec2
+        x, y, z = ll2 * ec23 - ll1 * es2, es1 * w, ec1 * w
+        # the truth at tᵢ: the row (error to the circle, steering statistics), events
+        ts1, tc1 = _sincos(th1)
+        w = ll2 * ts23 + ll1 * tc2
+        trx, try_, trz = ll2 * tc23 - ll1 * ts2, ts1 * w, tc1 * w
+        dx, dy, dz = trx - ctx, try_ - cty, trz - ctz
+        h = dx * nx + dy * ny + dz * nz
+        qx, qy, qz = dx - h * nx, dy - h * ny, dz - h * nz
+        dr = math.sqrt(qx * qx + qy * qy + qz * qz) - radius
+        s[OUT0 + r] = math.sqrt(dr * dr + h * h)
+        s[OUT0 + 2 * LN + r] = trx  # (kept or not: no store under a condition)
+        s[OUT0 + 3 * LN + r] = try_
+        s[OUT0 + 4 * LN + r] = trz
+        _stat(s, SRC_TRUE, r, cm1, sm1, cm2, sm2, cm3, sm3)
+        _keep(s, OUT0, SRC_TRUE, r, cm1, sm1, cm2, sm2, cm3, sm3, msig)
+        new = c_state != 0 and c_logged == 0
+        gone = c_logged != 0 and c_state == 0
+        jl += (1.0 if new else 0.0) + (1.0 if gone else 0.0)
+        c_logged = c_state
+        # estimator.step (a period of P: a_e; another is not batched)
+        dts = tk - t_prev
+        dt_e = dts if dts > 0 else P
+        flag = 5.0 if abs(dt_e - P) >= 1e-12 else flag
+        a_e = s[RO0 + EST_A * LN + r]
+        vel1 = vel1 + a_e * ((x - rp1) / dt_e - vel1)
+        vel2 = vel2 + a_e * ((y - rp2) / dt_e - vel2)
+        vel3 = vel3 + a_e * ((z - rp3) / dt_e - vel3)
+        t_prev = tk
+        rp1, rp2, rp3 = x, y, z
+        # the measured wheels; the allowed motion at the encoders' state
+        ps1, pc1 = _sincos(ph1)
+        ps2, pc2 = _sincos(ph2)
+        ps3, pc3 = _sincos(ph3)
+        mq = _allowed(k_m, es1, ec1, es2, ec2, es23, ec23, pc1, ps1, pc2, ps2, pc3, ps3)
+        vn = math.sqrt(vel1 * vel1 + vel2 * vel2 + vel3 * vel3)
+        nv = mq[6]
+        ux, uy, uz = mq[3] / nv, mq[4] / nv, mq[5] / nv
+        along = ux * vel1 + uy * vel2 + uz * vel3
+        back = along < 0
+        ux, uy, uz, along = (-ux, -uy, -uz, -along) if back else (ux, uy, uz, along)
+        rest = s[RO0 + REST * LN + r]
+        moving = (vn > rest) & (not mq[8])
+        et1, et2, et3 = (ux, uy, uz) if moving else (et1, et2, et3)
+        speed = along if moving else 0.0
+        _stat(s, SRC_MEAS, r, pc1, ps1, pc2, ps2, pc3, ps3)
+        _keep(s, OUT0, SRC_MEAS, r, pc1, ps1, pc2, ps2, pc3, ps3, mq[7])
+        # law.step: (5.1) with the previous s_p as base point, then (5.14)
+        s_p = s_p + (x - evx) * evtx + (y - evy) * evty + (z - evz) * evtz
+        # s_p % length (Python's, exactly, within a length of [0, length); NaN → 0)
+        wrapped = s_p - length * np.floor(s_p / length)
+        s_p = (
+            s_p
+            if (s_p >= 0.0 and s_p < length)
+            else (
+                s_p - length
+                if (s_p >= length and s_p < 2.0 * length)
+                else (s_p + length if (s_p < 0.0 and s_p >= -length) else wrapped)
+            )
+        )
+        s_p = s_p if s_p < length else 0.0
+        sn, c = _sincos(s_p / radius)
+        ev_ux = c * e1x + sn * e2x
+        ev_uy = c * e1y + sn * e2y
+        ev_uz = c * e1z + sn * e2z
+        evx, evy, evz = ctx + radius * ev_ux, cty + radius * ev_uy, ctz + radius * ev_uz
+        evtx = -sn * e1x + c * e2x
+        evty = -sn * e1y + c * e2y
+        evtz = -sn * e1z + c * e2z
+        ex, ey, ez = x - evx, y - evy, z - evz
+        s[OUT0 + LN + r] = math.sqrt(ex * ex + ey * ey + ez * ez)
+        step = speed * P
+        gr, gt = s[RO0 + GR * LN + r], s[RO0 + GT * LN + r]
+        cx = kcurv * ev_ux - (gr * ex + gt * (et1 - evtx))
+        cy = kcurv * ev_uy - (gr * ey + gt * (et2 - evty))
+        cz = kcurv * ev_uz - (gr * ez + gt * (et3 - evtz))
+        Tcx, Tcy, Tcz = evtx + cx * step, evty + cy * step, evtz + cz * step
+        nn = math.sqrt(Tcx * Tcx + Tcy * Tcy + Tcz * Tcz)
+        Tx, Ty, Tz = Tcx / nn, Tcy / nn, Tcz / nn
+        # (every number loaded before the tests: no load under a condition)
+        b0, b1, b2 = (
+            s[RO0 + CLEAR * LN + r],
+            s[RO0 + (CLEAR + 1) * LN + r],
+            s[RO0 + (CLEAR + 2) * LN + r],
+        )
+        b3, b4, b5 = (
+            s[RO0 + (CLEAR + 3) * LN + r],
+            s[RO0 + (CLEAR + 4) * LN + r],
+            s[RO0 + (CLEAR + 5) * LN + r],
+        )
+        b6 = s[RO0 + (CLEAR + 6) * LN + r]
+        guided, clear_none = s[RO0 + GUIDED * LN + r] != 0, s[RO0 + CLEAR_NONE * LN + r] != 0
+        clear = (
+            (b0 <= e_t1)
+            & (e_t1 <= b1)
+            & (b2 <= e_t2)
+            & (e_t2 <= b3)
+            & (b4 <= e_t3)
+            & (e_t3 <= b5)
+            & (y * y + z * z >= b6)
+        )
+        near = guided & ((not clear) | clear_none)
+        flag = 1.0 if near and flag == 0.0 else flag
+        # steering_core: Ω = J_B J_J T (_first_order), φ_i = atan2 (4.53)
+        x_, w_ = ll2 * ec23 - ll1 * es2, ll2 * es23 + ll1 * ec2
+        Ls, Lc = ll2 * es23, ll2 * ec23
+        inv_w = 1.0 / w_
+        inv_D = 1.0 / (x_ * Ls - w_ * Lc)
+        Tw = es1 * Ty + ec1 * Tz
+        q1 = (ec1 * Ty - es1 * Tz) * inv_w
+        q2 = (Lc * Tx + Ls * Tw) * inv_D
+        q3 = -(x_ * Tx + w_ * Tw) * inv_D
+        rs2, rs1c2, rc1c2 = rho * es2, rho * es1 * ec2, rho * ec1 * ec2
+        W1 = -q1 + rs2 * q3
+        W2 = -ec1 * q2 - rs1c2 * q3
+        W3 = es1 * q2 - rc1c2 * q3
+        cut = (W1 * W1 + W2 * W2 + W3 * W3) * _TOL2
+        c1, cs1, sn1 = _wheel(
+            -(
+                s[RO0 + Q0 + 7 * LN + r] * W1
+                + s[RO0 + Q0 + 8 * LN + r] * W2
+                + s[RO0 + Q0 + 9 * LN + r] * W3
+            ),
+            s[RO0 + Q0 + 4 * LN + r] * W1
+            + s[RO0 + Q0 + 5 * LN + r] * W2
+            + s[RO0 + Q0 + 6 * LN + r] * W3,
+            cp1,
+            cut,
+        )
+        c2, cs2, sn2 = _wheel(
+            -(
+                s[RO0 + Q0 + 16 * LN + r] * W1
+                + s[RO0 + Q0 + 17 * LN + r] * W2
+                + s[RO0 + Q0 + 18 * LN + r] * W3
+            ),
+            s[RO0 + Q0 + 13 * LN + r] * W1
+            + s[RO0 + Q0 + 14 * LN + r] * W2
+            + s[RO0 + Q0 + 15 * LN + r] * W3,
+            cp2,
+            cut,
+        )
+        c3, cs3, sn3 = _wheel(
+            -(
+                s[RO0 + Q0 + 25 * LN + r] * W1
+                + s[RO0 + Q0 + 26 * LN + r] * W2
+                + s[RO0 + Q0 + 27 * LN + r] * W3
+            ),
+            s[RO0 + Q0 + 22 * LN + r] * W1
+            + s[RO0 + Q0 + 23 * LN + r] * W2
+            + s[RO0 + Q0 + 24 * LN + r] * W3,
+            cp3,
+            cut,
+        )
+        r1, r2, r3 = (c1 - cp1) * inv, (c2 - cp2) * inv, (c3 - cp3) * inv
+        finite = math.isfinite(c1 + c2 + c3 + r1 + r2 + r3)
+        flag = 2.0 if not finite and flag == 0.0 else flag
+        cp1, cp2, cp3 = c1, c2, c3
+        _stat(s, SRC_CMD, r, cs1, sn1, cs2, sn2, cs3, sn3)
+        bound = _bound(cs1, sn1, cs2, sn2, cs3, sn3, _cvt(s, RO0, r))
+        _keep(s, OUT0, SRC_CMD, r, cs1, sn1, cs2, sn2, cs3, sn3, bound)
+        # write(): the person's input for this period, then the plant (servos, arm)
+        u_start, u_ramp = s[RO0 + U_START * LN + r], s[RO0 + U_RAMP * LN + r]
+        u_var, u_per = s[RO0 + U_VAR * LN + r], s[RO0 + U_PERIOD * LN + r]
+        ramp_pos = u_ramp if u_ramp > 0 else 1.0
+        u = 0.0 if tk <= u_start else s[RO0 + U_SPEED * LN + r]
+        ramp = _sincos(_PI * (tk - u_start) / ramp_pos)[1]
+        u = u * (0.5 - 0.5 * ramp) if (tk > u_start and tk < u_start + u_ramp) else u
+        var = _sincos(2 * _PI * (tk - u_start) / u_per)[0]
+        u = u * (1.0 + u_var * var) if (tk > u_start and u_var != 0) else u
+        wand = s[RO0 + WANDER * LN + r] != 0
+        ou_a, ou_b = s[RO0 + OU_A * LN + r], s[RO0 + OU_B * LN + r]
+        n1_ = ou_a * ou1 + ou_b * s[NZ0 + r]
+        n2_ = ou_a * ou2 + ou_b * s[NZ0 + LN + r]
+        n3_ = ou_a * ou3 + ou_b * s[NZ0 + 2 * LN + r]
+        ou1, ou2, ou3 = (n1_, n2_, n3_) if wand else (ou1, ou2, ou3)
+        # servos
+        res, alpha, dv_max = (
+            s[RO0 + RES * LN + r],
+            s[RO0 + ALPHA * LN + r],
+            s[RO0 + DV_MAX * LN + r],
+        )
+        vmax, kp, wrap = s[RO0 + VMAX * LN + r], s[RO0 + KP * LN + r], s[RO0 + WRAP * LN + r] != 0
+        a1, v1 = _servo(ma1, mv1, c1, r1, res, wrap, kp, vmax, alpha, dv_max, P)
+        a2, v2 = _servo(ma2, mv2, c2, r2, res, wrap, kp, vmax, alpha, dv_max, P)
+        a3, v3 = _servo(ma3, mv3, c3, r3, res, wrap, kp, vmax, alpha, dv_max, P)
+        ideal = s[RO0 + IDEAL * LN + r] != 0
+        ma1, ma2, ma3 = (c1, c2, c3) if ideal else (a1, a2, a3)
+        mv1, mv2, mv3 = (r1, r2, r3) if ideal else (v1, v2, v3)
+        # the arm (KinematicCobot.advance)
+        sm1, cm1 = _sincos(ma1)
+        sm2, cm2 = _sincos(ma2)
+        sm3, cm3 = _sincos(ma3)
+        am = _allowed(k_m, ts1, tc1, ts2, tc2, ts23, tc23, cm1, sm1, cm2, sm2, cm3, sm3)
+        aq1, aq2, aq3, avx, avy, avz, anv, asig, asing = am
+        msig = asig
+        flag = 3.0 if asing and flag == 0.0 else flag
+        anv = -anv if avx * T1 + avy * T2 + avz * T3 < 0 else anv
+        tan1, tan2, tan3 = avx / anv, avy / anv, avz / anv
+        ratio = asig / s[RO0 + CREEP * LN + r]
+        uu = u / (1.0 + ratio * ratio)
+        kk = uu * P / anv
+        d1, d2, d3 = kk * aq1, kk * aq2, kk * aq3
+        n1, n2, n3 = th1 + d1, th2 + d2, th3 + d3
+        # the push's slip sideways
+        slip = s[RO0 + SLIP * LN + r]
+        aa = ou1 * tan1 + ou2 * tan2 + ou3 * tan3
+        g = slip * abs(u) * P
+        sx = g * (ou1 - aa * tan1)
+        sy = g * (ou2 - aa * tan2)
+        sz = g * (ou3 - aa * tan3)
+        xx = ll2 * tc23 - ll1 * ts2
+        ww = ll2 * ts23 + ll1 * tc2
+        sw = ts1 * sy + tc1 * sz
+        D = xx * ll2 * ts23 - ww * ll2 * tc23
+        f1 = (tc1 * sy - ts1 * sz) / ww
+        f2 = (ll2 * tc23 * sx + ll2 * ts23 * sw) / D
+        f3 = -(xx * sx + ww * sw) / D
+        wx = uu * tan1 + sx / P
+        wy = uu * tan2 + sy / P
+        wz = uu * tan3 + sz / P
+        nw = math.sqrt(wx * wx + wy * wy + wz * wz)
+        sgn = -1.0 if uu < 0.0 else 1.0
+        slipping = slip != 0 and u != 0
+        n1, n2, n3 = (n1 + f1, n2 + f2, n3 + f3) if slipping else (n1, n2, n3)
+        d1, d2, d3 = (d1 + f1, d2 + f2, d3 + f3) if slipping else (d1, d2, d3)
+        tan1 = sgn * wx / nw if slipping else tan1
+        tan2 = sgn * wy / nw if slipping else tan2
+        tan3 = sgn * wz / nw if slipping else tan3
+        # the joint-rate cap
+        cap = s[RO0 + CAP * LN + r]
+        r2_ = d1 * d1 + d2 * d2 + d3 * d3
+        capped = cap != 0 and r2_ > cap * cap
+        f = cap / math.sqrt(r2_)
+        n1, n2, n3 = (th1 + f * d1, th2 + f * d2, th3 + f * d3) if capped else (n1, n2, n3)
+        contact = _RATE if capped else 0.0
+        b0, b1, b2 = s[RO0 + BOX * LN + r], s[RO0 + (BOX + 1) * LN + r], s[RO0 + (BOX + 2) * LN + r]
+        b3, b4, b5 = (
+            s[RO0 + (BOX + 3) * LN + r],
+            s[RO0 + (BOX + 4) * LN + r],
+            s[RO0 + (BOX + 5) * LN + r],
+        )
+        inside = (b0 <= n1) & (n1 <= b1) & (b2 <= n2) & (n2 <= b3) & (b4 <= n3) & (n3 <= b5)
+        # the stop check on the new state's trigonometry (the next period's truth)
+        ts2, tc2 = _sincos(n2)
+        ts23, tc23 = _sincos(n2 + n3)
+        axis = s[RO0 + AXIS * LN + r]
+        stop = not (inside & (ll2 * ts23 + ll1 * tc2 >= axis))
+        flag = 4.0 if stop and flag == 0.0 else flag
+        # the state (a flagged lane's numbers are not read: it is rerun)
+        was = s[FL0 + r]
+        s[FL0 + r] = was if was != 0.0 else flag
+        s[TH * LN + r], s[(TH + 1) * LN + r], s[(TH + 2) * LN + r] = n1, n2, n3
+        s[MA * LN + r], s[(MA + 1) * LN + r], s[(MA + 2) * LN + r] = ma1, ma2, ma3
+        s[MV * LN + r], s[(MV + 1) * LN + r], s[(MV + 2) * LN + r] = mv1, mv2, mv3
+        s[TT * LN + r], s[(TT + 1) * LN + r], s[(TT + 2) * LN + r] = tan1, tan2, tan3
+        s[VEL * LN + r], s[(VEL + 1) * LN + r], s[(VEL + 2) * LN + r] = vel1, vel2, vel3
+        s[ETAN * LN + r], s[(ETAN + 1) * LN + r], s[(ETAN + 2) * LN + r] = et1, et2, et3
+        s[RPREV * LN + r], s[(RPREV + 1) * LN + r], s[(RPREV + 2) * LN + r] = rp1, rp2, rp3
+        s[CMD * LN + r], s[(CMD + 1) * LN + r], s[(CMD + 2) * LN + r] = cp1, cp2, cp3
+        s[OU * LN + r], s[(OU + 1) * LN + r], s[(OU + 2) * LN + r] = ou1, ou2, ou3
+        s[S_P * LN + r], s[C_STATE * LN + r], s[C_LOGGED * LN + r] = s_p, contact, c_logged
+        s[JL * LN + r], s[MSIG * LN + r], s[T_PREV * LN + r] = jl, msig, t_prev
+        s[SM * LN + r], s[(SM + 1) * LN + r], s[(SM + 2) * LN + r] = sm1, sm2, sm3
+        s[CM * LN + r], s[(CM + 1) * LN + r], s[(CM + 2) * LN + r] = cm1, cm2, cm3
+        s[TS2 * LN + r], s[TC2 * LN + r], s[TS23 * LN + r], s[TC23 * LN + r] = ts2, tc2, ts23, tc23
+        s[SPS * LN + r], s[SPC * LN + r] = sn, c
+
+
+@_jit
+def _smax(n: int, s: Any, o: Any, p: Any) -> None:
+    """σ_min(N) of the last ``n`` periods' samples of a group (``s``: its ``wk``, ``o``
+    the buffer, ``p`` its ``ro``) into the running maxima: only for a sample whose bound
+    beats the maximum
+    (``batch._SteeringStats.add``), lane by lane."""
+    for r in range(LN):
+        X = _cvt(p, 0, r)
+        for src in range(3):
+            at = ST0 + (src * N_STAT + SMAX) * LN + r
+            smax = s[at]
+            for j in range(n):
+                b = SMP0 + (src * N_SAMPLE * SUB + j) * LN + r
+                bound = o[b + 6 * SUB * LN]
+                if bound * (1.0 + 1e-12) + 1e-300 > smax:
+                    sig = _sigma_min(
+                        o[b],
+                        o[b + SUB * LN],
+                        o[b + 2 * SUB * LN],
+                        o[b + 3 * SUB * LN],
+                        o[b + 4 * SUB * LN],
+                        o[b + 5 * SUB * LN],
+                        X,
+                    )
+                    if sig > smax:
+                        smax = sig
+            s[at] = smax
+
+
+@_jit
+def advance(
+    k0: int,
+    n: int,
+    P: float,
+    wk: Any,
+    chunk: Any,
+    err: Any,
+    gerr: Any,
+    px: Any,
+    py: Any,
+    pz: Any,
+    keep: bool,
+) -> None:
+    """Periods ``k0 … k0 + n − 1`` of every group (the numpy engine's loop body, lanes
+    side by side). ``wk`` (groups, N_WK·LANES); ``chunk`` (runs, 4096, 3): the person's
+    normals of the periods' chunk (a block never crosses one; a padded lane reads the
+    first run's); ``err``, ``gerr`` and, if ``keep``, ``px``, ``py``, ``pz`` (steps,
+    groups·LANES): the rows, written."""
+    buf = np.empty(N_BUF)
+    runs = chunk.shape[0]
+    for g in range(wk.shape[0]):
+        s = wk[g]
+        p = s[RO0:]
+        lo = g * LN
+        if k0 == 0 and n > 0:
+            _start(s)
+        for j0 in range(0, n, SUB):
+            m = min(SUB, n - j0)
+            for j in range(m):
+                k = k0 + j0 + j
+                cb = k % _CHUNK
+                for r in range(LN):
+                    run = lo + r if lo + r < runs else 0
+                    for i in range(3):
+                        s[NZ0 + i * LN + r] = chunk[run, cb, i]
+                _period(k, P, s)
+                for i in range(N_OUT):
+                    for r in range(LN):
+                        buf[(i * SUB + j) * LN + r] = s[OUT0 + i * LN + r]
+            _smax(m, s, buf, p)
+            for j in range(m):
+                k = k0 + j0 + j
+                for r in range(LN):
+                    err[k, lo + r] = buf[j * LN + r]
+                    gerr[k, lo + r] = buf[(SUB + j) * LN + r]
+                    if keep:
+                        px[k, lo + r] = buf[(2 * SUB + j) * LN + r]
+                        py[k, lo + r] = buf[(3 * SUB + j) * LN + r]
+                        pz[k, lo + r] = buf[(4 * SUB + j) * LN + r]
 
 
 _COMPILED: list[float] = []
@@ -785,17 +930,13 @@ def compiled() -> float | None:
             0,
             0,
             1.0,
-            z((1, N_PRM)),
-            z((1, 21)),
-            z((1, 31)),
-            z((1, 18)),
-            z((1, N_STATE)),
-            z((1, 3, N_STAT)),
+            z((1, N_WK * LN)),
             z((1, _CHUNK, 3)),
-            z(1, dtype=np.int64),
-            z((1, 1)),
-            z((1, 1)),
-            z((1, 1, 3)),
+            z((1, LN)),
+            z((1, LN)),
+            z((1, LN)),
+            z((1, LN)),
+            z((1, LN)),
             False,
         )
         _COMPILED.append(time.perf_counter() - t0)
