@@ -473,7 +473,7 @@ def _keep(
     o[b + 6 * LN] = bound
 
 
-@_inline
+@_jit
 def _start(s: Any) -> None:
     """cycle.start() for every lane of a group: the estimator's and the law's first state
     (the encoders' position and wheel angles at t = 0), σ's bound of the true wheels, and
@@ -507,7 +507,7 @@ def _start(s: Any) -> None:
         s[SPS * LN + r], s[SPC * LN + r] = sps, spc
 
 
-@_inline
+@_jit
 def _period(k: int, P: float, s: Any) -> None:
     """Period ``k`` of a group's lanes: one loop, no call, no early exit (vectorized).
     ``s``: the group's ``wk`` (one array, offsets known when compiled: no view, which
@@ -864,6 +864,25 @@ def _smax(n: int, s: Any, o: Any, p: Any) -> None:
 
 
 @_jit
+def _periods(k1: int, m: int, P: float, s: Any, buf: Any, chunk: Any, lo: int) -> None:
+    """Periods ``k1 … k1 + m − 1`` (m ≤ SUB) of the group ``s`` whose first run is
+    ``lo``: the person's normals into ``s``, the period, its outputs into ``buf`` (a
+    function of its own: compiled apart from :func:`advance`, in a third of the time)."""
+    runs = chunk.shape[0]
+    for j in range(m):
+        k = k1 + j
+        cb = k % _CHUNK
+        for r in range(LN):
+            run = lo + r if lo + r < runs else 0
+            for i in range(3):
+                s[NZ0 + i * LN + r] = chunk[run, cb, i]
+        _period(k, P, s)
+        for i in range(N_OUT):
+            for r in range(LN):
+                buf[(i * SUB + j) * LN + r] = s[OUT0 + i * LN + r]
+
+
+@_jit
 def advance(
     k0: int,
     n: int,
@@ -883,7 +902,6 @@ def advance(
     first run's); ``err``, ``gerr`` and, if ``keep``, ``px``, ``py``, ``pz`` (steps,
     groups·LANES): the rows, written."""
     buf = np.empty(N_BUF)
-    runs = chunk.shape[0]
     for g in range(wk.shape[0]):
         s = wk[g]
         p = s[RO0:]
@@ -892,17 +910,7 @@ def advance(
             _start(s)
         for j0 in range(0, n, SUB):
             m = min(SUB, n - j0)
-            for j in range(m):
-                k = k0 + j0 + j
-                cb = k % _CHUNK
-                for r in range(LN):
-                    run = lo + r if lo + r < runs else 0
-                    for i in range(3):
-                        s[NZ0 + i * LN + r] = chunk[run, cb, i]
-                _period(k, P, s)
-                for i in range(N_OUT):
-                    for r in range(LN):
-                        buf[(i * SUB + j) * LN + r] = s[OUT0 + i * LN + r]
+            _periods(k0 + j0, m, P, s, buf, chunk, lo)
             _smax(m, s, buf, p)
             for j in range(m):
                 k = k0 + j0 + j
