@@ -117,3 +117,29 @@ def test_the_embedded_local_cluster_runs_a_sweep(spec, tmp_path):
     result = run_sweep(spec, out, "local", 2, chunk=4)
     assert result.ran == 8 and result.scheduler == "local"
     _check_table(spec, out)
+
+
+def test_an_interrupted_dask_sweep_keeps_its_finished_chunks_and_resumes(spec, tmp_path):
+    # a fresh sweep on Dask submits each chunk as it is planned: a stop asked while the
+    # chunks come keeps what finished, and a rerun does the rest
+    out = tmp_path / "out"
+    seen: list[tuple[int, int]] = []
+
+    def progress(done, total):
+        seen.append((done, total))
+
+    result = run_sweep(
+        spec,
+        out,
+        "local",
+        2,
+        chunk=2,
+        progress=progress,
+        should_stop=lambda: any(d > 0 for d, _ in seen),
+    )
+    assert result.interrupted and 0 < result.ran < 8
+    assert seen[0] == (0, 8)  # the design's size before any run is keyed
+    assert len(done_keys(out)) == result.ran
+    rest = run_sweep(spec, out, None, chunk=3)
+    assert rest.skipped == result.ran and rest.ran == 8 - result.ran and not rest.interrupted
+    _check_table(spec, out)

@@ -112,10 +112,9 @@ def run_sweep_command(
                     should_stop=lambda: bool(signals),
                 )
                 bar.update(task, description="report")
-                from cobot3d.sweep.driver import plan, read_table
+                from cobot3d.sweep.driver import read_table
 
-                keys = {k for _, k, _ in plan(spec)}
-                report = write_report(spec, read_table(target, keys), target, result)
+                report = write_report(spec, read_table(target, set(result.keys)), target, result)
         finally:
             for sig, handler in old.items():
                 signal.signal(sig, handler)

@@ -30,7 +30,7 @@ import json
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -63,22 +63,26 @@ class SweepResult:
     wall_s: float
     workers: int
     scheduler: str
+    keys: frozenset[str] = frozenset()  # every run's key (the table's and report's rows)
 
 
 def plan(spec: Any) -> list[tuple[int, str, dict[str, Any]]]:
     """[(index, key, overrides), …] of every run of ``spec`` (keys unique: a repeated
     combination runs once)."""
+    return list(plan_iter(spec.runs(), spec.base))
+
+
+def plan_iter(runs: list[dict[str, Any]], base: str) -> Iterator[tuple[int, str, dict[str, Any]]]:
+    """:func:`plan` one run at a time (``runs``: the design's overrides)."""
     from cobot3d.sweep.resolve import run_key
 
-    out: list[tuple[int, str, dict[str, Any]]] = []
     seen: set[str] = set()
-    for i, over in enumerate(spec.runs()):
-        key = run_key(spec.base, over)
+    for i, over in enumerate(runs):
+        key = run_key(base, over)
         if key in seen:
             continue
         seen.add(key)
-        out.append((i, key, over))
-    return out
+        yield i, key, over
 
 
 def _parts(out: Path) -> list[Path]:
@@ -142,16 +146,15 @@ def read_table(out: Path, keys: set[str] | None = None) -> Any:
         return pa.table(
             {"run_index": pa.array([], pa.int64()), "run_key": pa.array([], pa.string())}
         )
-    table = pa.concat_tables(tables, promote_options="permissive")
-    rows = table.to_pylist()
+    table = pa.concat_tables(tables, promote_options="permissive").sort_by("run_index")
     seen: set[str] = set()
     kept = []
-    for r in sorted(rows, key=lambda r: r["run_index"]):
-        if r["run_key"] in seen or (keys is not None and r["run_key"] not in keys):
+    for i, k in enumerate(table.column("run_key").to_pylist()):  # the first row of a key
+        if k in seen or (keys is not None and k not in keys):
             continue
-        seen.add(r["run_key"])
-        kept.append(r)
-    return pa.Table.from_pylist(kept, schema=table.schema)
+        seen.add(k)
+        kept.append(i)
+    return table.take(pa.array(kept, pa.int64()))
 
 
 def write_table(out: Path, keys: set[str] | None = None) -> Path:
@@ -215,11 +218,15 @@ def run_sweep(
 
     t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
+    nw = workers or os.cpu_count() or 1
+    if scheduler is not None and not _parts(out):
+        return _fresh_dask(
+            spec, out, scheduler, nw, engine, chunk, progress, should_stop, t0, on_cluster
+        )
     runs = plan(spec)
     keys = {k for _, k, _ in runs}
     done = done_keys(out) & keys
     todo = [r for r in runs if r[1] not in done]
-    nw = workers or os.cpu_count() or 1
     size = chunk or chunk_size(len(todo), 1 if scheduler is None else nw, engine)
     chunks = _chunks(todo, size)
     finished = len(done)
@@ -247,8 +254,7 @@ def run_sweep(
             spec,
             out,
             chunks,
-            scheduler,
-            nw,
+            dask_client(scheduler, nw),
             engine,
             finished,
             len(runs),
@@ -265,6 +271,59 @@ def run_sweep(
         wall_s=time.perf_counter() - t0,
         workers=1 if scheduler is None else nw,
         scheduler="in-process" if scheduler is None else scheduler,
+        keys=frozenset(keys),
+    )
+
+
+def _fresh_dask(
+    spec: Any,
+    out: Path,
+    scheduler: str,
+    nw: int,
+    engine: str,
+    chunk: int | None,
+    progress: Callable[[int, int], Any] | None,
+    should_stop: Callable[[], bool] | None,
+    t0: float,
+    on_cluster: Callable[[Any], Any] | None,
+) -> SweepResult:
+    """:func:`run_sweep` on Dask with nothing done yet: the cluster starts (its workers
+    load the engine, :func:`_warm`), then each chunk is submitted as soon as its runs are
+    keyed — the workers run while this process plans (seconds for 10,000 runs) instead
+    of waiting for the whole plan."""
+    design = spec.runs()
+    size = chunk or chunk_size(len(design), nw, engine)
+    runs: list[tuple[int, str, dict[str, Any]]] = []
+
+    def chunks() -> Iterator[list[Any]]:
+        part: list[Any] = []
+        for r in plan_iter(design, spec.base):
+            runs.append(r)
+            part.append(r)
+            if len(part) == size:
+                yield part
+                part = []
+        if part:
+            yield part
+
+    if progress is not None:
+        progress(0, len(design))
+    dask = dask_client(scheduler, nw)
+    dask[0].run(_warm, wait=False, on_error="ignore")
+    interrupted, finished = _run_dask(
+        spec, out, chunks(), dask, engine, 0, len(design), progress, should_stop, on_cluster, runs
+    )
+    keys = {k for _, k, _ in runs}
+    write_table(out, keys)
+    return SweepResult(
+        total=len(design) if interrupted else len(runs),
+        skipped=0,
+        ran=finished,
+        interrupted=interrupted,
+        wall_s=time.perf_counter() - t0,
+        workers=nw,
+        scheduler=scheduler,
+        keys=frozenset(keys),
     )
 
 
@@ -305,46 +364,74 @@ def dask_client(scheduler: str, workers: int) -> tuple[Any, Any]:
         raise ConfigError(f"--scheduler {scheduler}: cannot reach the scheduler ({exc})") from None
 
 
+def _warm() -> None:
+    """A worker's first chunk made short: the engine imported, numba's kernel loaded."""
+    from cobot3d.sweep import batch, engine  # noqa: F401
+
+    try:
+        if batch.kernel_wanted() == "numba":
+            from cobot3d.sweep import kernel
+
+            kernel.compiled()
+    except (ImportError, ValueError):  # the chunk's run_batch says so
+        pass
+
+
 def _run_dask(
     spec: Any,
     out: Path,
-    chunks: list[list[Any]],
-    scheduler: str,
-    workers: int,
+    chunks: Iterable[list[Any]],
+    dask: tuple[Any, Any],
     engine: str,
     finished: int,
     total: int,
     progress: Callable[[int, int], Any] | None,
     should_stop: Callable[[], bool] | None,
     on_cluster: Callable[[Any], Any] | None,
+    planned: list[Any] | None = None,
 ) -> tuple[bool, int]:
+    """The chunks as Dask tasks (``chunks`` may be a generator planning them: each is
+    submitted as it comes; ``planned``, the runs it planned, gives the total once it is
+    done); the rows written per chunk as they finish. (interrupted, finished)."""
     from distributed import as_completed
 
     from cobot3d.sweep.engine import run_chunk
 
-    client, cluster = dask_client(scheduler, workers)
+    client, cluster = dask
     interrupted = False
     try:
         if on_cluster is not None:
             on_cluster(client)
-        futures = [
-            client.submit(run_chunk, spec.base, part, engine, pure=False, retries=3)
-            for part in chunks
-        ]
-        pending = as_completed(futures)  # type: ignore[no-untyped-call]
-        while not pending.is_empty():  # type: ignore[no-untyped-call]
+        futures = []
+        pending = as_completed()  # type: ignore[no-untyped-call]
+
+        def take() -> None:
+            nonlocal finished
+            rows = next(pending).result()
+            _write_part(out, rows)
+            finished += len(rows)
+            if progress is not None:
+                progress(finished, total)
+
+        for part in chunks:
+            if should_stop is not None and should_stop():
+                interrupted = True
+                break
+            fut = client.submit(run_chunk, spec.base, part, engine, pure=False, retries=3)
+            futures.append(fut)
+            pending.add(fut)  # type: ignore[no-untyped-call]
+            while pending.has_ready() and not (should_stop and should_stop()):  # type: ignore[no-untyped-call]
+                take()
+        if planned is not None and not interrupted:
+            total = len(planned)
+        while not interrupted and not pending.is_empty():  # type: ignore[no-untyped-call]
             if should_stop is not None and should_stop():
                 interrupted = True
                 break
             if not pending.has_ready():  # type: ignore[no-untyped-call]  # poll: signals
                 time.sleep(0.1)
                 continue
-            fut = next(pending)
-            rows = fut.result()
-            _write_part(out, rows)
-            finished += len(rows)
-            if progress is not None:
-                progress(finished, total)
+            take()
         if interrupted:
             client.cancel(futures)
     finally:
