@@ -236,6 +236,9 @@ def run_sweep(
     if scheduler is None:
         from cobot3d.sweep.batch import Stopped
 
+        if chunks:
+            _warm()  # as a worker does
+
         for part in chunks:
             if should_stop is not None and should_stop():
                 interrupted = True
@@ -341,7 +344,12 @@ def dask_client(scheduler: str, workers: int) -> tuple[Any, Any]:
 
     import dask
 
-    dask.config.set({"distributed.worker.daemon": False})
+    # workers as processes of their own (not daemons: numba's cache, pools), and without
+    # the statistical profiler, which samples every worker thread's stack every 10 ms
+    # (the task's share of the CPU, for a graph on the dashboard we do not start)
+    dask.config.set(
+        {"distributed.worker.daemon": False, "distributed.worker.profile.enabled": False}
+    )
     for name in ("distributed", "distributed.scheduler", "distributed.worker", "tornado"):
         logging.getLogger(name).setLevel(logging.ERROR)  # its INFO lines are not ours
     if scheduler == "local":
@@ -365,7 +373,12 @@ def dask_client(scheduler: str, workers: int) -> tuple[Any, Any]:
 
 
 def _warm() -> None:
-    """A worker's first chunk made short: the engine imported, numba's kernel loaded."""
+    """A process about to run chunks made ready: the engine imported, numba's kernel
+    loaded (a worker's first chunk made short), and what is alive then moved out of the
+    garbage collector's sight (``gc.freeze``: modules, classes, the scheduler's state —
+    the collections a chunk's many short-lived objects trigger no longer walk them)."""
+    import gc
+
     from cobot3d.sweep import batch, engine  # noqa: F401
 
     try:
@@ -375,6 +388,7 @@ def _warm() -> None:
             kernel.compiled()
     except (ImportError, ValueError):  # the chunk's run_batch says so
         pass
+    gc.freeze()
 
 
 def _run_dask(
