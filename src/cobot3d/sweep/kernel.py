@@ -272,6 +272,17 @@ def _wheel(tx: float, ty: float, prev: float, cut: float) -> tuple[float, float,
     return phi, sign * tx, sign * ty
 
 
+@_inline
+def _wheel_of(
+    s: Any, b: int, W1: float, W2: float, W3: float, prev: float, cut: float
+) -> tuple[float, float, float]:
+    """:func:`_wheel` of the wheel whose six chain constants start at ``s[b]``, a lane's
+    stride apart: t_y's three (t_y = c·W), then t_x's (t_x = −c·W)."""
+    tx = -(s[b + 3 * LN] * W1 + s[b + 4 * LN] * W2 + s[b + 5 * LN] * W3)
+    ty = s[b] * W1 + s[b + LN] * W2 + s[b + 2 * LN] * W3
+    return _wheel(tx, ty, prev, cut)
+
+
 @_jit
 def _sigma_min(c1: float, s1: float, c2: float, s2: float, c3: float, s3: float, X: Any) -> float:
     """``batch._sigma_min`` for one sample: σ_min(N) of the rows d_i = cos φ_i x_i +
@@ -683,42 +694,9 @@ def _period(k: int, P: float, s: Any) -> None:
         W2 = -ec1 * q2 - rs1c2 * q3
         W3 = es1 * q2 - rc1c2 * q3
         cut = (W1 * W1 + W2 * W2 + W3 * W3) * _TOL2
-        c1, cs1, sn1 = _wheel(
-            -(
-                s[RO0 + Q0 + 7 * LN + r] * W1
-                + s[RO0 + Q0 + 8 * LN + r] * W2
-                + s[RO0 + Q0 + 9 * LN + r] * W3
-            ),
-            s[RO0 + Q0 + 4 * LN + r] * W1
-            + s[RO0 + Q0 + 5 * LN + r] * W2
-            + s[RO0 + Q0 + 6 * LN + r] * W3,
-            cp1,
-            cut,
-        )
-        c2, cs2, sn2 = _wheel(
-            -(
-                s[RO0 + Q0 + 16 * LN + r] * W1
-                + s[RO0 + Q0 + 17 * LN + r] * W2
-                + s[RO0 + Q0 + 18 * LN + r] * W3
-            ),
-            s[RO0 + Q0 + 13 * LN + r] * W1
-            + s[RO0 + Q0 + 14 * LN + r] * W2
-            + s[RO0 + Q0 + 15 * LN + r] * W3,
-            cp2,
-            cut,
-        )
-        c3, cs3, sn3 = _wheel(
-            -(
-                s[RO0 + Q0 + 25 * LN + r] * W1
-                + s[RO0 + Q0 + 26 * LN + r] * W2
-                + s[RO0 + Q0 + 27 * LN + r] * W3
-            ),
-            s[RO0 + Q0 + 22 * LN + r] * W1
-            + s[RO0 + Q0 + 23 * LN + r] * W2
-            + s[RO0 + Q0 + 24 * LN + r] * W3,
-            cp3,
-            cut,
-        )
+        c1, cs1, sn1 = _wheel_of(s, RO0 + Q0 + 4 * LN + r, W1, W2, W3, cp1, cut)
+        c2, cs2, sn2 = _wheel_of(s, RO0 + Q0 + 13 * LN + r, W1, W2, W3, cp2, cut)
+        c3, cs3, sn3 = _wheel_of(s, RO0 + Q0 + 22 * LN + r, W1, W2, W3, cp3, cut)
         r1, r2, r3 = (c1 - cp1) * inv, (c2 - cp2) * inv, (c3 - cp3) * inv
         finite = math.isfinite(c1 + c2 + c3 + r1 + r2 + r3)
         flag = 2.0 if not finite and flag == 0.0 else flag
