@@ -143,3 +143,12 @@ def test_an_interrupted_dask_sweep_keeps_its_finished_chunks_and_resumes(spec, t
     rest = run_sweep(spec, out, None, chunk=3)
     assert rest.skipped == result.ran and rest.ran == 8 - result.ran and not rest.interrupted
     _check_table(spec, out)
+
+
+def test_an_in_process_sweep_leaves_the_callers_garbage_collector_as_it_was(spec, tmp_path):
+    import gc
+
+    before = gc.get_freeze_count()
+    result = run_sweep(spec, tmp_path / "out", None, chunk=4)
+    assert result.ran == 8
+    assert gc.get_freeze_count() == before

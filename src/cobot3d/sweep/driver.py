@@ -234,24 +234,29 @@ def run_sweep(
         progress(finished, len(runs))
     interrupted = False
     if scheduler is None:
+        import gc
+
         from cobot3d.sweep.batch import Stopped
 
         if chunks:
-            _warm()  # as a worker does
-
-        for part in chunks:
-            if should_stop is not None and should_stop():
-                interrupted = True
-                break
-            try:
-                rows = run_chunk(spec.base, part, engine, should_stop=should_stop)
-            except Stopped:
-                interrupted = True
-                break
-            _write_part(out, rows)
-            finished += len(rows)
-            if progress is not None:
-                progress(finished, len(runs))
+            _warm()  # as a worker does; the caller's objects unfrozen again below
+        try:
+            for part in chunks:
+                if should_stop is not None and should_stop():
+                    interrupted = True
+                    break
+                try:
+                    rows = run_chunk(spec.base, part, engine, should_stop=should_stop)
+                except Stopped:
+                    interrupted = True
+                    break
+                _write_part(out, rows)
+                finished += len(rows)
+                if progress is not None:
+                    progress(finished, len(runs))
+        finally:
+            if chunks:
+                gc.unfreeze()  # this process is the caller's: no lasting change to its GC
     elif chunks:
         interrupted, finished = _run_dask(
             spec,
