@@ -83,6 +83,10 @@ def plant(
 @contextmanager
 def client(address: tuple[str, int], config: dict | None = None, **kw) -> Iterator[UdpRobotIO]:
     kw.setdefault("timeout_s", 0.25)  # generous: the nominal tests do not test timing
+    # so generous no CONFIGURE is retransmitted on a loaded machine: a retransmission is
+    # answered twice (the plant repeats its ACK), and the client rightly counts the second
+    # ACK as a stale datagram, which the nominal tests' "no fault" checks would see
+    kw.setdefault("configure_timeout_s", 5.0)
     io = UdpRobotIO(address, config if config is not None else {"limit": 1.0}, **kw)
     try:
         yield io
