@@ -45,6 +45,7 @@ def _check_table(spec, out):
     import pyarrow.parquet as pq
 
     table = pq.read_table(out / "runs.parquet")
+    assert table.equals(read_table(out, keys))  # built from the parts in memory: as read
     assert table.num_rows == len(keys)
     assert len(set(table.column("run_key").to_pylist())) == len(keys)
     return rows

@@ -6,9 +6,11 @@ import tomllib
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from cobot3d.errors import ConfigError
-from cobot3d.sweep.resolve import check_spec, load_run, run_key, toml_text
+from cobot3d.sweep.resolve import RunKeys, check_spec, load_run, run_key, toml_text
 from cobot3d.sweep.spec import load_sweep, sweep_dir
 
 
@@ -116,6 +118,62 @@ def test_run_keys_hash_the_resolved_scenario_and_robot():
     assert a != base and a != run_key("thesis-6.3", {"plant.slip": 0.2})
 
 
+# dotted keys of every kind: the base's values and tables, new keys and tables, keys
+# whose way meets a value (refused), the robot file's, and the robot file renamed
+_KEYS = (
+    "operator.speed_mm_per_s",
+    "operator.seed",
+    "operator",
+    "operator.new.deep",
+    "plant.slip",
+    "actuators.tau_s",
+    "run.duration_s",
+    "run",
+    "newtable.x",
+    "newtable.y.z",
+    "operator.speed_mm_per_s.x",
+    "robot.geometry.rho",
+    "robot.geometry",
+    "robot.limits.theta1_deg",
+    "robot.new.key",
+    "robot.geometry.rho.x",
+    "robot",
+)
+_VALUES = st.one_of(
+    st.integers(-3, 200),
+    st.floats(-1e3, 1e3, allow_nan=False),
+    st.booleans(),
+    st.sampled_from(["prototype", "tangent", "x"]),
+    st.lists(st.integers(-90, 90), min_size=0, max_size=3),
+    st.dictionaries(st.sampled_from(["a", "b", "rho"]), st.floats(0, 2), max_size=2),
+)
+
+
+def _key_or_error(f, *args):
+    try:
+        return f(*args)
+    except ConfigError as exc:
+        return ("error", str(exc))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(_KEYS), _VALUES), max_size=5))
+def test_fast_run_keys_equal_run_key(items):
+    overrides = dict(items)
+    keys = RunKeys("thesis-6.3")
+    assert _key_or_error(keys, overrides) == _key_or_error(run_key, "thesis-6.3", overrides)
+
+
+def test_fast_run_keys_leave_the_base_alone():
+    keys = RunKeys("thesis-6.3")
+    base = keys({})
+    assert keys({"operator.speed_mm_per_s": 100}) == base == run_key("thesis-6.3", {})
+    a = keys({"operator.speed_mm_per_s": 70, "robot.geometry.rho": 1.1, "newtable.x.y": 1})
+    b = keys({"robot.geometry.rho": 1.1, "operator.speed_mm_per_s": 70.0, "newtable.x.y": 1})
+    assert keys({}) == base and a == b
+    assert a != base
+
+
 def test_toml_text_round_trips_the_robot_file():
     from importlib import resources
 
@@ -162,8 +220,11 @@ def test_a_part_keeps_every_rows_columns_whatever_the_first_row_lacks(tmp_path):
         {"run_index": 0, "run_key": "a", "on_path_s": None},  # never came on the path
         {"run_index": 1, "run_key": "b", "on_path_s": 6.5, "error_after_convergence_mm.max": 9.0},
     ]
-    _write_part(tmp_path, rows)
-    _write_part(tmp_path, [{"run_index": 1, "run_key": "b", "on_path_s": 6.5}])  # a rerun
+    kept: dict = {}
+    _write_part(tmp_path, rows, kept)
+    _write_part(tmp_path, [{"run_index": 1, "run_key": "b", "on_path_s": 6.5}], kept)  # a rerun
+    assert len(kept) == 2
+    assert read_table(tmp_path, None, kept).equals(read_table(tmp_path))  # memory = disk
     table = read_table(tmp_path).to_pylist()
     assert [r["run_key"] for r in table] == ["a", "b"]  # one row per key
     assert table[0]["error_after_convergence_mm.max"] is None

@@ -74,11 +74,12 @@ def plan(spec: Any) -> list[tuple[int, str, dict[str, Any]]]:
 
 def plan_iter(runs: list[dict[str, Any]], base: str) -> Iterator[tuple[int, str, dict[str, Any]]]:
     """:func:`plan` one run at a time (``runs``: the design's overrides)."""
-    from cobot3d.sweep.resolve import run_key
+    from cobot3d.sweep.resolve import RunKeys
 
+    run_key = RunKeys(base)
     seen: set[str] = set()
     for i, over in enumerate(runs):
-        key = run_key(base, over)
+        key = run_key(over)
         if key in seen:
             continue
         seen.add(key)
@@ -103,7 +104,9 @@ def done_keys(out: Path) -> set[str]:
     return keys
 
 
-def _write_part(out: Path, rows: list[dict[str, Any]]) -> Path:
+def _write_part(out: Path, rows: list[dict[str, Any]], kept: dict[str, Any] | None = None) -> Path:
+    """Write a chunk's rows as a part (atomically); ``kept``: the parts written, by file
+    name (the final table is built from them instead of reading them back)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -116,8 +119,11 @@ def _write_part(out: Path, rows: list[dict[str, Any]]) -> Path:
     # on the path, lacks its keys: from_pylist would take the first row's keys only)
     keys = list(dict.fromkeys(k for r in rows for k in r))
     clean = [_clean(r) for r in rows]
-    pq.write_table(pa.Table.from_pylist([{k: r.get(k) for k in keys} for r in clean]), tmp)
+    table = pa.Table.from_pylist([{k: r.get(k) for k in keys} for r in clean])
+    pq.write_table(table, tmp)
     os.replace(tmp, path)
+    if kept is not None:
+        kept[path.name] = table
     return path
 
 
@@ -130,14 +136,17 @@ def _clean(row: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def read_table(out: Path, keys: set[str] | None = None) -> Any:
+def read_table(out: Path, keys: set[str] | None = None, kept: dict[str, Any] | None = None) -> Any:
     """The rows of ``out``'s parts as one pyarrow table (one row per key, in run order;
-    only ``keys`` if given)."""
+    only ``keys`` if given). ``kept``: parts already in memory, by file name."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     tables = []
     for p in _parts(out):
+        if kept is not None and p.name in kept:
+            tables.append(kept[p.name])
+            continue
         try:
             tables.append(pq.read_table(p))
         except Exception:
@@ -148,22 +157,25 @@ def read_table(out: Path, keys: set[str] | None = None) -> Any:
         )
     table = pa.concat_tables(tables, promote_options="permissive").sort_by("run_index")
     seen: set[str] = set()
-    kept = []
+    first = []
     for i, k in enumerate(table.column("run_key").to_pylist()):  # the first row of a key
         if k in seen or (keys is not None and k not in keys):
             continue
         seen.add(k)
-        kept.append(i)
-    return table.take(pa.array(kept, pa.int64()))
+        first.append(i)
+    return table.take(pa.array(first, pa.int64()))
 
 
-def write_table(out: Path, keys: set[str] | None = None) -> Path:
-    """Rebuild ``out/runs.parquet`` from the parts (atomically)."""
+def write_table(
+    out: Path, keys: set[str] | None = None, kept: dict[str, Any] | None = None
+) -> Path:
+    """Rebuild ``out/runs.parquet`` from the parts (atomically; ``kept``: parts already
+    in memory, :func:`read_table`)."""
     import pyarrow.parquet as pq
 
     path = out / TABLE
     tmp = out / f".{TABLE}.{os.getpid()}.tmp"
-    pq.write_table(read_table(out, keys), tmp)
+    pq.write_table(read_table(out, keys, kept), tmp)
     os.replace(tmp, path)
     return path
 
@@ -233,6 +245,7 @@ def run_sweep(
     if progress is not None:
         progress(finished, len(runs))
     interrupted = False
+    kept: dict[str, Any] = {}  # the parts written now (the table built from them)
     if scheduler is None:
         import gc
 
@@ -250,7 +263,7 @@ def run_sweep(
                 except Stopped:
                     interrupted = True
                     break
-                _write_part(out, rows)
+                _write_part(out, rows, kept)
                 finished += len(rows)
                 if progress is not None:
                     progress(finished, len(runs))
@@ -269,8 +282,9 @@ def run_sweep(
             progress,
             should_stop,
             on_cluster,
+            kept=kept,
         )
-    write_table(out, keys)
+    write_table(out, keys, kept)
     return SweepResult(
         total=len(runs),
         skipped=len(done),
@@ -318,11 +332,23 @@ def _fresh_dask(
         progress(0, len(design))
     dask = dask_client(scheduler, nw)
     dask[0].run(_warm, wait=False, on_error="ignore")
+    kept: dict[str, Any] = {}
     interrupted, finished = _run_dask(
-        spec, out, chunks(), dask, engine, 0, len(design), progress, should_stop, on_cluster, runs
+        spec,
+        out,
+        chunks(),
+        dask,
+        engine,
+        0,
+        len(design),
+        progress,
+        should_stop,
+        on_cluster,
+        runs,
+        kept,
     )
     keys = {k for _, k, _ in runs}
-    write_table(out, keys)
+    write_table(out, keys, kept)
     return SweepResult(
         total=len(design) if interrupted else len(runs),
         skipped=0,
@@ -349,11 +375,23 @@ def dask_client(scheduler: str, workers: int) -> tuple[Any, Any]:
 
     import dask
 
-    # workers as processes of their own (not daemons: numba's cache, pools), and without
-    # the statistical profiler, which samples every worker thread's stack every 10 ms
-    # (the task's share of the CPU, for a graph on the dashboard we do not start)
+    # workers as processes of their own (not daemons: numba's cache, pools), and none of
+    # the periodic work that serves a dashboard we do not start: on 2 cores its share of
+    # the CPU is the workers' (docs/sweeps.md, Speed). Idle, a default cluster's processes
+    # took 2.5 % of a core per worker and 6 % in this process (10 s measured); with these,
+    # 0.5 % and 1 %. The statistical profiler samples every worker thread's stack every
+    # 10 ms; the event loops' tick (a blocked-loop watchdog) runs every 20 ms, the system
+    # monitor (psutil) every 0.5 s, the nannies' memory watch every 0.1 s; work stealing
+    # rebalances tasks the scheduler already hands out one slot at a time (queuing).
     dask.config.set(
-        {"distributed.worker.daemon": False, "distributed.worker.profile.enabled": False}
+        {
+            "distributed.worker.daemon": False,
+            "distributed.worker.profile.enabled": False,
+            "distributed.admin.tick.interval": "1s",
+            "distributed.admin.system-monitor.interval": "5s",
+            "distributed.worker.memory.monitor-interval": "1s",
+            "distributed.scheduler.work-stealing": False,
+        }
     )
     for name in ("distributed", "distributed.scheduler", "distributed.worker", "tornado"):
         logging.getLogger(name).setLevel(logging.ERROR)  # its INFO lines are not ours
@@ -408,6 +446,7 @@ def _run_dask(
     should_stop: Callable[[], bool] | None,
     on_cluster: Callable[[Any], Any] | None,
     planned: list[Any] | None = None,
+    kept: dict[str, Any] | None = None,
 ) -> tuple[bool, int]:
     """The chunks as Dask tasks (``chunks`` may be a generator planning them: each is
     submitted as it comes; ``planned``, the runs it planned, gives the total once it is
@@ -427,7 +466,7 @@ def _run_dask(
         def take() -> None:
             nonlocal finished
             rows = next(pending).result()
-            _write_part(out, rows)
+            _write_part(out, rows, kept)
             finished += len(rows)
             if progress is not None:
                 progress(finished, total)
