@@ -12,7 +12,8 @@
    numba's cache) is done first and reported apart.
 2. **Dask.** ``BENCH_SWEEP_DASK_RUNS`` (default 10,000) runs through the sweep driver on
    a 2-worker ``LocalCluster`` vs the same runs in one process (the batched engine, no
-   Dask): the throughput ratio, target ≥ 1.7×. ``BENCH_SWEEP_DASK_RUNS=0`` skips it.
+   Dask): the throughput ratio, target ≥ 1.7× — the median of ``BENCH_SWEEP_DASK_REPEATS``
+   (default 3) pairs, one then two, alternated. ``BENCH_SWEEP_DASK_RUNS=0`` skips it.
 
 Short run: ``BENCH_SWEEP_RUNS=200 BENCH_SWEEP_SECONDS=6 BENCH_SWEEP_DASK_RUNS=0
 python benchmarks/sweep.py``.
@@ -148,7 +149,10 @@ def bench_engines(n: int, n_scalar: int, seconds: float, repeats: int) -> Table:
     return table
 
 
-def bench_dask(n: int, seconds: float) -> list[tuple[str, str]]:
+def bench_dask(n: int, seconds: float, repeats: int = 3) -> list[tuple[str, str]]:
+    """The runs in one process, then on the 2-worker cluster, ``repeats`` times
+    alternated (this VM's speed drifts by ±10 % over minutes: each ratio is of two
+    neighbouring measurements); the median pair's rates and the ratios."""
     from cobot3d.sweep.driver import run_sweep
     from cobot3d.sweep.spec import load_sweep
 
@@ -166,13 +170,22 @@ def bench_dask(n: int, seconds: float) -> list[tuple[str, str]]:
             encoding="utf-8",
         )
         spec = load_sweep(spec_path)
-        one = run_sweep(spec, Path(tmp) / "one", None)
-        two = run_sweep(spec, Path(tmp) / "two", "local", 2)
-    r1, r2 = one.ran / one.wall_s, two.ran / two.wall_s
+        pairs = []
+        for i in range(repeats):
+            one = run_sweep(spec, Path(tmp) / f"one-{i}", None)
+            two = run_sweep(spec, Path(tmp) / f"two-{i}", "local", 2)
+            r1, r2 = one.ran / one.wall_s, two.ran / two.wall_s
+            pairs.append((r2 / r1, r1, r2))
+    pairs.sort()
+    ratio, r1, r2 = pairs[len(pairs) // 2]
+    every = ", ".join(f"{p[0]:.2f}" for p in pairs)
     return [
         (f"{n} runs × {seconds:g} s, one process (batched, no Dask)", f"{r1:.1f} runs/s"),
         (f"{n} runs × {seconds:g} s, 2-worker LocalCluster", f"{r2:.1f} runs/s"),
-        ("Dask / one process", f"{r2 / r1:.2f}× — target ≥ 1.7× (on {os.cpu_count()} cores)"),
+        (
+            f"Dask / one process, median of {repeats} alternated pairs",
+            f"{ratio:.2f}× ({every}) — target ≥ 1.7× (on {os.cpu_count()} cores)",
+        ),
     ]
 
 
@@ -182,13 +195,14 @@ def main() -> None:
     seconds = _env("BENCH_SWEEP_SECONDS", 16.0)
     repeats = int(_env("BENCH_SWEEP_REPEATS", 3))
     n_dask = int(_env("BENCH_SWEEP_DASK_RUNS", 10_000))
+    dask_repeats = int(_env("BENCH_SWEEP_DASK_REPEATS", 3))
     console = Console()
     console.print(bench_engines(n, n_scalar, seconds, repeats))
     if n_dask:
         table = Table(title="sweeps on Dask (issue 12)")
         table.add_column("what")
         table.add_column("measured")
-        for what, value in bench_dask(n_dask, seconds):
+        for what, value in bench_dask(n_dask, seconds, dask_repeats):
             table.add_row(what, value)
         console.print(table)
 
