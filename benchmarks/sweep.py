@@ -152,7 +152,8 @@ def bench_engines(n: int, n_scalar: int, seconds: float, repeats: int) -> Table:
 def bench_dask(n: int, seconds: float, repeats: int = 3) -> list[tuple[str, str]]:
     """The runs in one process, then on the 2-worker cluster, ``repeats`` times
     alternated (this VM's speed drifts by ±10 % over minutes: each ratio is of two
-    neighbouring measurements); the median pair's rates and the ratios."""
+    neighbouring measurements); the median pair's rates (the upper middle one of an
+    even number) and the ratios."""
     from cobot3d.sweep.driver import run_sweep
     from cobot3d.sweep.spec import load_sweep
 
@@ -195,7 +196,7 @@ def main() -> None:
     seconds = _env("BENCH_SWEEP_SECONDS", 16.0)
     repeats = int(_env("BENCH_SWEEP_REPEATS", 3))
     n_dask = int(_env("BENCH_SWEEP_DASK_RUNS", 10_000))
-    dask_repeats = int(_env("BENCH_SWEEP_DASK_REPEATS", 3))
+    dask_repeats = max(1, int(_env("BENCH_SWEEP_DASK_REPEATS", 3)))
     console = Console()
     console.print(bench_engines(n, n_scalar, seconds, repeats))
     if n_dask:

@@ -37,6 +37,16 @@ def spec(tmp_path):
     return load_sweep(p)
 
 
+_SETTINGS = (
+    "distributed.worker.daemon",
+    "distributed.worker.profile.enabled",
+    "distributed.admin.tick.interval",
+    "distributed.admin.system-monitor.interval",
+    "distributed.worker.memory.monitor-interval",
+    "distributed.scheduler.work-stealing",
+)
+
+
 def _check_table(spec, out):
     keys = {k for _, k, _ in plan(spec)}
     rows = read_table(out, keys).to_pylist()
@@ -114,8 +124,19 @@ def test_an_interrupted_sweep_keeps_its_finished_chunks_and_resumes(spec, tmp_pa
 
 
 def test_the_embedded_local_cluster_runs_a_sweep(spec, tmp_path):
+    import dask
+
     out = tmp_path / "out"
-    result = run_sweep(spec, out, "local", 2, chunk=4)
+    before = {k: dask.config.get(k, None) for k in _SETTINGS}
+    seen = {}
+
+    def look(client):  # while the sweep runs: its settings
+        seen.update({k: dask.config.get(k, None) for k in _SETTINGS})
+
+    result = run_sweep(spec, out, "local", 2, chunk=4, on_cluster=look)
+    assert seen["distributed.scheduler.work-stealing"] is False
+    assert seen["distributed.worker.daemon"] is False
+    assert {k: dask.config.get(k, None) for k in _SETTINGS} == before  # undone after
     assert result.ran == 8 and result.scheduler == "local"
     _check_table(spec, out)
 

@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from cobot3d.errors import ConfigError
+from cobot3d.scenario import scenario_dir
 from cobot3d.sweep.resolve import RunKeys, check_spec, load_run, run_key, toml_text
 from cobot3d.sweep.spec import load_sweep, sweep_dir
 
@@ -152,16 +153,53 @@ _VALUES = st.one_of(
 def _key_or_error(f, *args):
     try:
         return f(*args)
-    except ConfigError as exc:
-        return ("error", str(exc))
+    except (ConfigError, TypeError) as exc:  # TypeError: a table with a non-string key
+        return (type(exc).__name__, str(exc))
+
+
+_SHARED = RunKeys("thesis-6.3")  # one instance for every example: no run may change
+# what the next one is keyed against (the base's canonical tables are shared)
 
 
 @settings(max_examples=300, deadline=None)
 @given(st.lists(st.tuples(st.sampled_from(_KEYS), _VALUES), max_size=5))
 def test_fast_run_keys_equal_run_key(items):
     overrides = dict(items)
-    keys = RunKeys("thesis-6.3")
-    assert _key_or_error(keys, overrides) == _key_or_error(run_key, "thesis-6.3", overrides)
+    fast = _key_or_error(_SHARED, overrides)
+    assert fast == _key_or_error(run_key, "thesis-6.3", overrides)
+    assert _SHARED({}) == run_key("thesis-6.3", {})
+
+
+def test_fast_run_keys_with_tables_as_values_and_a_base_without_its_robot(tmp_path):
+    shared: dict = {}
+    odd = {"newtable": shared, "other": shared, "newtable.k": 1}  # one table, twice
+    assert _SHARED(odd) == run_key("thesis-6.3", odd) and shared == {}  # not modified
+    assert _key_or_error(_SHARED, {"t": {1: "a"}, "t.1": "b"}) == _key_or_error(
+        run_key, "thesis-6.3", {"t": {1: "a"}, "t.1": "b"}
+    )
+    # a base naming a robot file that is not there: runs that name another still key
+    base = tmp_path / "nope.toml"
+    text = (scenario_dir() / "thesis-6.3.toml").read_text(encoding="utf-8")
+    base.write_text('robot = "missing.toml"\n' + _without_robot(text), encoding="utf-8")
+    keys = RunKeys(str(base))
+    assert keys({"robot": "prototype"}) == run_key(str(base), {"robot": "prototype"})
+    with pytest.raises(ConfigError, match="no robot file"):
+        keys({})
+
+
+def _without_robot(text: str) -> str:
+    lines = text.splitlines()
+    head = next(i for i, ln in enumerate(lines) if ln.startswith("["))  # top-level keys
+    kept = [ln for ln in lines[:head] if not ln.replace(" ", "").startswith("robot=")]
+    return "\n".join(kept + lines[head:]) + "\n"
+
+
+def test_apply_overrides_copies_a_table_given_as_a_value():
+    from cobot3d.config import apply_overrides
+
+    table = {"a": 1}
+    out = apply_overrides({}, {"x": table, "y": table, "x.b": 2})
+    assert out == {"x": {"a": 1, "b": 2}, "y": {"a": 1}} and table == {"a": 1}
 
 
 def test_fast_run_keys_leave_the_base_alone():

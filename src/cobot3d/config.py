@@ -229,7 +229,8 @@ def read_toml(path: str | Path) -> tuple[dict[str, Any], str]:
 
 def apply_overrides(data: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
     """``data`` with dotted keys set (``{"operator.speed_mm_per_s": 80.0}``), tables created
-    as needed; the input is not modified."""
+    as needed; neither the input nor the overrides' values are modified (a table given as
+    a value is copied: a later key that sets inside it changes the copy)."""
     out: dict[str, Any] = _deep_copy(data)
     for dotted, value in overrides.items():
         node = out
@@ -239,7 +240,7 @@ def apply_overrides(data: dict[str, Any], overrides: dict[str, Any]) -> dict[str
             if not isinstance(child, dict):
                 raise ConfigError(f"--set {dotted}: {part!r} is a value, not a table")
             node = child
-        node[parts[-1]] = value
+        node[parts[-1]] = _deep_copy(value) if isinstance(value, dict) else value
     return out
 
 

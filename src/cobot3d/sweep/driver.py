@@ -40,6 +40,7 @@ from cobot3d.errors import ConfigError
 __all__ = [
     "SweepResult",
     "chunk_size",
+    "close_dask",
     "dask_client",
     "done_keys",
     "plan",
@@ -331,7 +332,11 @@ def _fresh_dask(
     if progress is not None:
         progress(0, len(design))
     dask = dask_client(scheduler, nw)
-    dask[0].run(_warm, wait=False, on_error="ignore")
+    try:
+        dask[0].run(_warm, wait=False, on_error="ignore")
+    except BaseException:
+        close_dask(dask)
+        raise
     kept: dict[str, Any] = {}
     interrupted, finished = _run_dask(
         spec,
@@ -361,9 +366,11 @@ def _fresh_dask(
     )
 
 
-def dask_client(scheduler: str, workers: int) -> tuple[Any, Any]:
-    """(client, cluster or None): an embedded LocalCluster for ``"local"``, else the
-    scheduler at ``tcp://HOST:PORT``. ConfigError if Dask is missing or unreachable."""
+def dask_client(scheduler: str, workers: int) -> tuple[Any, Any, Any]:
+    """(client, cluster or None, settings): an embedded LocalCluster for ``"local"``,
+    else the scheduler at ``tcp://HOST:PORT``; ``settings``, this process's Dask
+    configuration for the sweep (below), is undone by :func:`close_dask` — a sweep leaves
+    the caller's configuration as it was. ConfigError if Dask is missing or unreachable."""
     try:
         from distributed import Client, LocalCluster
     except ImportError:
@@ -383,7 +390,9 @@ def dask_client(scheduler: str, workers: int) -> tuple[Any, Any]:
     # 10 ms; the event loops' tick (a blocked-loop watchdog) runs every 20 ms, the system
     # monitor (psutil) every 0.5 s, the nannies' memory watch every 0.1 s; work stealing
     # rebalances tasks the scheduler already hands out one slot at a time (queuing).
-    dask.config.set(
+    # (set for the whole sweep, not only while the cluster starts: a nanny reads
+    # ``daemon`` again when it restarts a worker that died)
+    settings = dask.config.set(
         {
             "distributed.worker.daemon": False,
             "distributed.worker.profile.enabled": False,
@@ -395,24 +404,46 @@ def dask_client(scheduler: str, workers: int) -> tuple[Any, Any]:
     )
     for name in ("distributed", "distributed.scheduler", "distributed.worker", "tornado"):
         logging.getLogger(name).setLevel(logging.ERROR)  # its INFO lines are not ours
-    if scheduler == "local":
-        cluster = LocalCluster(  # type: ignore[no-untyped-call]
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,
-            silence_logs=50,
-        )
-        return Client(cluster), cluster  # type: ignore[no-untyped-call]
-    if not scheduler.startswith("tcp://"):
-        raise ConfigError(
-            f"--scheduler {scheduler!r}: give 'local' or tcp://HOST:PORT (a Dask scheduler)"
-        )
     try:
-        return Client(scheduler, timeout="10s"), None  # type: ignore[no-untyped-call]
-    except OSError as exc:
-        raise ConfigError(f"--scheduler {scheduler}: cannot reach the scheduler ({exc})") from None
+        if scheduler == "local":
+            cluster = LocalCluster(  # type: ignore[no-untyped-call]
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                silence_logs=50,
+            )
+            try:
+                return Client(cluster), cluster, settings  # type: ignore[no-untyped-call]
+            except BaseException:
+                cluster.close()
+                raise
+        if not scheduler.startswith("tcp://"):
+            raise ConfigError(
+                f"--scheduler {scheduler!r}: give 'local' or tcp://HOST:PORT (a Dask scheduler)"
+            )
+        try:
+            return Client(scheduler, timeout="10s"), None, settings  # type: ignore[no-untyped-call]
+        except OSError as exc:
+            raise ConfigError(
+                f"--scheduler {scheduler}: cannot reach the scheduler ({exc})"
+            ) from None
+    except BaseException:
+        settings.__exit__(None, None, None)  # type: ignore[no-untyped-call]
+        raise
+
+
+def close_dask(dask: tuple[Any, Any, Any]) -> None:
+    """Close what :func:`dask_client` opened (the client, the embedded cluster) and undo
+    its configuration."""
+    client, cluster, settings = dask
+    try:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    finally:
+        settings.__exit__(None, None, None)
 
 
 def _warm() -> None:
@@ -438,7 +469,7 @@ def _run_dask(
     spec: Any,
     out: Path,
     chunks: Iterable[list[Any]],
-    dask: tuple[Any, Any],
+    dask: tuple[Any, Any, Any],
     engine: str,
     finished: int,
     total: int,
@@ -455,7 +486,7 @@ def _run_dask(
 
     from cobot3d.sweep.engine import run_chunk
 
-    client, cluster = dask
+    client = dask[0]
     interrupted = False
     try:
         if on_cluster is not None:
@@ -493,7 +524,5 @@ def _run_dask(
         if interrupted:
             client.cancel(futures)
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        close_dask(dask)
     return interrupted, finished

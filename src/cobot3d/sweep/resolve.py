@@ -113,25 +113,34 @@ def run_key(base: str, overrides: dict[str, Any]) -> str:
 
 
 class RunKeys:
-    """:func:`run_key` for the many runs of one base scenario, ≈ 6× faster: the base's
-    scenario mapping and robot file are read and made canonical once, and each run's
-    overrides are set into copies of only the tables they touch (the rest shared), so a
-    run costs one JSON dump and one hash. Equal to :func:`run_key` for every overrides
-    (tests/test_sweep_spec.py); one that renames the robot file (``robot = "…"``) or
-    that :func:`run_key` refuses goes to :func:`run_key` itself (its message)."""
+    """:func:`run_key` for the many runs of one base scenario, ≈ 5× faster (0.22 → 0.05 ms
+    a run on thesis-6.3): the base's scenario mapping and robot file are read and made
+    canonical once, and each run's overrides are set into copies of only the tables they
+    touch (the rest shared), so a run costs one JSON dump and one hash. Equal to
+    :func:`run_key` for every overrides (tests/test_sweep_spec.py): overrides that rename
+    the robot file (``robot = "…"``), that set a table as a value (``{a = 1}``), that
+    :func:`run_key` refuses (its message), and every run of a base whose own robot file
+    does not load, go to :func:`run_key` itself."""
 
     __slots__ = ("_robot", "_scen", "base")
 
     def __init__(self, base: str) -> None:
         self.base = base
         path, data = base_mapping(base)
-        _, rdata = robot_mapping(path, data, {}, read=_read)
         self._scen = _canonical({k: v for k, v in data.items() if k != "robot"})
-        self._robot = _canonical(rdata)
+        self._robot: dict[str, Any] | None
+        try:  # (runs that name another robot file may still load)
+            self._robot = _canonical(robot_mapping(path, data, {}, read=_read)[1])
+        except ConfigError:
+            self._robot = None
 
     def __call__(self, overrides: dict[str, Any]) -> str:
         scen, robot_over = split_robot_overrides(overrides)
-        s = None if "robot" in scen else _set_canonical(self._scen, scen)
+        slow = self._robot is None or "robot" in scen
+        if slow or any(isinstance(v, dict) for v in overrides.values()):
+            return run_key(self.base, overrides)
+        assert self._robot is not None
+        s = _set_canonical(self._scen, scen)
         r = _set_canonical(self._robot, robot_over)
         if s is None or r is None:
             return run_key(self.base, overrides)
