@@ -365,7 +365,8 @@ def test_retransmitted_configure_configures_once():
             io.configure()
             assert io.write(cmd(3)) == clipped(cmd(3))
         assert len(factory.created) == 1 and server.stats.sessions == 1
-        assert server.stats.dropped["configure_repeat"] == 1
+        # at least the one retransmission (a loaded machine may need more 0.1-s tries)
+        assert server.stats.dropped["configure_repeat"] >= 1
 
 
 def test_plant_restart_is_closed_then_reconfigure():
