@@ -104,11 +104,12 @@ def run_key(base: str, overrides: dict[str, Any]) -> str:
     resolved = apply_overrides(data, scen) if scen else data
     _, rdata = robot_mapping(path, resolved, robot_over, read=_read)  # parsed once a sweep
     resolved = {k: v for k, v in resolved.items() if k != "robot"}
-    blob = json.dumps(
-        {"scenario": _canonical(resolved), "robot": _canonical(rdata)},
-        sort_keys=True,
-        separators=(",", ":"),
-    )
+    return _digest(_canonical(resolved), _canonical(rdata))
+
+
+def _digest(scenario: dict[str, Any], robot: dict[str, Any]) -> str:
+    """The key of a canonical scenario mapping (without ``robot``) and robot mapping."""
+    blob = json.dumps({"scenario": scenario, "robot": robot}, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:32]
 
 
@@ -136,16 +137,12 @@ class RunKeys:
 
     def __call__(self, overrides: dict[str, Any]) -> str:
         scen, robot_over = split_robot_overrides(overrides)
-        slow = self._robot is None or "robot" in scen
-        if slow or any(isinstance(v, dict) for v in overrides.values()):
+        robot = self._robot
+        if robot is None or "robot" in scen or any(isinstance(v, dict) for v in overrides.values()):
             return run_key(self.base, overrides)
-        assert self._robot is not None
         s = _set_canonical(self._scen, scen)
-        r = _set_canonical(self._robot, robot_over)
-        if s is None or r is None:
-            return run_key(self.base, overrides)
-        blob = json.dumps({"scenario": s, "robot": r}, sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(blob.encode()).hexdigest()[:32]
+        r = _set_canonical(robot, robot_over)
+        return run_key(self.base, overrides) if s is None or r is None else _digest(s, r)
 
 
 def _set_canonical(tree: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any] | None:
