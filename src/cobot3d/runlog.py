@@ -9,6 +9,7 @@ memory (tests, short runs); the streaming file writers live in ``cobot3d.record`
 
 from __future__ import annotations
 
+from array import array
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -108,33 +109,61 @@ class RunLog:
 
 
 class MemoryRecorder:
-    """A :class:`cobot3d.types.Recorder` keeping rows in memory; ``.log`` after close."""
+    """A :class:`cobot3d.types.Recorder` keeping rows in memory; ``.log`` after close.
+
+    The rows go into one growing buffer of doubles (``array("d")``), copied into the
+    log's array at close: no row outlives its period as Python objects.
+    A 16-s run at 1 kHz (72 fields a row) kept 16,000 tuples of floats, ≈ 38 MB that
+    the allocator and the cache had to carry; the buffer is 9 MB, and a scalar run is
+    ≈ 30 % faster (docs/speed.md)."""
 
     def __init__(self) -> None:
-        self._rows: list[tuple[float, ...]] = []
+        self._buf = array("d")
+        self._n = 0
+        self._width = 0
         self._events: list[Event] = []
         self._spec: Columns = ()
         self._meta: dict[str, Any] = {}
         self.log: RunLog | None = None
-        #: bound ``list.append``: the hot path calls ``recorder.append(row)``
-        self.append = self._rows.append
 
     def open(self, columns: Columns, meta: dict[str, Any]) -> None:
         """Start the log."""
         self._spec, self._meta = columns, dict(meta)
-        self._rows.clear()
+        self._width = sum(w for _, w in columns)
+        self._buf = array("d")
+        self._n = 0
         self._events.clear()
         self.log = None
+
+    def append(self, row: tuple[float, ...]) -> None:
+        """One flat row: ValueError for a row of the wrong width, TypeError for a field
+        that is not a number (the row is then not kept)."""
+        if len(row) != self._width:
+            raise ValueError(f"a row of {len(row)} fields; the columns need {self._width}")
+        buf = self._buf
+        try:
+            buf.extend(row)
+        except TypeError:
+            del buf[self._n * self._width :]  # the fields taken before the bad one
+            raise
+        self._n += 1
 
     def event(self, t: float, kind: int, message: str) -> None:
         """Record an event."""
         self._events.append(Event(float(t), int(kind), message))
 
     def close(self, complete: bool = True) -> None:
-        """Freeze the rows into :attr:`log`."""
-        self.log = RunLog.from_rows(self._spec, self._rows, self._meta, self._events, complete)
+        """Freeze the rows into :attr:`log` (a copy: the recorder stays usable)."""
+        rows = np.frombuffer(self._buf, dtype=np.float64) if self._n else np.empty(0)
+        self.log = RunLog.from_rows(
+            self._spec,
+            rows.reshape(self._n, self._width).copy(),
+            self._meta,
+            self._events,
+            complete,
+        )
 
     @property
     def rows_written(self) -> int:
         """Rows appended so far."""
-        return len(self._rows)
+        return self._n
