@@ -44,7 +44,14 @@ _SETTINGS = (
     "distributed.admin.system-monitor.interval",
     "distributed.worker.memory.monitor-interval",
     "distributed.scheduler.work-stealing",
+    "distributed.nanny.pre-spawn-environ",
 )
+
+
+def _environment():
+    import os
+
+    return {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_", "OPENBLAS_NUM_THREADS")}
 
 
 def _check_table(spec, out):
@@ -123,20 +130,34 @@ def test_an_interrupted_sweep_keeps_its_finished_chunks_and_resumes(spec, tmp_pa
     _check_table(spec, out)
 
 
-def test_the_embedded_local_cluster_runs_a_sweep(spec, tmp_path):
+def test_the_embedded_local_cluster_runs_a_sweep(spec, tmp_path, monkeypatch):
+    import os
+
     import dask
 
     out = tmp_path / "out"
+    # as an earlier default cluster leaves this process (a nanny writes its variables
+    # into it); OPENBLAS_NUM_THREADS not set here: the nannies set it
+    monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "65536")
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    env_before = dict(os.environ)
     before = {k: dask.config.get(k, None) for k in _SETTINGS}
     seen = {}
 
-    def look(client):  # while the sweep runs: its settings
+    def look(client):  # while the sweep runs: its settings, the workers' environment
         seen.update({k: dask.config.get(k, None) for k in _SETTINGS})
+        seen["env"] = client.run(_environment)
 
     result = run_sweep(spec, out, "local", 2, chunk=4, on_cluster=look)
     assert seen["distributed.scheduler.work-stealing"] is False
     assert seen["distributed.worker.daemon"] is False
+    # glibc's adaptive mmap threshold kept (Dask's default sets the trim threshold), the
+    # BLAS pools at one thread
+    assert len(seen["env"]) == 2
+    for env in seen["env"].values():
+        assert env == {"MALLOC_TRIM_THRESHOLD_": None, "OPENBLAS_NUM_THREADS": "1"}
     assert {k: dask.config.get(k, None) for k in _SETTINGS} == before  # undone after
+    assert dict(os.environ) == env_before  # this process's environment as it was
     assert result.ran == 8 and result.scheduler == "local"
     _check_table(spec, out)
 

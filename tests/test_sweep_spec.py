@@ -269,6 +269,29 @@ def test_a_part_keeps_every_rows_columns_whatever_the_first_row_lacks(tmp_path):
     assert table[1]["error_after_convergence_mm.max"] == 9.0
 
 
+def test_a_part_made_where_the_chunk_ran_is_the_part_of_its_rows(tmp_path):
+    # a Dask task returns its chunk as a part (file name, Parquet bytes, table): this
+    # process only writes the bytes; the same part as the rows written here
+    import pyarrow.parquet as pq
+
+    from cobot3d.sweep.driver import _store_part, _write_part, chunk_part, plan_iter
+    from cobot3d.sweep.engine import run_chunk
+
+    short = {"run.duration_s": 1.5, "operator.start_s": 0.5}
+    design = [{"operator.speed_mm_per_s": v, **short} for v in (60.0, 90.0)]
+    runs = list(plan_iter(design, "thesis-6.3"))
+    kept: dict = {}
+    there = _store_part(tmp_path / "a", chunk_part("thesis-6.3", runs), kept)
+    here = _write_part(tmp_path / "b", run_chunk("thesis-6.3", runs))
+    assert there.name == here.name and list(kept) == [there.name]
+    a, b = pq.read_table(there), pq.read_table(here)
+    assert a.num_rows == 2 and a.equals(kept[there.name])
+    assert a.column("error").to_pylist() == [None, None]
+    drop = ["wall_time_s", "realtime_factor"]  # the machine's, not the run's
+    assert a.drop_columns(drop).equals(b.drop_columns(drop))
+    assert not list((tmp_path / "a" / "parts").glob(".*"))  # no temporary file left
+
+
 SWEEP_MODULES = [
     "cobot3d.sweep",
     "cobot3d.sweep.spec",
@@ -305,3 +328,38 @@ def test_the_sweep_modules_document_their_public_names_and_take_no_kwargs(module
                 assert fn.__doc__, f"{module}.{qual} has no docstring"
             kinds = {p.kind for p in inspect.signature(fn).parameters.values()}
             assert inspect.Parameter.VAR_KEYWORD not in kinds, f"{module}.{qual} takes **kwargs"
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.integers(1, 20_000),
+    st.integers(1, 8),
+    st.sampled_from(["auto", "scalar", "numpy"]),
+)
+def test_chunks_shrink_towards_the_end_in_whole_steps(n, workers, engine):
+    # guided chunks: every run once, none over chunk_size, never growing, the smaller
+    # ones in whole steps (one group of the numba kernel's lanes, a quarter chunk of the
+    # numpy kernel's, one scalar run) but for the last; the last ones small when many
+    import itertools
+    import os
+
+    from cobot3d.sweep.driver import chunk_size, chunk_sizes
+    from cobot3d.sweep.kernel import LANES
+
+    env = {"COBOT3D_SWEEP_KERNEL": "numpy"} if engine == "numpy" else {}
+    with pytest.MonkeyPatch.context() as mp:
+        for k, v in env.items():
+            mp.setenv(k, v)
+        if engine == "auto":
+            mp.delenv("COBOT3D_SWEEP_KERNEL", raising=False)
+        eng = "auto" if engine == "numpy" else engine
+        size = chunk_size(n, workers, eng)
+        sizes = chunk_sizes(n, workers, eng)
+        numba = engine == "auto" and os.environ.get("COBOT3D_SWEEP_KERNEL") is None
+    assert sum(sizes) == n and all(0 < s <= size for s in sizes)
+    assert all(a >= b for a, b in itertools.pairwise(sizes))
+    step = 1 if engine == "scalar" else min(size, LANES) if numba else max(1, size // 4)
+    assert all(s % step == 0 for s in sizes[:-1] if s < size)
+    if n >= 4 * workers * size and size > step:  # many chunks: the tail comes down to a step
+        assert sizes[0] == size and sizes[-1] <= step
+        assert sum(1 for s in sizes if s < size) >= 2

@@ -25,6 +25,7 @@ another worker. Dask is imported only here, inside the functions that need it (t
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -40,6 +41,7 @@ from cobot3d.errors import ConfigError
 __all__ = [
     "SweepResult",
     "chunk_size",
+    "chunk_sizes",
     "close_dask",
     "dask_client",
     "done_keys",
@@ -108,24 +110,50 @@ def done_keys(out: Path) -> set[str]:
 def _write_part(out: Path, rows: list[dict[str, Any]], kept: dict[str, Any] | None = None) -> Path:
     """Write a chunk's rows as a part (atomically); ``kept``: the parts written, by file
     name (the final table is built from them instead of reading them back)."""
+    return _store_part(out, _part(rows), kept)
+
+
+def _part(rows: list[dict[str, Any]]) -> tuple[str, Any, Any]:
+    """(file name, Parquet bytes, pyarrow table) of a chunk's rows: made where the chunk
+    ran (:func:`chunk_part`), so this process only writes the bytes (its CPU is taken
+    from the workers' cores: docs/sweeps.md, Speed)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    d = out / PARTS
-    d.mkdir(parents=True, exist_ok=True)
     tag = hashlib.sha256("".join(r["run_key"] for r in rows).encode()).hexdigest()[:16]
-    path = d / f"chunk-{rows[0]['run_index']:08d}-{tag}.parquet"
-    tmp = d / f".{path.name}.{os.getpid()}.tmp"
+    name = f"chunk-{rows[0]['run_index']:08d}-{tag}.parquet"
     # the schema from every row's keys (a run without a metric, e.g. one that never came
     # on the path, lacks its keys: from_pylist would take the first row's keys only)
     keys = list(dict.fromkeys(k for r in rows for k in r))
     clean = [_clean(r) for r in rows]
     table = pa.Table.from_pylist([{k: r.get(k) for k in keys} for r in clean])
-    pq.write_table(table, tmp)
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    return name, sink.getvalue(), table
+
+
+def _store_part(out: Path, part: tuple[str, Any, Any], kept: dict[str, Any] | None) -> Path:
+    """Write a :func:`_part` into ``out/parts`` (atomically: a temporary file renamed)."""
+    name, data, table = part
+    d = out / PARTS
+    d.mkdir(parents=True, exist_ok=True)
+    path = d / name
+    tmp = d / f".{name}.{os.getpid()}.tmp"
+    with open(tmp, "wb") as f:
+        f.write(data)
     os.replace(tmp, path)
     if kept is not None:
-        kept[path.name] = table
+        kept[name] = table
     return path
+
+
+def chunk_part(
+    base: str, runs: list[tuple[int, str, dict[str, Any]]], engine: str = "auto"
+) -> tuple[str, Any, Any]:
+    """A Dask task: :func:`~cobot3d.sweep.engine.run_chunk`, its rows made a part."""
+    from cobot3d.sweep.engine import run_chunk
+
+    return _part(run_chunk(base, runs, engine))
 
 
 def _clean(row: dict[str, Any]) -> dict[str, Any]:
@@ -197,18 +225,59 @@ def chunk_size(n: int, workers: int, engine: str) -> int:
     w = max(workers, 1)
     if engine == "scalar":
         return max(1, min(20, math.ceil(n / (4 * w))))
-    from cobot3d.sweep.batch import kernel_wanted
-
-    try:
-        numba = kernel_wanted() == "numba"
-    except ValueError:  # a bad COBOT3D_SWEEP_KERNEL: the chunk's run_batch says so
-        numba = False
-    if numba:  # whole groups of the kernel's lanes
+    if _numba():  # whole groups of the kernel's lanes
         from cobot3d.sweep.kernel import LANES
 
         size = max(1, math.ceil(n / (8 * w)))
         return size if size <= LANES else min(6 * LANES, LANES * math.ceil(size / LANES))
     return max(1, min(500, math.ceil(n / (2 * w))))
+
+
+def chunk_sizes(n: int, workers: int, engine: str) -> list[int]:
+    """The chunks of ``n`` runs on ``workers``: :func:`chunk_size` runs each until the runs
+    left would give every worker fewer than two such chunks, then smaller ones (guided
+    self-scheduling: the runs left over twice the workers), in steps of one group of the
+    numba kernel's lanes, a quarter chunk of the numpy kernel's or one scalar run. A slow
+    chunk near the end — a run flagged to the scalar cycle costs as much as ≈ 80 batched
+    ones — then keeps one worker busy for less time while the others have nothing
+    left."""
+    size = chunk_size(n, workers, engine)
+    if engine == "scalar":
+        step = 1
+    elif _numba():
+        from cobot3d.sweep.kernel import LANES
+
+        step = min(size, LANES)
+    else:
+        step = max(1, size // 4)
+    w = max(workers, 1)
+    sizes: list[int] = []
+    left = n
+    while left > 0:
+        s = min(size, left, step * max(1, math.ceil(left / (2 * w * step))))
+        sizes.append(s)
+        left -= s
+    return sizes
+
+
+def _numba() -> bool:
+    """Whether the batched chunks run in the numba kernel."""
+    from cobot3d.sweep.batch import kernel_wanted
+
+    try:
+        return kernel_wanted() == "numba"
+    except ValueError:  # a bad COBOT3D_SWEEP_KERNEL: the chunk's run_batch says so
+        return False
+
+
+def _split(todo: list[Any], sizes: Iterable[int]) -> list[list[Any]]:
+    out, a = [], 0
+    for s in sizes:
+        if a >= len(todo):
+            break
+        out.append(todo[a : a + s])
+        a += s
+    return out
 
 
 def run_sweep(
@@ -240,8 +309,10 @@ def run_sweep(
     keys = {k for _, k, _ in runs}
     done = done_keys(out) & keys
     todo = [r for r in runs if r[1] not in done]
-    size = chunk or chunk_size(len(todo), 1 if scheduler is None else nw, engine)
-    chunks = _chunks(todo, size)
+    if chunk or scheduler is None:  # (one process: one worker, nothing to balance)
+        chunks = _chunks(todo, chunk or chunk_size(len(todo), 1, engine))
+    else:
+        chunks = _split(todo, chunk_sizes(len(todo), nw, engine))
     finished = len(done)
     if progress is not None:
         progress(finished, len(runs))
@@ -315,18 +386,20 @@ def _fresh_dask(
     keyed — the workers run while this process plans (seconds for 10,000 runs) instead
     of waiting for the whole plan."""
     design = spec.runs()
-    size = chunk or chunk_size(len(design), nw, engine)
+    sizes = iter([chunk] * len(design) if chunk else chunk_sizes(len(design), nw, engine))
     runs: list[tuple[int, str, dict[str, Any]]] = []
 
     def chunks() -> Iterator[list[Any]]:
         part: list[Any] = []
+        size = next(sizes, 1)
         for r in plan_iter(design, spec.base):
             runs.append(r)
             part.append(r)
-            if len(part) == size:
+            if len(part) >= size:
                 yield part
                 part = []
-        if part:
+                size = next(sizes, 1)
+        if part:  # (a design's repeated runs are run once: the sizes may not be used up)
             yield part
 
     if progress is not None:
@@ -366,11 +439,35 @@ def _fresh_dask(
     )
 
 
+# The environment an embedded cluster's nannies give their workers: Dask's default
+# without ``MALLOC_TRIM_THRESHOLD_=65536`` (and the variable kept out of the workers'
+# environment while the cluster runs, even when this process has it — a nanny writes its
+# variables into this process's environment, so any earlier default cluster left it
+# there). Setting glibc's trim threshold turns off its adaptive mmap threshold, so every
+# array over 128 KiB a chunk makes (the kernel's rows, the metrics' columns) is a fresh
+# mmap, faulted in page by page and unmapped when freed: the metrics ran ≈ 15 % slower
+# and the process's system time rose ≈ 40 % (docs/sweeps.md, Speed). A sweep's chunks
+# make and free the same sizes over and over, which the adaptive threshold serves from
+# the heap. The BLAS/OpenMP pools stay at one thread (one task a worker, one worker a
+# core). :func:`close_dask` puts this process's environment back as it was.
+_WORKER_ENV = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1}
+_NOT_IN_WORKERS = ("MALLOC_TRIM_THRESHOLD_",)
+
+
+def _restore_environ(before: dict[str, str]) -> None:
+    for k in [k for k in os.environ if k not in before]:
+        del os.environ[k]
+    for k, v in before.items():
+        if os.environ.get(k) != v:
+            os.environ[k] = v
+
+
 def dask_client(scheduler: str, workers: int) -> tuple[Any, Any, Any]:
     """(client, cluster or None, settings): an embedded LocalCluster for ``"local"``,
-    else the scheduler at ``tcp://HOST:PORT``; ``settings``, this process's Dask
-    configuration for the sweep (below), is undone by :func:`close_dask` — a sweep leaves
-    the caller's configuration as it was. ConfigError if Dask is missing or unreachable."""
+    else the scheduler at ``tcp://HOST:PORT``; ``settings`` (an ``ExitStack``), this
+    process's Dask configuration and environment for the sweep (below), is undone by
+    :func:`close_dask` — a sweep leaves the caller's configuration and environment as
+    they were. ConfigError if Dask is missing or unreachable."""
     try:
         from distributed import Client, LocalCluster
     except ImportError:
@@ -392,20 +489,27 @@ def dask_client(scheduler: str, workers: int) -> tuple[Any, Any, Any]:
     # rebalances tasks the scheduler already hands out one slot at a time (queuing).
     # (set for the whole sweep, not only while the cluster starts: a nanny reads
     # ``daemon`` again when it restarts a worker that died)
-    settings = dask.config.set(
-        {
-            "distributed.worker.daemon": False,
-            "distributed.worker.profile.enabled": False,
-            "distributed.admin.tick.interval": "1s",
-            "distributed.admin.system-monitor.interval": "5s",
-            "distributed.worker.memory.monitor-interval": "1s",
-            "distributed.scheduler.work-stealing": False,
-        }
+    settings = contextlib.ExitStack()
+    settings.callback(_restore_environ, dict(os.environ))
+    settings.enter_context(
+        dask.config.set(
+            {
+                "distributed.worker.daemon": False,
+                "distributed.worker.profile.enabled": False,
+                "distributed.admin.tick.interval": "1s",
+                "distributed.admin.system-monitor.interval": "5s",
+                "distributed.worker.memory.monitor-interval": "1s",
+                "distributed.scheduler.work-stealing": False,
+                "distributed.nanny.pre-spawn-environ": _WORKER_ENV,
+            }
+        )
     )
     for name in ("distributed", "distributed.scheduler", "distributed.worker", "tornado"):
         logging.getLogger(name).setLevel(logging.ERROR)  # its INFO lines are not ours
     try:
         if scheduler == "local":
+            for k in _NOT_IN_WORKERS:
+                os.environ.pop(k, None)
             cluster = LocalCluster(  # type: ignore[no-untyped-call]
                 n_workers=workers,
                 threads_per_worker=1,
@@ -430,7 +534,7 @@ def dask_client(scheduler: str, workers: int) -> tuple[Any, Any, Any]:
                 f"--scheduler {scheduler}: cannot reach the scheduler ({exc})"
             ) from None
     except BaseException:
-        settings.__exit__(None, None, None)  # type: ignore[no-untyped-call]
+        settings.close()
         raise
 
 
@@ -443,7 +547,7 @@ def close_dask(dask: tuple[Any, Any, Any]) -> None:
         if cluster is not None:
             cluster.close()
     finally:
-        settings.__exit__(None, None, None)
+        settings.close()
 
 
 def _warm() -> None:
@@ -484,8 +588,6 @@ def _run_dask(
     done); the rows written per chunk as they finish. (interrupted, finished)."""
     from distributed import as_completed
 
-    from cobot3d.sweep.engine import run_chunk
-
     client = dask[0]
     interrupted = False
     try:
@@ -496,9 +598,9 @@ def _run_dask(
 
         def take() -> None:
             nonlocal finished
-            rows = next(pending).result()
-            _write_part(out, rows, kept)
-            finished += len(rows)
+            part = next(pending).result()
+            _store_part(out, part, kept)
+            finished += part[2].num_rows
             if progress is not None:
                 progress(finished, total)
 
@@ -506,7 +608,7 @@ def _run_dask(
             if should_stop is not None and should_stop():
                 interrupted = True
                 break
-            fut = client.submit(run_chunk, spec.base, part, engine, pure=False, retries=3)
+            fut = client.submit(chunk_part, spec.base, part, engine, pure=False, retries=3)
             futures.append(fut)
             pending.add(fut)  # type: ignore[no-untyped-call]
             while pending.has_ready() and not (should_stop and should_stop()):  # type: ignore[no-untyped-call]
