@@ -4,6 +4,7 @@ given (what ``RunLog.from_rows`` makes of the tuples), and a bad row refused who
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -70,19 +71,49 @@ def test_a_row_of_the_wrong_width_is_refused_and_not_kept():
     assert rec.log is not None and rec.log["t_s"].tolist() == [0.0, 2.0]
 
 
-def test_a_field_that_is_not_a_number_refuses_the_row_whole():
+@pytest.mark.parametrize(
+    ("bad", "column"),
+    [
+        ((1.0, 2.0, "abc", 4.0, 5.0), "position_m[1]"),  # two fields taken before it
+        ((1.0, 10**400, 3.0, 4.0, 5.0), "position_m[0]"),  # OverflowError in the buffer
+        ((1.0, 2.0, 3.0, (4.0, 4.5), 5.0), "position_m[2]"),
+    ],
+)
+def test_a_field_that_is_not_a_number_refuses_the_row_whole(bad, column):
     rec = MemoryRecorder()
     rec.open(SPEC, {})
-    with pytest.raises(TypeError):
-        rec.append((1.0, 2.0, None, 4.0, 5.0))  # two fields taken before the bad one
+    with pytest.raises(TypeError, match=rf"log column {re.escape(column)} = .*: not a number"):
+        rec.append(bad)
     rec.append((6.0, 7.0, 8.0, 9.0, 10.0))
     rec.close()
     assert rec.log is not None and rec.rows_written == 1
     assert rec.log.rows().tolist() == [[6.0, 7.0, 8.0, 9.0, 10.0]]
 
 
+def test_what_numpy_takes_as_a_number_is_taken_as_before():
+    # the log's array was np.asarray(rows, float64): None became NaN, "1.5" 1.5
+    rec = _recorded([(1.0, None, "1.5", 3, True)])
+    assert rec.log is not None
+    got = rec.log.rows()[0]
+    assert np.isnan(got[1]) and got[[0, 2, 3, 4]].tolist() == [1.0, 1.5, 3.0, 1.0]
+
+
+def test_an_interrupt_inside_a_field_leaves_no_part_of_the_row():
+    class Stop:
+        def __float__(self):
+            raise KeyboardInterrupt
+
+    rec = MemoryRecorder()
+    rec.open(SPEC, {})
+    with pytest.raises(KeyboardInterrupt):
+        rec.append((1.0, 2.0, Stop(), 4.0, 5.0))
+    rec.append((6.0, 7.0, 8.0, 9.0, 10.0))
+    rec.close()
+    assert rec.log is not None and rec.log.rows().tolist() == [[6.0, 7.0, 8.0, 9.0, 10.0]]
+
+
 def test_append_before_open_is_refused():
-    with pytest.raises(ValueError, match="the columns need 0"):
+    with pytest.raises(ValueError, match=r"append before open\(\): no columns yet"):
         MemoryRecorder().append((1.0,))
 
 

@@ -48,10 +48,17 @@ _SETTINGS = (
 )
 
 
+def gc_frozen():
+    import gc
+
+    return gc.get_freeze_count()
+
+
 def _environment():
     import os
 
-    return {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_", "OPENBLAS_NUM_THREADS")}
+    keys = ("MALLOC_TRIM_THRESHOLD_", "OPENBLAS_NUM_THREADS", "COBOT3D_TEST_SPAWN")
+    return {k: os.environ.get(k) for k in keys}
 
 
 def _check_table(spec, out):
@@ -134,30 +141,53 @@ def test_the_embedded_local_cluster_runs_a_sweep(spec, tmp_path, monkeypatch):
     import os
 
     import dask
+    import distributed  # noqa: F401  (its configuration loaded)
 
     out = tmp_path / "out"
     # as an earlier default cluster leaves this process (a nanny writes its variables
     # into it); OPENBLAS_NUM_THREADS not set here: the nannies set it
     monkeypatch.setenv("MALLOC_TRIM_THRESHOLD_", "65536")
     monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
-    env_before = dict(os.environ)
-    before = {k: dask.config.get(k, None) for k in _SETTINGS}
-    seen = {}
+    monkeypatch.delenv("COBOT3D_TEST_SPAWN", raising=False)
+    monkeypatch.setenv("COBOT3D_TEST_CHANGED", "before")
+    # the user's own pre-spawn variables reach the workers too
+    default = dask.config.get("distributed.nanny.pre-spawn-environ")
+    mine = dask.config.set(
+        {"distributed.nanny.pre-spawn-environ": {**default, "COBOT3D_TEST_SPAWN": "7"}}
+    )
+    with mine:
+        env_before = dict(os.environ)
+        before = {k: dask.config.get(k, None) for k in _SETTINGS}
+        seen: dict = {}
 
-    def look(client):  # while the sweep runs: its settings, the workers' environment
-        seen.update({k: dask.config.get(k, None) for k in _SETTINGS})
-        seen["env"] = client.run(_environment)
+        def look(client):  # as the sweep starts: its settings, the workers' environment
+            seen.update({k: dask.config.get(k, None) for k in _SETTINGS})
+            seen["env"] = client.run(_environment)
+            seen["client"] = client
+            os.environ["COBOT3D_TEST_CHANGED"] = "during"  # not the sweep's: kept after
 
-    result = run_sweep(spec, out, "local", 2, chunk=4, on_cluster=look)
+        def progress(done, total):  # the last chunk in: each worker warmed up by then
+            if done == total and "client" in seen:
+                seen["frozen"] = seen["client"].run(gc_frozen)
+
+        result = run_sweep(spec, out, "local", 2, chunk=4, on_cluster=look, progress=progress)
+        after = {k: dask.config.get(k, None) for k in _SETTINGS}
     assert seen["distributed.scheduler.work-stealing"] is False
     assert seen["distributed.worker.daemon"] is False
     # glibc's adaptive mmap threshold kept (Dask's default sets the trim threshold), the
     # BLAS pools at one thread
     assert len(seen["env"]) == 2
     for env in seen["env"].values():
-        assert env == {"MALLOC_TRIM_THRESHOLD_": None, "OPENBLAS_NUM_THREADS": "1"}
-    assert {k: dask.config.get(k, None) for k in _SETTINGS} == before  # undone after
-    assert dict(os.environ) == env_before  # this process's environment as it was
+        assert env == {
+            "MALLOC_TRIM_THRESHOLD_": None,
+            "OPENBLAS_NUM_THREADS": "1",
+            "COBOT3D_TEST_SPAWN": "7",
+        }
+    assert after == before  # undone after
+    # the workers were made ready (driver._warm: the engine loaded, the GC frozen)
+    assert len(seen["frozen"]) == 2 and all(n > 0 for n in seen["frozen"].values())
+    # this process's environment as it was, but for the change made during the sweep
+    assert dict(os.environ) == {**env_before, "COBOT3D_TEST_CHANGED": "during"}
     assert result.ran == 8 and result.scheduler == "local"
     _check_table(spec, out)
 

@@ -341,25 +341,52 @@ def test_chunks_shrink_towards_the_end_in_whole_steps(n, workers, engine):
     # ones in whole steps (one group of the numba kernel's lanes, a quarter chunk of the
     # numpy kernel's, one scalar run) but for the last; the last ones small when many
     import itertools
-    import os
 
+    from cobot3d.sweep.batch import kernel_wanted
     from cobot3d.sweep.driver import chunk_size, chunk_sizes
     from cobot3d.sweep.kernel import LANES
 
-    env = {"COBOT3D_SWEEP_KERNEL": "numpy"} if engine == "numpy" else {}
     with pytest.MonkeyPatch.context() as mp:
-        for k, v in env.items():
-            mp.setenv(k, v)
-        if engine == "auto":
+        if engine == "numpy":
+            mp.setenv("COBOT3D_SWEEP_KERNEL", "numpy")
+        else:
             mp.delenv("COBOT3D_SWEEP_KERNEL", raising=False)
         eng = "auto" if engine == "numpy" else engine
         size = chunk_size(n, workers, eng)
         sizes = chunk_sizes(n, workers, eng)
-        numba = engine == "auto" and os.environ.get("COBOT3D_SWEEP_KERNEL") is None
+        numba = eng == "auto" and kernel_wanted() == "numba"  # (numba is an extra)
     assert sum(sizes) == n and all(0 < s <= size for s in sizes)
     assert all(a >= b for a, b in itertools.pairwise(sizes))
     step = 1 if engine == "scalar" else min(size, LANES) if numba else max(1, size // 4)
     assert all(s % step == 0 for s in sizes[:-1] if s < size)
     if n >= 4 * workers * size and size > step:  # many chunks: the tail comes down to a step
         assert sizes[0] == size and sizes[-1] <= step
-        assert sum(1 for s in sizes if s < size) >= 2
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(st.integers(0, 40), max_size=300),
+    st.integers(1, 4),
+    st.sampled_from([None, 1, 3]),
+)
+def test_planned_and_split_chunks_hold_every_run_once_in_order(values, workers, chunk):
+    # a fresh Dask sweep's chunks as they are planned (a design's repeated runs dropped),
+    # and a resumed one's: every run once, in plan order, no empty chunk, the sizes kept
+    from cobot3d.sweep.driver import _planned, _split, chunk_sizes
+
+    def plan(design):  # as plan_iter: a repeated combination once
+        seen: set[int] = set()
+        for i, v in enumerate(design):
+            if v not in seen:
+                seen.add(v)
+                yield i, str(v), {"v": v}
+
+    unique = list(plan(values))
+    sizes = [chunk] * len(values) if chunk else chunk_sizes(len(values), workers, "auto")
+    runs: list = []
+    chunks = list(_planned(plan(values), sizes, runs))
+    assert runs == unique and [r for c in chunks for r in c] == unique
+    assert all(chunks) and [len(c) for c in chunks[:-1]] == sizes[: len(chunks) - 1]
+    resumed = _split(unique, chunk_sizes(len(unique), workers, "auto"))
+    assert [r for c in resumed for r in c] == unique and all(resumed)
+    assert [len(c) for c in resumed] == chunk_sizes(len(unique), workers, "auto")

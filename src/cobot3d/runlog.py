@@ -136,17 +136,42 @@ class MemoryRecorder:
         self.log = None
 
     def append(self, row: tuple[float, ...]) -> None:
-        """One flat row: ValueError for a row of the wrong width, TypeError for a field
-        that is not a number (the row is then not kept)."""
+        """One flat row. Its fields are taken as numpy takes them into float64 (as the
+        log's array always did: numbers, numpy scalars, bools; ``None`` as NaN); a row
+        of the wrong width (ValueError) or with a field that is not a number (TypeError
+        naming the field's column) is refused whole."""
         if len(row) != self._width:
+            if not self._spec:
+                raise ValueError("MemoryRecorder.append before open(): no columns yet")
             raise ValueError(f"a row of {len(row)} fields; the columns need {self._width}")
         buf = self._buf
         try:
-            buf.extend(row)
-        except TypeError:
-            del buf[self._n * self._width :]  # the fields taken before the bad one
+            buf.extend(row)  # (the cycle's rows: floats and ints, taken at C speed)
+        except Exception:
+            del buf[self._n * self._width :]  # the fields taken before the one refused
+            buf.frombytes(self._doubles(row))
+        except BaseException:  # (a Ctrl-C inside a field's __float__)
+            del buf[self._n * self._width :]
             raise
         self._n += 1
+
+    def _doubles(self, row: tuple[float, ...]) -> bytes:
+        """The row as numpy makes it float64, or TypeError naming the field refused."""
+        try:
+            arr = np.asarray(row, dtype=np.float64)
+            if arr.shape == (self._width,):
+                return arr.tobytes()
+        except (TypeError, ValueError, OverflowError):
+            pass
+        names = [n if w == 1 else f"{n}[{i}]" for n, w in self._spec for i in range(w)]
+        for name, v in zip(names, row, strict=True):
+            try:
+                if np.asarray(v, dtype=np.float64).shape == ():
+                    continue
+            except (TypeError, ValueError, OverflowError):
+                pass
+            raise TypeError(f"log column {name} = {repr(v)[:60]}: not a number")
+        raise TypeError(f"a row the log cannot take: {repr(row)[:200]}")  # (not reached)
 
     def event(self, t: float, kind: int, message: str) -> None:
         """Record an event."""

@@ -386,27 +386,16 @@ def _fresh_dask(
     keyed — the workers run while this process plans (seconds for 10,000 runs) instead
     of waiting for the whole plan."""
     design = spec.runs()
-    sizes = iter([chunk] * len(design) if chunk else chunk_sizes(len(design), nw, engine))
+    # sized for the whole design: a design's repeated runs (run once) use up sizes, so
+    # with many of them the smaller chunks at the end come fewer
+    sizes = [chunk] * len(design) if chunk else chunk_sizes(len(design), nw, engine)
     runs: list[tuple[int, str, dict[str, Any]]] = []
-
-    def chunks() -> Iterator[list[Any]]:
-        part: list[Any] = []
-        size = next(sizes, 1)
-        for r in plan_iter(design, spec.base):
-            runs.append(r)
-            part.append(r)
-            if len(part) >= size:
-                yield part
-                part = []
-                size = next(sizes, 1)
-        if part:  # (a design's repeated runs are run once: the sizes may not be used up)
-            yield part
 
     if progress is not None:
         progress(0, len(design))
     dask = dask_client(scheduler, nw)
     try:
-        dask[0].run(_warm, wait=False, on_error="ignore")
+        dask[0].run(_warm_worker, wait=False, on_error="ignore")
     except BaseException:
         close_dask(dask)
         raise
@@ -414,7 +403,7 @@ def _fresh_dask(
     interrupted, finished = _run_dask(
         spec,
         out,
-        chunks(),
+        _planned(plan_iter(design, spec.base), sizes, runs),
         dask,
         engine,
         0,
@@ -439,35 +428,70 @@ def _fresh_dask(
     )
 
 
-# The environment an embedded cluster's nannies give their workers: Dask's default
-# without ``MALLOC_TRIM_THRESHOLD_=65536`` (and the variable kept out of the workers'
-# environment while the cluster runs, even when this process has it — a nanny writes its
-# variables into this process's environment, so any earlier default cluster left it
-# there). Setting glibc's trim threshold turns off its adaptive mmap threshold, so every
-# array over 128 KiB a chunk makes (the kernel's rows, the metrics' columns) is a fresh
-# mmap, faulted in page by page and unmapped when freed: the metrics ran ≈ 15 % slower
-# and the process's system time rose ≈ 40 % (docs/sweeps.md, Speed). A sweep's chunks
-# make and free the same sizes over and over, which the adaptive threshold serves from
-# the heap. The BLAS/OpenMP pools stay at one thread (one task a worker, one worker a
-# core). :func:`close_dask` puts this process's environment back as it was.
-_WORKER_ENV = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1}
+# What an embedded cluster's nannies give their workers: Dask's ``pre-spawn-environ``
+# (the BLAS/OpenMP pools at one thread: one task a worker, one worker a core) without
+# ``MALLOC_TRIM_THRESHOLD_`` (Dask's 65536) — and the variable kept out of this
+# process's environment while the cluster runs, since the workers inherit it and a
+# nanny writes its variables there (an earlier default cluster leaves it set). Setting
+# glibc's trim threshold turns off its adaptive mmap threshold, so every array over
+# 128 KiB a chunk makes (the kernel's rows, the metrics' columns) is a fresh mmap,
+# faulted in page by page and unmapped when freed: the metrics ran 13–16 % slower and
+# the system time rose 35–70 % (docs/sweeps.md, Speed). A sweep's chunks make and free
+# the same sizes over and over, which the adaptive threshold serves from the heap.
 _NOT_IN_WORKERS = ("MALLOC_TRIM_THRESHOLD_",)
 
 
-def _restore_environ(before: dict[str, str]) -> None:
-    for k in [k for k in os.environ if k not in before]:
-        del os.environ[k]
-    for k, v in before.items():
-        if os.environ.get(k) != v:
-            os.environ[k] = v
+def _environ_undo(spawn_env: dict[str, Any]) -> Callable[[], None]:
+    """What puts back the variables of this process's environment that a local cluster
+    changes (the nannies write ``spawn_env`` and ``PYTHONHASHSEED``; the sweep removes
+    ``_NOT_IN_WORKERS``): each as it was, unless something else changed it since."""
+    keys = {*spawn_env, "PYTHONHASHSEED", *_NOT_IN_WORKERS}
+    before = {k: os.environ.get(k) for k in keys}
+    written: dict[str, str | None] = {k: None for k in _NOT_IN_WORKERS}
+    for k, v in spawn_env.items():
+        if v is not None:
+            written[k] = before[k] if before[k] is not None else str(v)
+    seed = before["PYTHONHASHSEED"]
+    written["PYTHONHASHSEED"] = "6640" if seed in (None, "0") else seed  # (Dask's rule)
+
+    def undo() -> None:
+        for k, old in before.items():
+            if k in written and os.environ.get(k) == written[k]:
+                if old is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = old
+
+    return undo
+
+
+def _planned(
+    plan: Iterable[tuple[int, str, dict[str, Any]]], sizes: Iterable[int], runs: list[Any]
+) -> Iterator[list[Any]]:
+    """The runs of ``plan`` in chunks of ``sizes`` (then of 1 if they run out), each
+    chunk as soon as its runs are planned; every run planned is appended to ``runs``."""
+    left = iter(sizes)
+    part: list[Any] = []
+    size = next(left, 1)
+    for r in plan:
+        runs.append(r)
+        part.append(r)
+        if len(part) >= size:
+            yield part
+            part = []
+            size = next(left, 1)
+    if part:  # (the sizes were not used up)
+        yield part
 
 
 def dask_client(scheduler: str, workers: int) -> tuple[Any, Any, Any]:
     """(client, cluster or None, settings): an embedded LocalCluster for ``"local"``,
     else the scheduler at ``tcp://HOST:PORT``; ``settings`` (an ``ExitStack``), this
-    process's Dask configuration and environment for the sweep (below), is undone by
+    process's Dask configuration for the sweep (below) and, for a local cluster, the
+    variables of its environment the nannies write or the sweep removes, is undone by
     :func:`close_dask` — a sweep leaves the caller's configuration and environment as
-    they were. ConfigError if Dask is missing or unreachable."""
+    they were (a variable something else changed meanwhile is left as it is then).
+    ConfigError if Dask is missing or unreachable."""
     try:
         from distributed import Client, LocalCluster
     except ImportError:
@@ -489,8 +513,14 @@ def dask_client(scheduler: str, workers: int) -> tuple[Any, Any, Any]:
     # rebalances tasks the scheduler already hands out one slot at a time (queuing).
     # (set for the whole sweep, not only while the cluster starts: a nanny reads
     # ``daemon`` again when it restarts a worker that died)
+    import distributed  # noqa: F401  (its configuration loaded)
+
+    spawn_env = {
+        k: v
+        for k, v in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()
+        if k not in _NOT_IN_WORKERS
+    }
     settings = contextlib.ExitStack()
-    settings.callback(_restore_environ, dict(os.environ))
     settings.enter_context(
         dask.config.set(
             {
@@ -500,7 +530,7 @@ def dask_client(scheduler: str, workers: int) -> tuple[Any, Any, Any]:
                 "distributed.admin.system-monitor.interval": "5s",
                 "distributed.worker.memory.monitor-interval": "1s",
                 "distributed.scheduler.work-stealing": False,
-                "distributed.nanny.pre-spawn-environ": _WORKER_ENV,
+                "distributed.nanny.pre-spawn-environ": spawn_env,
             }
         )
     )
@@ -508,6 +538,7 @@ def dask_client(scheduler: str, workers: int) -> tuple[Any, Any, Any]:
         logging.getLogger(name).setLevel(logging.ERROR)  # its INFO lines are not ours
     try:
         if scheduler == "local":
+            settings.callback(_environ_undo(spawn_env))
             for k in _NOT_IN_WORKERS:
                 os.environ.pop(k, None)
             cluster = LocalCluster(  # type: ignore[no-untyped-call]
@@ -567,6 +598,12 @@ def _warm() -> None:
     except (ImportError, ValueError):  # the chunk's run_batch says so
         pass
     gc.freeze()
+
+
+async def _warm_worker() -> None:
+    """:func:`_warm` on a Dask worker, as its cluster starts (``client.run(…, wait=False)``
+    takes only a coroutine function: it runs in the worker's event loop)."""
+    _warm()
 
 
 def _run_dask(
