@@ -1,4 +1,4 @@
-"""MemoryRecorder: the rows kept in one buffer of doubles, the log equal to the rows as
+"""BufferRecorder: the rows kept in one buffer of doubles, the log equal to the rows as
 given (what ``RunLog.from_rows`` makes of the tuples), and a bad row refused whole."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cobot3d.runlog import Event, MemoryRecorder, RunLog
+from cobot3d.runlog import BufferRecorder, Event, MemoryRecorder, RunLog
 
 SPEC = (("t_s", 1), ("position_m", 3), ("mode", 1))
 WIDTH = 5
@@ -20,8 +20,8 @@ _field = st.floats(allow_nan=True, allow_infinity=True, width=64)
 _rows = st.lists(st.tuples(*[_field] * WIDTH), max_size=60)
 
 
-def _recorded(rows, events=(), complete=True) -> MemoryRecorder:
-    rec = MemoryRecorder()
+def _recorded(rows, events=(), complete=True) -> BufferRecorder:
+    rec = BufferRecorder()
     rec.open(SPEC, {"robot": "r"})
     for row in rows:
         rec.append(row)
@@ -42,6 +42,39 @@ def test_log_equals_the_rows_as_given(rows):
         assert np.array_equal(rec.log[name], want[name], equal_nan=True), name
 
 
+@settings(max_examples=40, deadline=None)
+@given(_rows)
+def test_the_same_log_as_the_memory_recorder(rows):
+    logs = []
+    for rec in (MemoryRecorder(), BufferRecorder()):
+        rec.open(SPEC, {"robot": "r"})
+        for row in rows:
+            rec.append(row)
+        rec.event(0.5, 3, "hi")
+        rec.close(False)
+        logs.append(rec.log)
+    a, b = logs
+    assert a is not None and b is not None
+    assert a.meta == b.meta and a.events == b.events and a.complete == b.complete
+    assert list(a.columns) == list(b.columns)
+    for name in a.columns:
+        assert a[name].shape == b[name].shape
+        assert np.array_equal(a[name], b[name], equal_nan=True), name
+
+
+def test_a_simulation_keeps_its_log_with_either():
+    from cobot3d.scenario import load_scenario
+    from cobot3d.sim.runner import simulate
+
+    sc = load_scenario("thesis-6.3", {"run.duration_s": 0.3, "operator.start_s": 0.1})
+    a = simulate(sc.simulation, recorder=MemoryRecorder()).log
+    b = simulate(sc.simulation, recorder=BufferRecorder()).log
+    assert a is not None and b is not None and len(a) == len(b) == 300
+    for name in a.columns:
+        if name != "compute_s":  # (the machine's time per period)
+            assert np.array_equal(a[name], b[name], equal_nan=True), name
+
+
 def test_meta_events_and_flag_kept():
     rec = _recorded([(0.0, 1.0, 2.0, 3.0, 0.0)], [(0.5, 3, "hi")], complete=False)
     log = rec.log
@@ -59,7 +92,7 @@ def test_numpy_scalars_ints_and_bools_are_numbers():
 
 
 def test_a_row_of_the_wrong_width_is_refused_and_not_kept():
-    rec = MemoryRecorder()
+    rec = BufferRecorder()
     rec.open(SPEC, {})
     rec.append((0.0,) * WIDTH)
     with pytest.raises(ValueError, match="a row of 4 fields; the columns need 5"):
@@ -80,7 +113,7 @@ def test_a_row_of_the_wrong_width_is_refused_and_not_kept():
     ],
 )
 def test_a_field_that_is_not_a_number_refuses_the_row_whole(bad, column):
-    rec = MemoryRecorder()
+    rec = BufferRecorder()
     rec.open(SPEC, {})
     with pytest.raises(TypeError, match=rf"log column {re.escape(column)} = .*: not a number"):
         rec.append(bad)
@@ -103,7 +136,7 @@ def test_an_interrupt_inside_a_field_leaves_no_part_of_the_row():
         def __float__(self):
             raise KeyboardInterrupt
 
-    rec = MemoryRecorder()
+    rec = BufferRecorder()
     rec.open(SPEC, {})
     with pytest.raises(KeyboardInterrupt):
         rec.append((1.0, 2.0, Stop(), 4.0, 5.0))
@@ -114,7 +147,7 @@ def test_an_interrupt_inside_a_field_leaves_no_part_of_the_row():
 
 def test_append_before_open_is_refused():
     with pytest.raises(ValueError, match=r"append before open\(\): no columns yet"):
-        MemoryRecorder().append((1.0,))
+        BufferRecorder().append((1.0,))
 
 
 def test_empty_log_and_close_twice():

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Event", "MemoryRecorder", "RunLog", "columns_from_rows"]
+__all__ = ["BufferRecorder", "Event", "MemoryRecorder", "RunLog", "columns_from_rows"]
 
 F64 = NDArray[np.float64]
 Columns = tuple[tuple[str, int], ...]
@@ -110,12 +110,50 @@ class RunLog:
 
 class MemoryRecorder:
     """A :class:`cobot3d.types.Recorder` keeping rows in memory; ``.log`` after close.
+    The period only appends the cycle's tuple (the cheapest for the loop); the rows
+    become the log's array at close. :class:`BufferRecorder` keeps them as doubles."""
 
-    The rows go into one growing buffer of doubles (``array("d")``), copied into the
-    log's array at close: no row outlives its period as Python objects.
-    A 16-s run at 1 kHz (72 fields a row) kept 16,000 tuples of floats, ≈ 38 MB that
-    the allocator and the cache had to carry; the buffer is 9 MB, and a scalar run is
-    ≈ 30 % faster (docs/speed.md)."""
+    def __init__(self) -> None:
+        self._rows: list[tuple[float, ...]] = []
+        self._events: list[Event] = []
+        self._spec: Columns = ()
+        self._meta: dict[str, Any] = {}
+        self.log: RunLog | None = None
+        #: bound ``list.append``: the hot path calls ``recorder.append(row)``
+        self.append = self._rows.append
+
+    def open(self, columns: Columns, meta: dict[str, Any]) -> None:
+        """Start the log."""
+        self._spec, self._meta = columns, dict(meta)
+        self._rows.clear()
+        self._events.clear()
+        self.log = None
+
+    def event(self, t: float, kind: int, message: str) -> None:
+        """Record an event."""
+        self._events.append(Event(float(t), int(kind), message))
+
+    def close(self, complete: bool = True) -> None:
+        """Freeze the rows into :attr:`log`."""
+        self.log = RunLog.from_rows(self._spec, self._rows, self._meta, self._events, complete)
+
+    @property
+    def rows_written(self) -> int:
+        """Rows appended so far."""
+        return len(self._rows)
+
+
+class BufferRecorder:
+    """A :class:`cobot3d.types.Recorder` keeping rows in memory as doubles; ``.log``
+    after close — the same log as :class:`MemoryRecorder`'s, in a quarter of the memory.
+
+    Each row is copied into one growing buffer of doubles (``array("d")``), which is
+    copied into the log's array at close: no row outlives its period as Python objects.
+    A 16-s run at 1 kHz (72 fields a row) keeps 9 MB instead of 16,000 tuples of floats
+    (≈ 38 MB the allocator and the caches carry through the run). The copy costs the
+    period ≈ 1 µs (the loop ≈ 12 % slower by ``SimResult.wall_time``), and the whole run
+    is ≈ 20 % faster (the tuples are neither converted nor freed at the end): what a
+    sweep's scalar runs use, and what long runs want (docs/speed.md)."""
 
     def __init__(self) -> None:
         self._buf = array("d")

@@ -26,7 +26,7 @@ from cobot3d.hw.sim import SimRobotIO
 from cobot3d.kinematics.reach import Reach
 from cobot3d.paths.base import Path
 from cobot3d.robot import Robot
-from cobot3d.runlog import MemoryRecorder, RunLog
+from cobot3d.runlog import BufferRecorder, MemoryRecorder, RunLog
 from cobot3d.runtime.clock import FakeClock
 from cobot3d.runtime.loop import DeadlineLoop
 from cobot3d.sim.actuators import SteeringMotors
@@ -403,6 +403,6 @@ def simulate(
         progress(1.0)
     if cycle.cycles == 0 and not interrupted:
         raise ValueError("the run recorded no samples")
-    log = rec.log if isinstance(rec, MemoryRecorder) else None
+    log = rec.log if isinstance(rec, MemoryRecorder | BufferRecorder) else None
     tripped = (cycle.stop_reason or "tripped") if cycle.tripped else None
     return SimResult(sim, log, wall, cycle.reached_end, interrupted, cycle.cycles, tripped)

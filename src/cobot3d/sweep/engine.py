@@ -41,9 +41,12 @@ def _scalar_metrics(sc: Any) -> dict[str, Any]:
     import dataclasses
 
     from cobot3d.record.metrics import run_metrics
+    from cobot3d.runlog import BufferRecorder
     from cobot3d.sim.runner import simulate
 
-    result = simulate(sc.simulation, meta=sc.meta)
+    # the rows as doubles: a sweep runs many of these side by side, and a run's 38 MB of
+    # row tuples slowed its neighbour core's work as well as its own (docs/sweeps.md)
+    result = simulate(sc.simulation, meta=sc.meta, recorder=BufferRecorder())
     log = result.log
     assert log is not None
     log = dataclasses.replace(log, meta={**log.meta, "wall_time_s": result.wall_time})
