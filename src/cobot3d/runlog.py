@@ -180,7 +180,7 @@ class BufferRecorder:
         naming the field's column) is refused whole."""
         if len(row) != self._width:
             if not self._spec:
-                raise ValueError("MemoryRecorder.append before open(): no columns yet")
+                raise ValueError("BufferRecorder.append before open(): no columns yet")
             raise ValueError(f"a row of {len(row)} fields; the columns need {self._width}")
         buf = self._buf
         try:

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import itertools
 import json
 import math
 import os
@@ -210,7 +211,7 @@ def write_table(
 
 
 def _chunks(todo: list[Any], size: int) -> list[list[Any]]:
-    return [todo[a : a + size] for a in range(0, len(todo), size)]
+    return _split(todo, itertools.repeat(size))
 
 
 def chunk_size(n: int, workers: int, engine: str) -> int:
@@ -271,13 +272,7 @@ def _numba() -> bool:
 
 
 def _split(todo: list[Any], sizes: Iterable[int]) -> list[list[Any]]:
-    out, a = [], 0
-    for s in sizes:
-        if a >= len(todo):
-            break
-        out.append(todo[a : a + s])
-        a += s
-    return out
+    return list(_planned(todo, sizes, []))
 
 
 def run_sweep(
@@ -388,7 +383,7 @@ def _fresh_dask(
     design = spec.runs()
     # sized for the whole design: a design's repeated runs (run once) use up sizes, so
     # with many of them the smaller chunks at the end come fewer
-    sizes = [chunk] * len(design) if chunk else chunk_sizes(len(design), nw, engine)
+    sizes = itertools.repeat(chunk) if chunk else chunk_sizes(len(design), nw, engine)
     runs: list[tuple[int, str, dict[str, Any]]] = []
 
     if progress is not None:
@@ -513,9 +508,7 @@ def dask_client(scheduler: str, workers: int) -> tuple[Any, Any, Any]:
     # rebalances tasks the scheduler already hands out one slot at a time (queuing).
     # (set for the whole sweep, not only while the cluster starts: a nanny reads
     # ``daemon`` again when it restarts a worker that died)
-    import distributed  # noqa: F401  (its configuration loaded)
-
-    spawn_env = {
+    spawn_env = {  # (Dask's configuration: loaded with distributed, imported above)
         k: v
         for k, v in dask.config.get("distributed.nanny.pre-spawn-environ", {}).items()
         if k not in _NOT_IN_WORKERS
